@@ -1,0 +1,27 @@
+//! penumbra: a progressive distribution ray tracer after Cook, Porter and Carpenter (1984).
+//!
+//! Every ray that a classic ray tracer traces once is replaced here by many rays spread over
+//! the domain it stands for: the pixel area (antialiasing), the light's area (soft shadows)
+//! and the reflection lobe (glossy reflection). Passes add one sample per pixel each, so an
+//! image can be watched converging.
+//!
+//! Data flows one way: scene file ([`scene::file`]) -> validated [`scene::Scene`] ->
+//! [`bvh::Bvh`] -> [`render::RenderSession`] -> per-pass [`sampling::PixelSampler`] ->
+//! [`integrator`] -> [`film::Film`] -> [`output`].
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod bvh;
+pub mod camera;
+pub mod cli;
+pub mod color;
+pub mod film;
+pub mod geometry;
+pub mod integrator;
+pub mod light;
+pub mod material;
+pub mod math;
+pub mod output;
+pub mod render;
+pub mod sampling;
+pub mod scene;

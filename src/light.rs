@@ -1,0 +1,149 @@
+//! Sphere lights: uniform emitters sampled over the cone of directions they subtend.
+//!
+//! Scene block:
+//! ```toml
+//! [[lights]]
+//! center = [2.0, 5.0, 3.0]
+//! radius = 0.5        # scene units; 0 = point light
+//! color = [1.0, 1.0, 1.0]
+//! intensity = 60.0    # radiant intensity, W/sr
+//! ```
+//! A light of radius `r` emits the uniform radiance `color * intensity / (pi r^2)` from its
+//! surface, so its power (and the irradiance it gives at distance `d`, `intensity / d^2`
+//! for a light overhead) does not depend on `r`.
+
+use crate::color::Rgb;
+use crate::geometry::Sphere;
+use crate::math::{Dir3, Frame, Interval, Point2, Point3, Ray};
+use crate::sampling::warp::Cone;
+
+/// A validated sphere light.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SphereLight {
+    /// Centre.
+    pub center: Point3,
+    /// Radius, >= 0 (0 = point light, which camera and reflection rays cannot see).
+    pub radius: f32,
+    /// `color * intensity`: radiant intensity per channel, W/sr.
+    pub intensity: Rgb,
+}
+
+/// A direction towards a light from a shading point, for one shadow ray.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LightSample {
+    /// Unit direction from the shading point to the sampled point of the light.
+    pub dir: Dir3,
+    /// Distance to that point: the shadow ray's extent.
+    pub distance: f32,
+    /// Radiance divided by the direction's pdf: `L_e * solid angle`, which for a light far
+    /// away or of radius 0 is `intensity / d^2`.
+    pub weight: Rgb,
+}
+
+impl SphereLight {
+    /// Emitted radiance of the surface (zero for a point light, which has no surface).
+    pub fn radiance(&self) -> Rgb {
+        if self.radius > 0.0 {
+            self.intensity / (std::f32::consts::PI * self.radius * self.radius)
+        } else {
+            Rgb::ZERO
+        }
+    }
+
+    /// Samples a direction uniformly within the cone the light subtends from `p`, using the
+    /// 2D sample `u`. Points on or inside the light get no light from it (`None`).
+    ///
+    /// Uniform in the cone, not on the sphere's surface: every direction hits the visible
+    /// cap, and stratified `u` stays stratified in solid angle.
+    pub fn sample(&self, p: Point3, u: Point2) -> Option<LightSample> {
+        let to_center = self.center - p;
+        let d = to_center.length();
+        if d <= self.radius {
+            return None;
+        }
+        let axis = to_center / d;
+        let cone = Cone::subtended_by_sphere(self.radius, d);
+        let dir = Frame::from_z(axis).to_world(cone.sample(u)).normalize();
+        // L_e * solid angle = I / (pi r^2) * 2 pi (1 - cos) = 2 I / (d^2 (1 + cos)),
+        // written without dividing by r so that r = 0 is the point light exactly.
+        let weight = self.intensity * (2.0 / (d * d * (1.0 + cone.cos_max())));
+        let sphere = Sphere {
+            center: self.center,
+            radius: self.radius,
+        };
+        let ray = Ray::new(p, dir);
+        // At the cone's rim the ray is tangent and may miss by rounding: use the point of
+        // closest approach then.
+        let distance = sphere
+            .intersect(&ray, Interval::new(0.0, f32::INFINITY))
+            .unwrap_or_else(|| to_center.dot(dir));
+        Some(LightSample {
+            dir,
+            distance,
+            weight,
+        })
+    }
+
+    /// The ray parameter in `range` where `ray` meets the light's surface.
+    pub fn intersect(&self, ray: &Ray, range: Interval) -> Option<f32> {
+        if self.radius <= 0.0 {
+            return None;
+        }
+        Sphere {
+            center: self.center,
+            radius: self.radius,
+        }
+        .intersect(ray, range)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn light(radius: f32) -> SphereLight {
+        SphereLight {
+            center: Point3::new(0.0, 2.0, 0.0),
+            radius,
+            intensity: Rgb::splat(10.0),
+        }
+    }
+
+    #[test]
+    fn irradiance_overhead_is_intensity_over_d2_for_every_radius() {
+        // E = sum(weight * cos) / n over a stratified grid; expected 10 / 2^2 = 2.5.
+        for r in [0.0, 0.01, 0.5, 1.5] {
+            let l = light(r);
+            let n = 64;
+            let mut e = 0.0f64;
+            for i in 0..n {
+                for j in 0..n {
+                    let u = Point2::new((i as f32 + 0.5) / n as f32, (j as f32 + 0.5) / n as f32);
+                    let s = l.sample(Point3::ZERO, u).unwrap();
+                    e += (s.weight.x * s.dir.y.max(0.0)) as f64;
+                }
+            }
+            e /= (n * n) as f64;
+            assert!((e - 2.5).abs() < 2.5e-3, "radius {r}: E = {e}");
+        }
+    }
+
+    #[test]
+    fn samples_land_on_the_light() {
+        let l = light(0.5);
+        for i in 0..100 {
+            let u = Point2::new((i as f32 * 0.618) % 1.0, i as f32 / 100.0);
+            let s = l.sample(Point3::ZERO, u).unwrap();
+            let q = s.dir * s.distance;
+            assert!(((q - l.center).length() - 0.5).abs() < 1e-4);
+        }
+    }
+
+    #[test]
+    fn inside_the_light_there_is_no_sample() {
+        assert!(light(3.0)
+            .sample(Point3::ZERO, Point2::splat(0.5))
+            .is_none());
+        assert_eq!(light(0.0).radiance(), Rgb::ZERO);
+    }
+}

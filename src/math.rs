@@ -1,0 +1,193 @@
+//! Small value types of the geometry: glam aliases with meaning, rays, t-intervals, boxes
+//! and orthonormal frames. Everything is `f32`; robustness at large coordinates comes from
+//! careful intersection code and ray offsetting ([`offset_ray_origin`]), not from `f64`.
+
+/// A position in world space (scene units).
+pub type Point3 = glam::Vec3;
+/// A direction or displacement; unit length wherever a function says "unit".
+pub type Dir3 = glam::Vec3;
+/// A 2D point, used for sample positions in `[0, 1)^2` and texture coordinates.
+pub type Point2 = glam::Vec2;
+
+/// A half-line `origin + t * dir`, `t` in scene units when `dir` has unit length.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ray {
+    /// Where the ray starts.
+    pub origin: Point3,
+    /// Direction of travel, unit length.
+    pub dir: Dir3,
+}
+
+impl Ray {
+    /// A ray from `origin` along the unit direction `dir`.
+    pub fn new(origin: Point3, dir: Dir3) -> Self {
+        Self { origin, dir }
+    }
+
+    /// The point at parameter `t`.
+    pub fn at(&self, t: f32) -> Point3 {
+        self.origin + t * self.dir
+    }
+}
+
+/// An open interval of ray parameters `(min, max)` in which hits count.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Interval {
+    /// Hits at or below this parameter are ignored.
+    pub min: f32,
+    /// Hits at or beyond this parameter are ignored.
+    pub max: f32,
+}
+
+impl Interval {
+    /// The interval `(min, max)`.
+    pub fn new(min: f32, max: f32) -> Self {
+        Self { min, max }
+    }
+
+    /// Whether `t` lies strictly inside.
+    pub fn contains(&self, t: f32) -> bool {
+        t > self.min && t < self.max
+    }
+}
+
+/// Axis-aligned bounding box. The empty box has `min = +inf`, `max = -inf`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Aabb {
+    /// Lower corner.
+    pub min: Point3,
+    /// Upper corner.
+    pub max: Point3,
+}
+
+impl Aabb {
+    /// The empty box, identity of [`Aabb::union`].
+    pub const EMPTY: Aabb = Aabb {
+        min: Point3::splat(f32::INFINITY),
+        max: Point3::splat(f32::NEG_INFINITY),
+    };
+
+    /// The smallest box holding both boxes.
+    pub fn union(self, other: Aabb) -> Aabb {
+        Aabb {
+            min: self.min.min(other.min),
+            max: self.max.max(other.max),
+        }
+    }
+
+    /// The smallest box holding this box and a point.
+    pub fn grow(self, p: Point3) -> Aabb {
+        Aabb {
+            min: self.min.min(p),
+            max: self.max.max(p),
+        }
+    }
+
+    /// Centre of the box.
+    pub fn centroid(&self) -> Point3 {
+        0.5 * (self.min + self.max)
+    }
+
+    /// Surface area, 0 for an empty box.
+    pub fn area(&self) -> f32 {
+        let e = (self.max - self.min).max(Point3::ZERO);
+        2.0 * (e.x * e.y + e.y * e.z + e.z * e.x)
+    }
+}
+
+/// A right-handed orthonormal basis whose `z` axis is a given unit vector.
+#[derive(Clone, Copy, Debug)]
+pub struct Frame {
+    /// First tangent.
+    pub x: Dir3,
+    /// Second tangent.
+    pub y: Dir3,
+    /// The axis the frame was built around.
+    pub z: Dir3,
+}
+
+impl Frame {
+    /// A frame around the unit vector `z` (Duff et al. 2017, branchless and continuous
+    /// except across `z.z = 0` sign changes).
+    pub fn from_z(z: Dir3) -> Self {
+        let sign = 1.0f32.copysign(z.z);
+        let a = -1.0 / (sign + z.z);
+        let b = z.x * z.y * a;
+        let x = Dir3::new(1.0 + sign * z.x * z.x * a, sign * b, -sign * z.x);
+        let y = Dir3::new(b, sign + z.y * z.y * a, -z.y);
+        Self { x, y, z }
+    }
+
+    /// Transforms local coordinates to world coordinates.
+    pub fn to_world(&self, v: Dir3) -> Dir3 {
+        v.x * self.x + v.y * self.y + v.z * self.z
+    }
+}
+
+/// Moves a surface point `p` off the surface along the geometric normal `n` (pointing to
+/// the side the new ray leaves into) far enough that the new ray cannot hit the same
+/// surface again through rounding, at any scale of coordinates.
+///
+/// This is the integer-ulp offset of Wächter and Binder ("A Fast and Robust Method for
+/// Avoiding Self-Intersection", Ray Tracing Gems, 2019): away from the origin the offset is
+/// a fixed number of ulps of each coordinate, so it scales with the coordinates' own
+/// rounding error; near the origin, where ulps vanish, a small absolute offset takes over.
+pub fn offset_ray_origin(p: Point3, n: Dir3) -> Point3 {
+    const ORIGIN: f32 = 1.0 / 32.0;
+    const FLOAT_SCALE: f32 = 1.0 / 65536.0;
+    const INT_SCALE: f32 = 256.0;
+    let step = |p: f32, n: f32| {
+        let of_i = (INT_SCALE * n) as i32;
+        let bits = p.to_bits() as i32;
+        let moved = f32::from_bits(bits.wrapping_add(if p < 0.0 { -of_i } else { of_i }) as u32);
+        if p.abs() < ORIGIN {
+            p + FLOAT_SCALE * n
+        } else {
+            moved
+        }
+    };
+    Point3::new(step(p.x, n.x), step(p.y, n.y), step(p.z, n.z))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frame_is_orthonormal_for_all_octants() {
+        for z in [
+            Dir3::Z,
+            -Dir3::Z,
+            Dir3::X,
+            Dir3::new(1.0, -2.0, 0.5).normalize(),
+            Dir3::new(-0.3, 0.1, -0.9).normalize(),
+        ] {
+            let f = Frame::from_z(z);
+            assert!((f.x.length() - 1.0).abs() < 1e-5);
+            assert!((f.y.length() - 1.0).abs() < 1e-5);
+            assert!(f.x.dot(f.y).abs() < 1e-5 && f.x.dot(z).abs() < 1e-5);
+            assert!((f.x.cross(f.y) - z).length() < 1e-5, "right-handed");
+        }
+    }
+
+    #[test]
+    fn offset_moves_to_the_normal_side_at_every_scale() {
+        let n = Dir3::new(0.3, -0.5, 0.8).normalize();
+        for scale in [0.0, 1e-8, 1e-3, 1.0, 1e3, 1e6, 1e8] {
+            let p = Point3::new(scale, -scale, 0.5 * scale);
+            let q = offset_ray_origin(p, n);
+            assert!(
+                (q - p).dot(n) > 0.0,
+                "scale {scale}: offset must leave along n"
+            );
+            assert!(q.is_finite());
+        }
+    }
+
+    #[test]
+    fn aabb_area_of_empty_box_is_zero() {
+        assert_eq!(Aabb::EMPTY.area(), 0.0);
+        let b = Aabb::EMPTY.grow(Point3::ZERO).grow(Point3::ONE);
+        assert_eq!(b.area(), 6.0);
+    }
+}

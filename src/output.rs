@@ -1,0 +1,216 @@
+//! Writing images and reports: 8-bit sRGB PNG with reproduction metadata in text chunks,
+//! linear float EXR and PFM, every file written atomically (a temporary file in the same
+//! directory, renamed over the target only once complete).
+
+use crate::color::{to_srgb8, Rgb};
+use std::fs::File;
+use std::io::{self, BufWriter, Seek, Write};
+use std::path::{Path, PathBuf};
+
+/// The image formats written, chosen by file extension.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ImageFormat {
+    /// `.png`: 8-bit sRGB, with text chunks.
+    Png,
+    /// `.exr`: linear 32-bit float RGB.
+    Exr,
+    /// `.pfm`: linear 32-bit float RGB Portable Float Map, bottom row first.
+    Pfm,
+}
+
+impl ImageFormat {
+    /// The format for `path`'s extension (case-insensitive), or an error naming the choices.
+    pub fn from_path(path: &Path) -> Result<Self, String> {
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase);
+        match ext.as_deref() {
+            Some("png") => Ok(Self::Png),
+            Some("exr") => Ok(Self::Exr),
+            Some("pfm") => Ok(Self::Pfm),
+            _ => Err(format!(
+                "{}: unknown image format; use .png, .exr or .pfm",
+                path.display()
+            )),
+        }
+    }
+}
+
+/// A resolved image: linear radiance, row-major, row 0 at the top.
+#[derive(Clone, Copy, Debug)]
+pub struct Image<'a> {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// `width * height` linear RGB values.
+    pub pixels: &'a [Rgb],
+}
+
+/// Writes `image` to `path` in the format its extension names. `metadata` (key, value)
+/// pairs go into PNG text chunks; float formats have no place for them.
+pub fn write_image(path: &Path, image: Image, metadata: &[(String, String)]) -> Result<(), String> {
+    let format = ImageFormat::from_path(path)?;
+    write_atomically(path, |w| match format {
+        ImageFormat::Png => write_png(w, image, metadata),
+        ImageFormat::Exr => write_exr(w, image),
+        ImageFormat::Pfm => write_pfm(w, image),
+    })
+    .map_err(|e| format!("{}: cannot write: {e}", path.display()))
+}
+
+/// Runs `write` on a temporary file beside `path`, then renames it to `path`. On any error
+/// the temporary file is removed and `path` is left as it was.
+pub fn write_atomically(
+    path: &Path,
+    write: impl FnOnce(&mut BufWriter<File>) -> io::Result<()>,
+) -> io::Result<()> {
+    let tmp = temporary_path(path);
+    let result = File::create(&tmp).and_then(|f| {
+        let mut w = BufWriter::new(f);
+        write(&mut w)?;
+        w.flush()?;
+        w.into_inner().map_err(|e| e.into_error())?.sync_all()
+    });
+    let result = result.and_then(|()| std::fs::rename(&tmp, path));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+fn temporary_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map_or_else(|| "output".into(), |n| n.to_string_lossy().into_owned());
+    path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
+}
+
+fn write_png(w: &mut impl Write, image: Image, metadata: &[(String, String)]) -> io::Result<()> {
+    let data: Vec<u8> = image
+        .pixels
+        .iter()
+        .flat_map(|&c| to_srgb8(c, 1.0))
+        .collect();
+    let mut enc = png::Encoder::new(w, image.width, image.height);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
+    for (k, v) in metadata {
+        enc.add_text_chunk(k.clone(), v.clone())
+            .map_err(io::Error::other)?;
+    }
+    let mut writer = enc.write_header().map_err(io::Error::other)?;
+    writer.write_image_data(&data).map_err(io::Error::other)?;
+    writer.finish().map_err(io::Error::other)
+}
+
+fn write_exr(w: &mut (impl Write + Seek), image: Image) -> io::Result<()> {
+    use image::ImageEncoder;
+    let bytes: Vec<u8> = image
+        .pixels
+        .iter()
+        .flat_map(|c| c.to_array())
+        .flat_map(f32::to_le_bytes)
+        .collect();
+    image::codecs::openexr::OpenExrEncoder::new(w)
+        .write_image(
+            &bytes,
+            image.width,
+            image.height,
+            image::ExtendedColorType::Rgb32F,
+        )
+        .map_err(io::Error::other)
+}
+
+/// PFM as pbrt writes it: `PF`, size, a negative scale for little-endian, rows bottom-up.
+fn write_pfm(w: &mut impl Write, image: Image) -> io::Result<()> {
+    write!(w, "PF\n{} {}\n-1\n", image.width, image.height)?;
+    for row in image.pixels.chunks(image.width as usize).rev() {
+        for v in row.iter().flat_map(|c| c.to_array()) {
+            w.write_all(&v.to_le_bytes())?;
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tmp_dir(tag: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("penumbra-output-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    const PIXELS: [Rgb; 6] = [
+        Rgb::new(0.0, 0.5, 1.0),
+        Rgb::new(2.0, 0.25, 0.125),
+        Rgb::new(0.1, 0.2, 0.3),
+        Rgb::new(1.0, 1.0, 1.0),
+        Rgb::new(0.0, 0.0, 0.0),
+        Rgb::new(0.75, 0.5, 3.5),
+    ];
+
+    fn image() -> Image<'static> {
+        Image {
+            width: 3,
+            height: 2,
+            pixels: &PIXELS,
+        }
+    }
+
+    #[test]
+    fn exr_round_trips_exactly() {
+        let path = tmp_dir("exr").join("a.exr");
+        write_image(&path, image(), &[]).unwrap();
+        let back = image::open(&path).unwrap().into_rgb32f();
+        let got: Vec<f32> = back.into_raw();
+        let want: Vec<f32> = PIXELS.iter().flat_map(|c| c.to_array()).collect();
+        assert_eq!(got, want);
+    }
+
+    #[test]
+    fn pfm_is_bottom_up_little_endian() {
+        let path = tmp_dir("pfm").join("a.pfm");
+        write_image(&path, image(), &[]).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        let header = b"PF\n3 2\n-1\n";
+        assert_eq!(&bytes[..header.len()], header);
+        let first = f32::from_le_bytes(bytes[header.len()..header.len() + 4].try_into().unwrap());
+        assert_eq!(first, 1.0, "the first stored pixel is the bottom-left one");
+        assert_eq!(bytes.len(), header.len() + 6 * 12);
+    }
+
+    #[test]
+    fn png_carries_text_chunks_and_srgb() {
+        let path = tmp_dir("png").join("a.png");
+        let meta = vec![("penumbra.seed".to_string(), "7".to_string())];
+        write_image(&path, image(), &meta).unwrap();
+        let decoder = png::Decoder::new(io::BufReader::new(File::open(&path).unwrap()));
+        let mut reader = decoder.read_info().unwrap();
+        let info = reader.info();
+        assert_eq!(info.uncompressed_latin1_text[0].text, "7");
+        assert!(info.srgb.is_some());
+        let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+        reader.next_frame(&mut buf).unwrap();
+        assert_eq!(&buf[..3], &[0, 188, 255]);
+    }
+
+    #[test]
+    fn failed_write_leaves_nothing_behind() {
+        let dir = tmp_dir("fail");
+        let path = dir.join("b.png");
+        std::fs::write(&path, b"old").unwrap();
+        let err = write_atomically(&path, |_| Err(io::Error::other("disk full")));
+        assert!(err.is_err());
+        assert_eq!(std::fs::read(&path).unwrap(), b"old", "target untouched");
+        let leftovers = std::fs::read_dir(&dir).unwrap().count();
+        assert_eq!(leftovers, 1, "no temporary file left");
+        assert!(write_image(&dir.join("c.bmp"), image(), &[])
+            .unwrap_err()
+            .contains("unknown image format"));
+    }
+}

@@ -1,0 +1,180 @@
+//! Rendering sessions: a scene with its hierarchy and film, advanced one pass at a time on
+//! the rayon pool, cancellable between rows.
+//!
+//! Each pass is computed into a buffer of its own and added to the film only when every row
+//! is done, so a cancelled pass leaves no trace, and every pixel's value depends only on
+//! (seed, pixel, pass): any thread count gives the same film bit for bit.
+
+use crate::bvh::Bvh;
+use crate::color::Rgb;
+use crate::film::Film;
+use crate::integrator::{Integrator, RayCounts};
+use crate::math::Point2;
+use crate::sampling::SamplerSetup;
+use crate::scene::{RenderSettings, Scene};
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// What one finished pass cost.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PassStats {
+    /// Index of the pass (0-based).
+    pub pass: u32,
+    /// Rays it traced.
+    pub rays: RayCounts,
+    /// Wall time it took.
+    pub time: Duration,
+}
+
+/// Totals over the passes of a session.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SessionStats {
+    /// Passes completed.
+    pub passes: u32,
+    /// Rays traced in them.
+    pub rays: RayCounts,
+    /// Wall time spent in them.
+    pub time: Duration,
+}
+
+impl SessionStats {
+    /// Rays per second of wall time.
+    pub fn rays_per_second(&self) -> f64 {
+        self.rays.total() as f64 / self.time.as_secs_f64().max(1e-9)
+    }
+
+    /// Passes per second of wall time.
+    pub fn passes_per_second(&self) -> f64 {
+        self.passes as f64 / self.time.as_secs_f64().max(1e-9)
+    }
+}
+
+/// A scene being rendered progressively.
+pub struct RenderSession {
+    scene: Scene,
+    bvh: Bvh,
+    film: Film,
+    pass_buffer: Vec<Rgb>,
+    sampler: SamplerSetup,
+    stats: SessionStats,
+}
+
+impl RenderSession {
+    /// Builds the hierarchy and an empty film for `scene` at its settings' size.
+    pub fn new(scene: Scene) -> Result<Self, String> {
+        let s = scene.settings;
+        RenderSettings::check_size(s.width, s.height)?;
+        let film = Film::new(s.width, s.height)?;
+        let mut pass_buffer = Vec::new();
+        pass_buffer
+            .try_reserve_exact(film.width() as usize * film.height() as usize)
+            .map_err(|_| "cannot allocate the pass buffer".to_string())?;
+        pass_buffer.resize(pass_buffer.capacity(), Rgb::ZERO);
+        let bvh = Bvh::build(scene.primitives.clone());
+        Ok(Self {
+            sampler: SamplerSetup::new(s.sampler, s.samples, s.seed),
+            scene,
+            bvh,
+            film,
+            pass_buffer,
+            stats: SessionStats::default(),
+        })
+    }
+
+    /// The scene.
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    /// The hierarchy.
+    pub fn bvh(&self) -> &Bvh {
+        &self.bvh
+    }
+
+    /// The film so far.
+    pub fn film(&self) -> &Film {
+        &self.film
+    }
+
+    /// Totals so far.
+    pub fn stats(&self) -> SessionStats {
+        self.stats
+    }
+
+    /// Whether the target sample count is reached.
+    pub fn is_done(&self) -> bool {
+        self.film.passes() >= self.scene.settings.samples
+    }
+
+    /// Renders the next pass on the current rayon pool and adds it to the film, or returns
+    /// `None` (film untouched) if `cancel` was set before the pass finished.
+    pub fn run_pass(&mut self, cancel: &AtomicBool) -> Option<PassStats> {
+        let start = Instant::now();
+        let pass = self.film.passes();
+        let width = self.film.width() as usize;
+        let integrator = Integrator {
+            scene: &self.scene,
+            bvh: &self.bvh,
+        };
+        let (sampler, film) = (&self.sampler, &self.film);
+        let rays = self
+            .pass_buffer
+            .par_chunks_mut(width)
+            .enumerate()
+            .map(|(y, row)| {
+                if cancel.load(Ordering::Relaxed) {
+                    return RayCounts::default();
+                }
+                render_row(&integrator, sampler, film, pass, y as u32, row)
+            })
+            .reduce(RayCounts::default, |mut a, b| {
+                a += b;
+                a
+            });
+        if cancel.load(Ordering::Relaxed) {
+            return None;
+        }
+        self.film.add_pass(&self.pass_buffer);
+        let stats = PassStats {
+            pass,
+            rays,
+            time: start.elapsed(),
+        };
+        self.stats.passes += 1;
+        self.stats.rays += rays;
+        self.stats.time += stats.time;
+        Some(stats)
+    }
+}
+
+/// One sample for every pixel of row `y`.
+fn render_row(
+    integrator: &Integrator,
+    sampler: &SamplerSetup,
+    film: &Film,
+    pass: u32,
+    y: u32,
+    row: &mut [Rgb],
+) -> RayCounts {
+    let (w, h) = (film.width(), film.height());
+    let aspect = w as f32 / h as f32;
+    let camera = &integrator.scene.camera;
+    let mut counts = RayCounts::default();
+    for (x, out) in row.iter_mut().enumerate() {
+        let pixel = y as u64 * w as u64 + x as u64;
+        let s = sampler.pixel(pixel, pass);
+        let u = s.get_2d(0);
+        let film_pos = Point2::new((x as f32 + u.x) / w as f32, (y as f32 + u.y) / h as f32);
+        let ray = camera.ray(film_pos, aspect);
+        counts.camera += 1;
+        let l = integrator.radiance(&ray, 0, &s, &mut counts);
+        *out = if l.is_finite() {
+            l
+        } else {
+            counts.invalid += 1;
+            Rgb::ZERO
+        };
+    }
+    counts
+}

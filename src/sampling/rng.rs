@@ -1,0 +1,107 @@
+//! Counter-based random numbers: every value is a hash of (seed, pixel, pass, dimension), so
+//! a sample never depends on which thread computed it or in what order.
+
+/// The 64-bit finaliser of MurmurHash3: a bijective mix with full avalanche.
+pub fn mix64(mut x: u64) -> u64 {
+    x ^= x >> 33;
+    x = x.wrapping_mul(0xff51_afd7_ed55_8ccd);
+    x ^= x >> 33;
+    x = x.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
+    x ^ (x >> 33)
+}
+
+/// Hashes `value` into the running key `key`; distinct call chains give unrelated outputs.
+pub fn hash_with(key: u64, value: u64) -> u64 {
+    mix64(key ^ mix64(value.wrapping_add(0x9e37_79b9_7f4a_7c15)))
+}
+
+/// A uniform float in `[0, 1)` from the top 24 bits of `bits`.
+///
+/// 24 bits fill an `f32` mantissa exactly, so the largest value is `1 - 2^-24`. (Taking all 32
+/// bits and scaling by `2^-32` rounds values near the top up to exactly 1.0.)
+pub fn unit_f32(bits: u64) -> f32 {
+    (bits >> 40) as f32 * (1.0 / 16_777_216.0)
+}
+
+/// Two independent uniform floats in `[0, 1)` from one 64-bit hash (bits 40..64 and 8..32).
+pub fn unit_pair(bits: u64) -> [f32; 2] {
+    [unit_f32(bits), unit_f32(bits << 32)]
+}
+
+/// A pseudo-random permutation of `0..len` evaluated at `index`, keyed by `key`: Kensler's
+/// hash-based permutation ("Correlated Multi-Jittered Sampling", Pixar 2013) with cycle
+/// walking, so no table of `len` entries is ever built.
+pub fn permute(index: u32, len: u32, key: u32) -> u32 {
+    debug_assert!(index < len);
+    let mut w = len - 1;
+    w |= w >> 1;
+    w |= w >> 2;
+    w |= w >> 4;
+    w |= w >> 8;
+    w |= w >> 16;
+    let p = key;
+    let mut i = index;
+    loop {
+        i ^= p;
+        i = i.wrapping_mul(0xe170_893d);
+        i ^= p >> 16;
+        i ^= (i & w) >> 4;
+        i ^= p >> 8;
+        i = i.wrapping_mul(0x0929_eb3f);
+        i ^= p >> 23;
+        i ^= (i & w) >> 1;
+        i = i.wrapping_mul(1 | p >> 27);
+        i = i.wrapping_mul(0x6935_fa69);
+        i ^= (i & w) >> 11;
+        i = i.wrapping_mul(0x74dc_b303);
+        i ^= (i & w) >> 2;
+        i = i.wrapping_mul(0x9e50_1cc3);
+        i ^= (i & w) >> 2;
+        i = i.wrapping_mul(0xc860_a3df);
+        i &= w;
+        i ^= i >> 5;
+        if i < len {
+            break;
+        }
+    }
+    ((i as u64 + p as u64) % len as u64) as u32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unit_f32_never_reaches_one() {
+        assert_eq!(unit_f32(u64::MAX), 1.0 - 1.0 / 16_777_216.0);
+        assert_eq!(unit_f32(0), 0.0);
+        // The pitfall this avoids: u32::MAX scaled by 2^-32 rounds to 1.0 in f32.
+        assert_eq!(u32::MAX as f32 * (1.0 / 4_294_967_296.0), 1.0);
+    }
+
+    #[test]
+    fn permute_is_a_bijection_for_awkward_lengths() {
+        for len in [1u32, 2, 3, 7, 16, 17, 100, 1000] {
+            for key in [0u32, 1, 0xdead_beef] {
+                let mut seen = vec![false; len as usize];
+                for i in 0..len {
+                    let j = permute(i, len, key) as usize;
+                    assert!(!seen[j], "len {len}: {j} twice");
+                    seen[j] = true;
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn hash_outputs_look_uniform() {
+        // 100k values in 10 bins: each bin expects 10000 with sd 95; allow 5 sd.
+        let mut bins = [0u32; 10];
+        for i in 0..100_000u64 {
+            bins[(unit_f32(hash_with(7, i)) * 10.0) as usize] += 1;
+        }
+        for b in bins {
+            assert!((b as i64 - 10_000).abs() < 475, "{bins:?}");
+        }
+    }
+}

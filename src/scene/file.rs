@@ -1,0 +1,718 @@
+//! The scene file format (TOML) and its validation into a [`Scene`].
+//!
+//! The schema below is the contract; unknown keys are errors (with the nearest known key
+//! suggested), and every error names `file:line:col`. Paths are relative to the scene file.
+//! ```toml
+//! [render]                 # optional; every key has a default
+//! width = 640              # pixels (default 640)
+//! height = 480             # pixels (default 480)
+//! samples = 16             # samples per pixel = progressive passes (default 16)
+//! sampler = "jittered"     # jittered | random (default jittered)
+//! max_depth = 5            # reflection recursion limit (default 5)
+//! background = [0.02, 0.02, 0.03]  # radiance of escaping rays (default black)
+//! ambient = [0.0, 0.0, 0.0]        # constant ambient radiance on diffuse surfaces
+//! seed = 0
+//!
+//! [camera]
+//! eye = [0.0, 1.5, 6.0]
+//! look_at = [0.0, 0.8, 0.0]
+//! up = [0.0, 1.0, 0.0]     # default +y
+//! fov = 40.0               # vertical field of view, degrees, in (0, 180) (default 40)
+//!
+//! [materials.floor]        # a material with no weight given is fully diffuse
+//! color = [0.8, 0.8, 0.8]  # linear RGB in [0, 1] (default 0.8 grey)
+//! diffuse = 1.0            # Lambertian weight
+//! reflect = 0.0            # glossy reflection weight; diffuse + reflect <= 1
+//! spread = 0.0             # reflection cone half-angle, radians, in [0, pi/2]
+//!
+//! [[lights]]               # see `light`
+//! [[spheres]]              # center, radius (0 = empty, skipped), material
+//! [[triangles]]            # vertices = [[x,y,z] x 3], counter-clockwise front; material
+//! ```
+
+use super::{MaterialId, RenderSettings, Scene, MAX_DEPTH, MAX_SAMPLES};
+use crate::camera::Camera;
+use crate::color::Rgb;
+use crate::geometry::{Primitive, Shape, Sphere, Triangle};
+use crate::light::SphereLight;
+use crate::material::Material;
+use crate::math::{Dir3, Point3};
+use crate::sampling::warp::Cone;
+use crate::sampling::SamplerKind;
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::fmt;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+use toml::Spanned;
+
+/// Coordinates beyond this magnitude are refused: the squared lengths of edge cross
+/// products (up to `(2e9)^4 = 1.6e37`) must stay below `f32::MAX = 3.4e38`.
+pub const MAX_COORDINATE: f32 = 1e9;
+
+/// A scene file that cannot be used, with where and why.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SceneError {
+    /// The scene file.
+    pub path: PathBuf,
+    /// 1-based line and column, where the problem has a place in the file.
+    pub location: Option<(usize, usize)>,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl fmt::Display for SceneError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.location {
+            Some((line, col)) => {
+                write!(f, "{}:{line}:{col}: {}", self.path.display(), self.message)
+            }
+            None => write!(f, "{}: {}", self.path.display(), self.message),
+        }
+    }
+}
+
+impl std::error::Error for SceneError {}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileScene {
+    render: Option<Spanned<FileRender>>,
+    camera: Spanned<FileCamera>,
+    #[serde(default)]
+    materials: BTreeMap<String, Spanned<FileMaterial>>,
+    #[serde(default)]
+    lights: Vec<Spanned<FileLight>>,
+    #[serde(default)]
+    spheres: Vec<Spanned<FileSphere>>,
+    #[serde(default)]
+    triangles: Vec<Spanned<FileTriangle>>,
+}
+
+type Num = Spanned<f32>;
+type Vec3 = Spanned<[f32; 3]>;
+type Int = Spanned<i64>;
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct FileRender {
+    width: Option<Int>,
+    height: Option<Int>,
+    samples: Option<Int>,
+    sampler: Option<Spanned<String>>,
+    max_depth: Option<Int>,
+    background: Option<Vec3>,
+    ambient: Option<Vec3>,
+    seed: Option<Int>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileCamera {
+    eye: Vec3,
+    look_at: Vec3,
+    up: Option<Vec3>,
+    fov: Option<Num>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileMaterial {
+    color: Option<Vec3>,
+    diffuse: Option<Num>,
+    reflect: Option<Num>,
+    spread: Option<Num>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileLight {
+    center: Vec3,
+    radius: Option<Num>,
+    color: Option<Vec3>,
+    intensity: Num,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileSphere {
+    center: Vec3,
+    radius: Num,
+    material: Spanned<String>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileTriangle {
+    vertices: Spanned<[[f32; 3]; 3]>,
+    material: Spanned<String>,
+}
+
+/// Reads and validates the scene file at `path`.
+pub fn load(path: &Path) -> Result<Scene, SceneError> {
+    let src = std::fs::read_to_string(path).map_err(|e| SceneError {
+        path: path.to_path_buf(),
+        location: None,
+        message: format!("cannot read the scene file: {e}"),
+    })?;
+    parse(&src, path)
+}
+
+/// Validates scene source `src`; `path` names it in errors and gives the scene its name.
+pub fn parse(src: &str, path: &Path) -> Result<Scene, SceneError> {
+    let src = src.strip_prefix('\u{feff}').unwrap_or(src);
+    let ctx = Ctx { path, src };
+    let file: FileScene = toml::from_str(src).map_err(|e| ctx.toml_error(&e))?;
+    ctx.build(file)
+}
+
+/// The file being validated, for turning byte spans into `line:col` errors.
+struct Ctx<'a> {
+    path: &'a Path,
+    src: &'a str,
+}
+
+impl Ctx<'_> {
+    fn error(&self, span: Range<usize>, message: String) -> SceneError {
+        let before = &self.src[..span.start.min(self.src.len())];
+        let line = before.matches('\n').count() + 1;
+        let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+        SceneError {
+            path: self.path.to_path_buf(),
+            location: Some((line, col)),
+            message,
+        }
+    }
+
+    fn toml_error(&self, e: &toml::de::Error) -> SceneError {
+        let message = with_suggestion(e.message().trim());
+        match e.span() {
+            Some(span) => self.error(span, message),
+            None => SceneError {
+                path: self.path.to_path_buf(),
+                location: None,
+                message,
+            },
+        }
+    }
+
+    fn build(&self, file: FileScene) -> Result<Scene, SceneError> {
+        let settings = self.settings(file.render.map(Spanned::into_inner).unwrap_or_default())?;
+        let camera = self.camera(&file.camera)?;
+        let material_names: Vec<String> = file.materials.keys().cloned().collect();
+        let materials = file
+            .materials
+            .iter()
+            .map(|(name, m)| self.material(name, m.get_ref()))
+            .collect::<Result<Vec<_>, _>>()?;
+        let lights = file
+            .lights
+            .iter()
+            .enumerate()
+            .map(|(i, l)| self.light(i, l.get_ref()))
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut warnings = Vec::new();
+        let mut primitives = Vec::with_capacity(file.spheres.len() + file.triangles.len());
+        let mut empty_spheres = 0;
+        for (i, s) in file.spheres.iter().enumerate() {
+            let s = s.get_ref();
+            let field = format!("spheres[{i}]");
+            let sphere = Sphere {
+                center: self.point(&s.center, &format!("{field}.center"))?,
+                radius: self.at_least(
+                    &s.radius,
+                    0.0,
+                    MAX_COORDINATE,
+                    &format!("{field}.radius"),
+                )?,
+            };
+            let material = self.material_id(&material_names, &s.material, &field)?;
+            if sphere.radius == 0.0 {
+                empty_spheres += 1;
+                continue;
+            }
+            primitives.push(Primitive {
+                shape: Shape::Sphere(sphere),
+                material,
+            });
+        }
+        if empty_spheres > 0 {
+            warnings.push(format!(
+                "skipped {empty_spheres} sphere(s) of radius 0 (they are empty)"
+            ));
+        }
+        let mut degenerate = 0;
+        for (i, t) in file.triangles.iter().enumerate() {
+            let t = t.get_ref();
+            let field = format!("triangles[{i}]");
+            let verts = t.vertices.get_ref();
+            for v in verts {
+                self.check_point(v, &t.vertices, &format!("{field}.vertices"))?;
+            }
+            let tri = Triangle {
+                v: verts.map(Point3::from),
+            };
+            let material = self.material_id(&material_names, &t.material, &field)?;
+            // Below the smallest normal float the normal cannot be normalised reliably.
+            if tri.area_vector().length_squared() < f32::MIN_POSITIVE {
+                degenerate += 1;
+                continue;
+            }
+            primitives.push(Primitive {
+                shape: Shape::Triangle(tri),
+                material,
+            });
+        }
+        if degenerate > 0 {
+            warnings.push(format!("skipped {degenerate} triangle(s) of zero area"));
+        }
+        Ok(Scene {
+            name: self
+                .path
+                .file_stem()
+                .map_or_else(|| "scene".into(), |s| s.to_string_lossy().into_owned()),
+            settings,
+            camera,
+            materials,
+            material_names,
+            lights,
+            primitives,
+            warnings,
+        })
+    }
+
+    fn settings(&self, r: FileRender) -> Result<RenderSettings, SceneError> {
+        let width = self.int(r.width.as_ref(), 640, 1, u32::MAX as i64, "render.width")? as u32;
+        let height = self.int(r.height.as_ref(), 480, 1, u32::MAX as i64, "render.height")? as u32;
+        if let Err(msg) = RenderSettings::check_size(width, height) {
+            let span = r
+                .width
+                .as_ref()
+                .or(r.height.as_ref())
+                .map_or(0..0, Spanned::span);
+            return Err(self.error(span, format!("render: {msg}")));
+        }
+        let sampler = match &r.sampler {
+            None => SamplerKind::default(),
+            Some(s) => SamplerKind::from_name(s.get_ref()).ok_or_else(|| {
+                let names: Vec<&str> = SamplerKind::ALL.iter().map(|(_, n)| *n).collect();
+                self.error(
+                    s.span(),
+                    format!(
+                        "render.sampler: unknown sampler `{}`; known: {}",
+                        s.get_ref(),
+                        names.join(", ")
+                    ),
+                )
+            })?,
+        };
+        Ok(RenderSettings {
+            width,
+            height,
+            samples: self.int(
+                r.samples.as_ref(),
+                16,
+                1,
+                MAX_SAMPLES as i64,
+                "render.samples",
+            )? as u32,
+            sampler,
+            max_depth: self.int(
+                r.max_depth.as_ref(),
+                5,
+                0,
+                MAX_DEPTH as i64,
+                "render.max_depth",
+            )? as u32,
+            background: self.color(r.background.as_ref(), 0.0, f32::MAX, "render.background")?,
+            ambient: self.color(r.ambient.as_ref(), 0.0, f32::MAX, "render.ambient")?,
+            seed: self.int(r.seed.as_ref(), 0, 0, i64::MAX, "render.seed")? as u64,
+        })
+    }
+
+    fn camera(&self, c: &Spanned<FileCamera>) -> Result<Camera, SceneError> {
+        let cam = c.get_ref();
+        let eye = self.point(&cam.eye, "camera.eye")?;
+        let look_at = self.point(&cam.look_at, "camera.look_at")?;
+        let forward = look_at - eye;
+        if forward.length_squared() < f32::MIN_POSITIVE {
+            return Err(self.error(
+                cam.look_at.span(),
+                "camera.look_at: must differ from camera.eye".into(),
+            ));
+        }
+        let up = match &cam.up {
+            None => Dir3::Y,
+            Some(u) => {
+                let up: Dir3 = self.point(u, "camera.up")?;
+                if up.length_squared() < f32::MIN_POSITIVE {
+                    return Err(
+                        self.error(u.span(), "camera.up: must not be the zero vector".into())
+                    );
+                }
+                if forward.normalize().cross(up.normalize()).length() < 1e-6 {
+                    return Err(self.error(
+                        u.span(),
+                        "camera.up: is parallel to the view direction (look_at - eye)".into(),
+                    ));
+                }
+                up
+            }
+        };
+        let fov = match &cam.fov {
+            None => 40.0,
+            Some(f) => {
+                let v = *f.get_ref();
+                if !(v > 0.0 && v < 180.0) {
+                    return Err(self.error(
+                        f.span(),
+                        format!("camera.fov: must be in (0, 180) degrees, got {v}"),
+                    ));
+                }
+                v
+            }
+        };
+        Ok(Camera::new(eye, look_at, up, fov))
+    }
+
+    fn material(&self, name: &str, m: &FileMaterial) -> Result<Material, SceneError> {
+        let field = format!("materials.{name}");
+        let color = self.color(m.color.as_ref(), 0.8, 1.0, &format!("{field}.color"))?;
+        let weight = |w: &Option<Num>, key: &str| match w {
+            None => Ok(None),
+            Some(w) => self
+                .at_least(w, 0.0, 1.0, &format!("{field}.{key}"))
+                .map(Some),
+        };
+        let reflect = weight(&m.reflect, "reflect")?;
+        let diffuse = weight(&m.diffuse, "diffuse")?;
+        let (diffuse, reflect) = match (diffuse, reflect) {
+            (None, None) => (1.0, 0.0),
+            (d, r) => (d.unwrap_or(0.0), r.unwrap_or(0.0)),
+        };
+        if diffuse + reflect > 1.0 + 1e-6 {
+            let span = m
+                .reflect
+                .as_ref()
+                .or(m.diffuse.as_ref())
+                .map_or(0..0, Spanned::span);
+            return Err(self.error(
+                span,
+                format!(
+                    "{field}: diffuse + reflect = {} is over 1, so the surface would create energy",
+                    diffuse + reflect
+                ),
+            ));
+        }
+        let spread = match &m.spread {
+            None => 0.0,
+            Some(s) => self.at_least(
+                s,
+                0.0,
+                std::f32::consts::FRAC_PI_2,
+                &format!("{field}.spread"),
+            )?,
+        };
+        Ok(Material {
+            color,
+            diffuse,
+            reflect,
+            lobe: Cone::from_half_angle(spread),
+        })
+    }
+
+    fn light(&self, i: usize, l: &FileLight) -> Result<SphereLight, SceneError> {
+        let field = format!("lights[{i}]");
+        let radius = match &l.radius {
+            None => 0.0,
+            Some(r) => self.at_least(r, 0.0, MAX_COORDINATE, &format!("{field}.radius"))?,
+        };
+        let color = self.color(l.color.as_ref(), 1.0, f32::MAX, &format!("{field}.color"))?;
+        let intensity =
+            self.at_least(&l.intensity, 0.0, f32::MAX, &format!("{field}.intensity"))?;
+        Ok(SphereLight {
+            center: self.point(&l.center, &format!("{field}.center"))?,
+            radius,
+            intensity: color * intensity,
+        })
+    }
+
+    fn material_id(
+        &self,
+        names: &[String],
+        name: &Spanned<String>,
+        field: &str,
+    ) -> Result<MaterialId, SceneError> {
+        let wanted = name.get_ref();
+        names
+            .iter()
+            .position(|n| n == wanted)
+            .map(|i| i as MaterialId)
+            .ok_or_else(|| {
+                let hint = nearest(wanted, names.iter().map(String::as_str))
+                    .map_or_else(String::new, |n| format!("; did you mean `{n}`?"));
+                let known = if names.is_empty() {
+                    "none defined".to_string()
+                } else {
+                    names.join(", ")
+                };
+                self.error(
+                    name.span(),
+                    format!("{field}.material: unknown material `{wanted}` (known: {known}){hint}"),
+                )
+            })
+    }
+
+    fn int(
+        &self,
+        v: Option<&Int>,
+        default: i64,
+        min: i64,
+        max: i64,
+        field: &str,
+    ) -> Result<i64, SceneError> {
+        let Some(v) = v else { return Ok(default) };
+        let x = *v.get_ref();
+        if x < min || x > max {
+            return Err(self.error(
+                v.span(),
+                format!("{field}: must be in [{min}, {max}], got {x}"),
+            ));
+        }
+        Ok(x)
+    }
+
+    fn at_least(&self, v: &Num, min: f32, max: f32, field: &str) -> Result<f32, SceneError> {
+        let x = *v.get_ref();
+        if !(x >= min && x <= max) {
+            return Err(self.error(
+                v.span(),
+                format!("{field}: must be a number in [{min}, {max}], got {x}"),
+            ));
+        }
+        Ok(x)
+    }
+
+    fn color(
+        &self,
+        v: Option<&Vec3>,
+        default: f32,
+        max: f32,
+        field: &str,
+    ) -> Result<Rgb, SceneError> {
+        let Some(v) = v else {
+            return Ok(Rgb::splat(default));
+        };
+        let c = v.get_ref();
+        if !c.iter().all(|&x| x >= 0.0 && x <= max) {
+            return Err(self.error(
+                v.span(),
+                format!("{field}: every channel must be in [0, {max}], got {c:?}"),
+            ));
+        }
+        Ok(Rgb::from(*c))
+    }
+
+    fn point(&self, v: &Vec3, field: &str) -> Result<Point3, SceneError> {
+        self.check_point(v.get_ref(), v, field)?;
+        Ok(Point3::from(*v.get_ref()))
+    }
+
+    fn check_point<T>(&self, p: &[f32; 3], at: &Spanned<T>, field: &str) -> Result<(), SceneError> {
+        if p.iter().all(|x| x.abs() <= MAX_COORDINATE) {
+            return Ok(());
+        }
+        Err(self.error(
+            at.span(),
+            format!(
+                "{field}: coordinates must be finite and within ±{MAX_COORDINATE:e}, got {p:?}"
+            ),
+        ))
+    }
+}
+
+/// Adds "did you mean" to serde's unknown-field message, which lists the known fields in
+/// backticks after the unknown one.
+fn with_suggestion(message: &str) -> String {
+    if !message.starts_with("unknown field") {
+        return message.to_string();
+    }
+    let words: Vec<&str> = message.split('`').skip(1).step_by(2).collect();
+    match words
+        .split_first()
+        .and_then(|(bad, known)| nearest(bad, known.iter().copied()))
+    {
+        Some(n) => format!("{message}; did you mean `{n}`?"),
+        None => message.to_string(),
+    }
+}
+
+/// The candidate closest to `word` by edit distance, if it is close enough to be a typo.
+fn nearest<'a>(word: &str, candidates: impl Iterator<Item = &'a str>) -> Option<&'a str> {
+    candidates
+        .map(|c| (edit_distance(word, c), c))
+        .filter(|(d, c)| *d <= (c.len().max(word.len()) / 3).max(1))
+        .min_by_key(|(d, _)| *d)
+        .map(|(_, c)| c)
+}
+
+/// Levenshtein distance over chars.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut diag = row[0];
+        row[0] = i + 1;
+        for (j, &cb) in b.iter().enumerate() {
+            let next = (diag + (ca != cb) as usize)
+                .min(row[j] + 1)
+                .min(row[j + 1] + 1);
+            diag = row[j + 1];
+            row[j + 1] = next;
+        }
+    }
+    row[b.len()]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"
+[render]
+width = 8
+height = 6
+[camera]
+eye = [0, 1, 5]
+look_at = [0, 1, 0]
+[materials.floor]
+color = [0.5, 0.5, 0.5]
+[materials.chrome]
+reflect = 0.9
+spread = 0.05
+[[lights]]
+center = [0, 5, 0]
+radius = 0.5
+intensity = 60
+[[spheres]]
+center = [0, 1, 0]
+radius = 1
+material = "chrome"
+[[triangles]]
+vertices = [[-4, 0, -4], [4, 0, -4], [4, 0, 4]]
+material = "floor"
+"#;
+
+    fn err(src: &str) -> String {
+        parse(src, Path::new("s.toml")).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn good_scene_loads_with_defaults() {
+        let s = parse(GOOD, Path::new("dir/demo.toml")).unwrap();
+        assert_eq!(s.name, "demo");
+        assert_eq!(
+            (s.settings.width, s.settings.samples, s.settings.max_depth),
+            (8, 16, 5)
+        );
+        assert_eq!(s.primitives.len(), 2);
+        let floor = &s.materials[s.material_names.iter().position(|n| n == "floor").unwrap()];
+        assert_eq!(
+            (floor.diffuse, floor.reflect),
+            (1.0, 0.0),
+            "no weights: fully diffuse"
+        );
+        let chrome = &s.materials[s.material_names.iter().position(|n| n == "chrome").unwrap()];
+        assert_eq!((chrome.diffuse, chrome.reflect), (0.0, 0.9));
+        assert_eq!(s.lights[0].intensity, Rgb::splat(60.0));
+    }
+
+    #[test]
+    fn errors_carry_line_and_column() {
+        let bad = GOOD.replace("radius = 1\n", "radius = -1\n");
+        assert_eq!(
+            err(&bad),
+            "s.toml:19:10: spheres[0].radius: must be a number in [0, 1000000000], got -1"
+        );
+    }
+
+    #[test]
+    fn unknown_keys_suggest_the_nearest() {
+        let bad = GOOD.replace("radius = 1\n", "radus = 1\n");
+        let e = err(&bad);
+        assert!(e.starts_with("s.toml:19:1: unknown field `radus`"), "{e}");
+        assert!(e.ends_with("did you mean `radius`?"), "{e}");
+    }
+
+    #[test]
+    fn unknown_material_suggests_the_nearest() {
+        let e = err(&GOOD.replace("\"chrome\"", "\"chrom\""));
+        assert!(
+            e.contains("unknown material `chrom`") && e.ends_with("did you mean `chrome`?"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn energy_creating_material_is_refused() {
+        let e = err(&GOOD.replace("reflect = 0.9", "reflect = 0.9\ndiffuse = 0.2"));
+        assert!(
+            e.contains("materials.chrome: diffuse + reflect = 1.1"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn camera_checks() {
+        assert!(
+            err(&GOOD.replace("look_at = [0, 1, 0]", "look_at = [0, 1, 5]"))
+                .contains("must differ")
+        );
+        assert!(
+            err(&GOOD.replace("look_at = [0, 1, 0]", "look_at = [0, 1, 0]\nup = [0, 0, 1]"))
+                .contains("parallel")
+        );
+        assert!(
+            err(&GOOD.replace("look_at = [0, 1, 0]", "look_at = [0, 1, 0]\nfov = 180"))
+                .contains("(0, 180)")
+        );
+    }
+
+    #[test]
+    fn degenerate_input_is_skipped_with_a_warning() {
+        let src = GOOD
+            .replace("[4, 0, 4]]", "[0, 0, -4]]")
+            .replace("radius = 1\n", "radius = 0\n");
+        let s = parse(&src, Path::new("s.toml")).unwrap();
+        assert!(s.primitives.is_empty());
+        assert_eq!(s.warnings.len(), 2, "{:?}", s.warnings);
+    }
+
+    #[test]
+    fn nan_and_huge_values_are_refused() {
+        assert!(
+            err(&GOOD.replace("center = [0, 1, 0]", "center = [nan, 1, 0]"))
+                .contains("spheres[0].center")
+        );
+        assert!(
+            err(&GOOD.replace("center = [0, 1, 0]", "center = [1e39, 1, 0]"))
+                .contains("spheres[0].center")
+        );
+        assert!(
+            err(&GOOD.replace("width = 8\nheight = 6", "width = 100000\nheight = 100000"))
+                .contains("over the limit")
+        );
+    }
+
+    #[test]
+    fn byte_order_mark_is_accepted() {
+        assert!(parse(&format!("\u{feff}{GOOD}"), Path::new("s.toml")).is_ok());
+    }
+
+    #[test]
+    fn edit_distance_basics() {
+        assert_eq!(edit_distance("radus", "radius"), 1);
+        assert_eq!(edit_distance("", "abc"), 3);
+        assert_eq!(nearest("xyz", ["radius", "center"].into_iter()), None);
+    }
+}

@@ -1,0 +1,90 @@
+//! The validated, immutable scene: camera, render settings, materials, lights and
+//! primitives. Everything in a [`Scene`] has passed the checks in [`file`], so the renderer
+//! never meets a NaN coordinate, an unknown material or an energy-creating surface.
+
+pub mod file;
+
+use crate::camera::Camera;
+use crate::color::Rgb;
+use crate::geometry::Primitive;
+use crate::light::SphereLight;
+use crate::material::Material;
+use crate::sampling::SamplerKind;
+
+pub use file::{load, parse, SceneError};
+
+/// Index into [`Scene::materials`].
+pub type MaterialId = u32;
+
+/// The most pixels an image may have: 8192 x 8192. The film holds 48 bytes per pixel
+/// (two f64 RGB sums), so this caps it at 3 GiB on a 24 GiB machine.
+pub const MAX_PIXELS: u64 = 1 << 26;
+/// The most samples per pixel a render may ask for.
+pub const MAX_SAMPLES: u32 = 1 << 24;
+/// The deepest reflection recursion allowed.
+pub const MAX_DEPTH: u32 = 64;
+
+/// The `[render]` table: what to compute and how.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderSettings {
+    /// Image width in pixels, >= 1.
+    pub width: u32,
+    /// Image height in pixels, >= 1.
+    pub height: u32,
+    /// Samples per pixel: the number of progressive passes to reach.
+    pub samples: u32,
+    /// Sample pattern.
+    pub sampler: SamplerKind,
+    /// Reflection recursion limit: 0 means no reflection rays.
+    pub max_depth: u32,
+    /// Radiance of rays that escape the scene.
+    pub background: Rgb,
+    /// Constant ambient radiance seen (unshadowed) by diffuse surfaces.
+    pub ambient: Rgb,
+    /// Seed of every random number.
+    pub seed: u64,
+}
+
+impl RenderSettings {
+    /// Checks the image size against [`MAX_PIXELS`], before anything is allocated.
+    pub fn check_size(width: u32, height: u32) -> Result<(), String> {
+        if width == 0 || height == 0 {
+            return Err(format!(
+                "image size {width} x {height}: width and height must be at least 1"
+            ));
+        }
+        let pixels = width as u64 * height as u64;
+        if pixels > MAX_PIXELS {
+            return Err(format!(
+                "image size {width} x {height} = {pixels} pixels is over the limit of {MAX_PIXELS} pixels (8192 x 8192)"
+            ));
+        }
+        Ok(())
+    }
+
+    /// `width / height`.
+    pub fn aspect(&self) -> f32 {
+        self.width as f32 / self.height as f32
+    }
+}
+
+/// A scene ready to render.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    /// Name shown in outputs (the scene file's stem).
+    pub name: String,
+    /// Settings from `[render]`.
+    pub settings: RenderSettings,
+    /// The camera.
+    pub camera: Camera,
+    /// Materials, indexed by [`MaterialId`].
+    pub materials: Vec<Material>,
+    /// Material names, parallel to `materials`.
+    pub material_names: Vec<String>,
+    /// Sphere lights.
+    pub lights: Vec<SphereLight>,
+    /// Spheres and triangles.
+    pub primitives: Vec<Primitive>,
+    /// Things the loader skipped or changed, for the user to read.
+    pub warnings: Vec<String>,
+}
