@@ -1,0 +1,335 @@
+//! The `penumbra render` command end to end: outputs, statistics, and every class of bad
+//! input answered with exit status 2, a `file:line:col` message, and no output file.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const SCENE: &str = r#"[render]
+width = 16
+height = 12
+samples = 4
+[camera]
+eye = [0, 1, 5]
+look_at = [0, 1, 0]
+up = [0, 1, 0]
+fov = 40
+[materials.floor]
+color = [0.5, 0.5, 0.5]
+[materials.chrome]
+reflect = 0.9
+spread = 0.05
+[[lights]]
+center = [0, 5, 0]
+radius = 0.5
+intensity = 60
+[[spheres]]
+center = [0, 1, 0]
+radius = 1
+material = "chrome"
+[[triangles]]
+vertices = [[-4, 0, -4], [4, 0, -4], [4, 0, 4]]
+material = "floor"
+"#;
+
+fn dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("penumbra-cli-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn penumbra(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_penumbra"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .unwrap()
+}
+
+/// Renders `src` as `scene.toml` with `extra` flags; returns the output, the directory and
+/// the stderr text.
+fn run(tag: &str, src: &str, extra: &[&str]) -> (Output, PathBuf, String) {
+    let d = dir(tag);
+    std::fs::write(d.join("scene.toml"), src).unwrap();
+    let mut args = vec!["render", "scene.toml"];
+    if !extra.contains(&"-o") {
+        args.extend(["-o", "out.png"]);
+    }
+    args.extend_from_slice(extra);
+    let out = penumbra(&args, &d);
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    (out, d, err)
+}
+
+/// Asserts the render was refused with status 2, `expected` in the message, and no image.
+fn refused(tag: &str, src: &str, extra: &[&str], expected: &str) {
+    let (out, d, err) = run(tag, src, extra);
+    assert_eq!(out.status.code(), Some(2), "{tag}: {err}");
+    assert!(
+        err.contains(expected),
+        "{tag}: expected {expected:?} in {err:?}"
+    );
+    assert!(!err.contains("panicked"), "{tag}: {err}");
+    let files: Vec<_> = std::fs::read_dir(&d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(
+        files,
+        vec![std::ffi::OsString::from("scene.toml")],
+        "{tag}: nothing written"
+    );
+}
+
+#[test]
+fn renders_png_with_reproduction_metadata_and_stats() {
+    let (out, d, err) = run(
+        "ok",
+        SCENE,
+        &[
+            "--stats-json",
+            "stats.json",
+            "--seed",
+            "5",
+            "--threads",
+            "1",
+        ],
+    );
+    assert!(out.status.success(), "{err}");
+    let decoder = png::Decoder::new(std::io::BufReader::new(
+        std::fs::File::open(d.join("out.png")).unwrap(),
+    ));
+    let reader = decoder.read_info().unwrap();
+    let info = reader.info();
+    assert_eq!((info.width, info.height), (16, 12));
+    let text: Vec<(String, String)> = info
+        .uncompressed_latin1_text
+        .iter()
+        .map(|t| (t.keyword.clone(), t.text.clone()))
+        .collect();
+    for (k, v) in [
+        ("penumbra.sampler", "jittered"),
+        ("penumbra.samples", "4"),
+        ("penumbra.seed", "5"),
+        ("penumbra.scene", "scene"),
+    ] {
+        assert!(
+            text.contains(&(k.to_string(), v.to_string())),
+            "{k} missing from {text:?}"
+        );
+    }
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("stats.json")).unwrap()).unwrap();
+    assert_eq!(stats["width"], 16);
+    assert_eq!(stats["height"], 12);
+    assert_eq!(stats["passes"], 4);
+    assert_eq!(stats["threads"], 1);
+    // 16 x 12 pixels x 4 passes camera rays, plus shadow and reflection rays.
+    let rays = stats["rays"].as_u64().unwrap();
+    assert_eq!(stats["camera_rays"], 768);
+    assert!(rays > 768, "{rays}");
+    assert!(stats["rays_per_second"].as_f64().unwrap() > 0.0);
+    assert!(stats["seconds"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn float_outputs_and_flag_overrides() {
+    let (out, d, err) = run(
+        "float",
+        SCENE,
+        &[
+            "--width",
+            "7",
+            "--height",
+            "5",
+            "--samples",
+            "2",
+            "--sampler",
+            "random",
+        ],
+    );
+    assert!(out.status.success(), "{err}");
+    assert_eq!(image::image_dimensions(d.join("out.png")).unwrap(), (7, 5));
+    for name in ["out.exr", "out.pfm"] {
+        let out = penumbra(&["render", "scene.toml", "-o", name, "--samples", "1"], &d);
+        assert!(
+            out.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    assert_eq!(
+        image::image_dimensions(d.join("out.exr")).unwrap(),
+        (16, 12)
+    );
+    let pfm = std::fs::read(d.join("out.pfm")).unwrap();
+    assert!(pfm.starts_with(b"PF\n16 12\n-1\n"));
+}
+
+#[test]
+fn syntax_errors_name_line_and_column() {
+    refused(
+        "syntax",
+        &SCENE.replace("width = 16", "width = = 16"),
+        &[],
+        "scene.toml:2:9:",
+    );
+}
+
+#[test]
+fn unknown_keys_are_errors_with_a_suggestion() {
+    refused(
+        "unknown-key",
+        &SCENE.replace("radius = 1\n", "radus = 1\n"),
+        &[],
+        "did you mean `radius`?",
+    );
+    refused(
+        "unknown-table",
+        &SCENE.replace("[camera]", "[camra]"),
+        &[],
+        "scene.toml:5:2: unknown field `camra`",
+    );
+}
+
+#[test]
+fn wrong_types_are_errors() {
+    refused(
+        "type",
+        &SCENE.replace("radius = 1\n", "radius = \"big\"\n"),
+        &[],
+        "scene.toml:21:10:",
+    );
+    refused(
+        "arity",
+        &SCENE.replace("center = [0, 1, 0]", "center = [0, 1]"),
+        &[],
+        "scene.toml:20:10:",
+    );
+}
+
+#[test]
+fn unknown_material_is_an_error() {
+    refused(
+        "material",
+        &SCENE.replace("\"floor\"\n", "\"flor\"\n"),
+        &[],
+        "scene.toml:25:12: triangles[0].material: unknown material `flor`",
+    );
+}
+
+#[test]
+fn bad_numbers_are_errors() {
+    refused(
+        "negative-radius",
+        &SCENE.replace("radius = 1\n", "radius = -1\n"),
+        &[],
+        "scene.toml:21:10: spheres[0].radius",
+    );
+    refused(
+        "light-radius",
+        &SCENE.replace("radius = 0.5", "radius = -0.5"),
+        &[],
+        "scene.toml:17:10: lights[0].radius",
+    );
+    refused(
+        "zero-up",
+        &SCENE.replace("up = [0, 1, 0]", "up = [0, 0, 0]"),
+        &[],
+        "scene.toml:8:6: camera.up: must not be the zero vector",
+    );
+    refused(
+        "parallel-up",
+        &SCENE.replace("up = [0, 1, 0]", "up = [0, 0, 2]"),
+        &[],
+        "scene.toml:8:6: camera.up: is parallel",
+    );
+    refused(
+        "fov-0",
+        &SCENE.replace("fov = 40", "fov = 0"),
+        &[],
+        "scene.toml:9:7: camera.fov: must be in (0, 180)",
+    );
+    refused(
+        "fov-180",
+        &SCENE.replace("fov = 40", "fov = 180"),
+        &[],
+        "camera.fov",
+    );
+    refused(
+        "width-0",
+        &SCENE.replace("width = 16", "width = 0"),
+        &[],
+        "scene.toml:2:9: render.width",
+    );
+    refused(
+        "height-neg",
+        &SCENE.replace("height = 12", "height = -12"),
+        &[],
+        "scene.toml:3:10: render.height",
+    );
+    refused(
+        "samples-0",
+        &SCENE.replace("samples = 4", "samples = 0"),
+        &[],
+        "scene.toml:4:11: render.samples",
+    );
+    refused(
+        "energy",
+        &SCENE.replace("reflect = 0.9", "reflect = 0.9\ndiffuse = 0.5"),
+        &[],
+        "materials.chrome: diffuse + reflect = 1.4 is over 1",
+    );
+    refused(
+        "nan",
+        &SCENE.replace("center = [0, 1, 0]", "center = [0, nan, 0]"),
+        &[],
+        "scene.toml:20:10: spheres[0].center",
+    );
+}
+
+#[test]
+fn images_too_large_are_refused_before_allocating() {
+    refused(
+        "huge-scene",
+        &SCENE.replace("height = 12", "height = 10000000"),
+        &[],
+        "over the limit of 67108864 pixels",
+    );
+    refused(
+        "huge-flags",
+        SCENE,
+        &["--width", "65536", "--height", "65536"],
+        "over the limit of 67108864 pixels",
+    );
+}
+
+#[test]
+fn missing_file_and_bad_flags() {
+    let d = dir("missing");
+    let out = penumbra(&["render", "nope.toml"], &d);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nope.toml: cannot read the scene file"));
+    refused("threads-0", SCENE, &["--threads", "0"], "--threads");
+    refused(
+        "sampler",
+        SCENE,
+        &["--sampler", "sobel"],
+        "unknown sampler `sobel`",
+    );
+    refused("samples-flag", SCENE, &["--samples", "0"], "--samples");
+    refused(
+        "extension",
+        SCENE,
+        &["-o", "out.bmp"],
+        "unknown image format",
+    );
+}
+
+#[test]
+fn unwritable_output_fails_without_leaving_a_file() {
+    let (out, d, err) = run("unwritable", SCENE, &["-o", "no/such/dir/out.png"]);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("cannot write"), "{err}");
+    assert_eq!(std::fs::read_dir(&d).unwrap().count(), 1);
+}

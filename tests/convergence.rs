@@ -1,0 +1,71 @@
+//! Convergence order of the samplers: on a scene with a hard silhouette edge and a soft
+//! shadow, the RMSE against a high-sample reference must fall faster with stratified
+//! (jittered) samples than with independent random ones.
+
+mod common;
+use common::{log_log_slope, render_src, rmse};
+
+/// A diffuse sphere on a floor under a large sphere light: the sphere's outline against the
+/// background is an edge in the pixel dimension, its shadow a penumbra in the light's.
+const SCENE: &str = r#"
+[render]
+width = 32
+height = 32
+sampler = "jittered"
+background = [0.9, 0.9, 0.9]
+[camera]
+eye = [0, 2.5, 4]
+look_at = [0, 0.3, 0]
+fov = 40
+[materials.white]
+color = [0.8, 0.8, 0.8]
+[[lights]]
+center = [1.5, 3, 0]
+radius = 1.0
+intensity = 25
+[[spheres]]
+center = [0, 0.6, 0]
+radius = 0.6
+material = "white"
+[[triangles]]
+vertices = [[-3, 0, -3], [-3, 0, 3], [3, 0, 3]]
+material = "white"
+[[triangles]]
+vertices = [[-3, 0, -3], [3, 0, 3], [3, 0, -3]]
+material = "white"
+"#;
+
+/// RMSE against the reference at each count, pooled over a few seeds to tame the noise of
+/// the error itself.
+fn errors(sampler: &str, counts: &[u32], reference: &[penumbra::color::Rgb]) -> Vec<f64> {
+    let src = SCENE.replace("\"jittered\"", &format!("\"{sampler}\""));
+    counts
+        .iter()
+        .map(|&n| {
+            let mse: f64 = (1..=4)
+                .map(|seed| rmse(&render_src(&src, n, seed), reference).powi(2))
+                .sum::<f64>()
+                / 4.0;
+            mse.sqrt()
+        })
+        .collect()
+}
+
+#[test]
+fn jittered_converges_faster_than_random() {
+    // Reference: 4096 jittered samples (64 x 64 strata), a seed no estimate uses.
+    let reference = render_src(SCENE, 4096, 1000);
+    let counts = [4u32, 16, 64, 256];
+    let xs: Vec<f64> = counts.iter().map(|&n| n as f64).collect();
+    let random = log_log_slope(&xs, &errors("random", &counts, &reference));
+    let jittered = log_log_slope(&xs, &errors("jittered", &counts, &reference));
+    eprintln!("slopes: random {random:.3}, jittered {jittered:.3}");
+    // Independent samples converge as N^-1/2 (measured: -0.50); stratifying edges and
+    // penumbrae gives up to N^-3/4 in the limit (measured: -0.67 over 4..256 samples).
+    assert!((-0.6..=-0.4).contains(&random), "random slope {random}");
+    assert!(
+        jittered < random - 0.1,
+        "jittered slope {jittered} vs random {random}"
+    );
+    assert!(jittered < -0.6, "jittered slope {jittered}");
+}

@@ -1,0 +1,115 @@
+//! Where methods fail: lobes below the surface, grazing rays, zero spreads and radii,
+//! degenerate input. Each test states what a broken renderer would show.
+
+mod common;
+use common::{render_src, scene};
+
+/// A glossy floor seen at a grazing angle under a uniform white sky, no lights.
+fn furnace(spread: f32, eye_height: f32) -> String {
+    format!(
+        r#"
+[render]
+width = 24
+height = 16
+background = [1, 1, 1]
+max_depth = 3
+[camera]
+eye = [0, {eye_height}, 8]
+look_at = [0, 0, 0]
+fov = 30
+[materials.metal]
+color = [1, 1, 1]
+reflect = 1.0
+spread = {spread}
+[[triangles]]
+vertices = [[-50, 0, -50], [-50, 0, 50], [50, 0, 50]]
+material = "metal"
+[[triangles]]
+vertices = [[-50, 0, -50], [50, 0, 50], [50, 0, -50]]
+material = "metal"
+"#
+    )
+}
+
+#[test]
+fn lobes_below_the_surface_neither_leak_nor_add_energy() {
+    // A white reflector under a white sky can at most return the sky (1.0). Directions of
+    // the cone below the surface carry weight 0, so at grazing angles it returns less.
+    for spread in [0.0f32, 0.3, std::f32::consts::FRAC_PI_2] {
+        let img = render_src(&furnace(spread, 0.05), 64, 2);
+        let max = img.iter().flat_map(|c| c.to_array()).fold(0.0f32, f32::max);
+        assert!(
+            max <= 1.0 + 1e-6,
+            "spread {spread}: {max} > 1 creates energy"
+        );
+        if spread > 0.0 {
+            let floor_mean: f32 =
+                img[img.len() / 2..].iter().map(|c| c.x).sum::<f32>() / (img.len() / 2) as f32;
+            assert!(
+                floor_mean < 0.99,
+                "spread {spread}: grazing lobe lost nothing ({floor_mean})"
+            );
+        }
+    }
+}
+
+#[test]
+fn light_below_a_glossy_floor_does_not_leak_through() {
+    // A light under an opaque floor: every direction that dips below the surface must be
+    // dropped, not traced through to the light, so the floor seen from above stays black.
+    let src = furnace(std::f32::consts::FRAC_PI_2, 0.3)
+        .replace("background = [1, 1, 1]", "background = [0, 0, 0]")
+        + "[[lights]]\ncenter = [0, -0.5, 0]\nradius = 0.4\nintensity = 1000\n";
+    let img = render_src(&src, 16, 3);
+    assert!(
+        img.iter().all(|c| *c == penumbra::color::Rgb::ZERO),
+        "light leaked through the floor"
+    );
+}
+
+#[test]
+fn spheres_do_not_shadow_themselves_at_any_scale() {
+    // A diffuse sphere lit head-on by a point light behind the camera: every pixel on the
+    // sphere faces the light, so none may be black (acne would leave black speckles).
+    for (scale, offset) in [(1e-3f32, 0.0f32), (1.0, 0.0), (1.0, 1e5), (1e3, 1e8)] {
+        let p = |x: f32| x * scale + offset;
+        let src = format!(
+            "[render]\nwidth = 32\nheight = 32\n[camera]\neye = [{o}, {o}, {ez}]\nlook_at = [{o}, {o}, {o}]\nfov = 20\n\
+             [materials.white]\n[[lights]]\ncenter = [{o}, {o}, {lz}]\nintensity = {i}\n\
+             [[spheres]]\ncenter = [{o}, {o}, {o}]\nradius = {r}\nmaterial = \"white\"\n",
+            o = offset,
+            ez = p(5.0),
+            lz = p(6.0),
+            i = 36.0 * scale * scale,
+            r = scale,
+        );
+        let img = render_src(&src, 4, 1);
+        // The central 8x8 pixels all see the sphere's front.
+        for y in 12..20 {
+            for x in 12..20 {
+                assert!(
+                    img[y * 32 + x].x > 0.1,
+                    "scale {scale} offset {offset}: acne at ({x}, {y})"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn zero_and_extreme_parameters_render_without_nan() {
+    let base = furnace(0.0, 1.0);
+    for src in [
+        base.replace("fov = 30", "fov = 179.9"),
+        base.replace("fov = 30", "fov = 0.0001"),
+        base.replace("max_depth = 3", "max_depth = 0"),
+        base.replace("max_depth = 3", "max_depth = 64"),
+        base.replace("eye = [0, 1, 8]", "eye = [0, 0, 8]"),
+        base + "[[lights]]\ncenter = [0, 1e-7, 0]\nradius = 0\nintensity = 1\n[[spheres]]\ncenter = [0, 0.5, 0]\nradius = 1e-30\nmaterial = \"metal\"\n",
+    ] {
+        // common::render asserts that no sample came out NaN or infinite.
+        let mut s = scene(&src);
+        s.settings.samples = 4;
+        common::render(s);
+    }
+}
