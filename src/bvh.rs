@@ -1,12 +1,14 @@
-//! The bounding volume hierarchy over all primitives: a binned surface-area-heuristic build
-//! into a flat, depth-first node array, with closest-hit and any-hit (shadow) traversal.
+//! The bounding volume hierarchy over all primitives: a binned surface-area-heuristic
+//! binary build, collapsed into a four-wide tree whose nodes hold their children's boxes in
+//! structure-of-arrays form, so one ray is tested against four boxes with a few SSE
+//! instructions. Closest-hit and any-hit (shadow) traversal.
 //!
-//! Nodes are 32 bytes (two per cache line); an interior node's first child follows it in
-//! the array and only the second child's index is stored, which keeps the layout ready for
-//! wider nodes later without changing the traversal contract.
+//! A wide node is 128 bytes (two cache lines, aligned); unused child slots hold inverted
+//! boxes that no ray can enter.
 
 use crate::geometry::{Hit, Primitive, RawHit, RayQuery};
-use crate::math::{Aabb, Dir3, Interval, Point3, Ray};
+use crate::math::{Aabb, Interval, Point3, Ray};
+use glam::{Vec3A, Vec4};
 
 /// Number of SAH bins per axis: 16 is within a few percent of a full sweep in tree quality.
 const BINS: usize = 16;
@@ -14,24 +16,33 @@ const BINS: usize = 16;
 const MAX_LEAF: usize = 8;
 /// Cost of one node visit relative to one primitive test, for the SAH.
 const TRAVERSAL_COST: f32 = 1.0;
-/// Deep enough for any tree this builder makes from up to 2^32 primitives.
-const STACK: usize = 64;
-/// Leaf flag in [`Node::meta`].
+/// The binary build stops splitting at this depth, which bounds the traversal stack.
+const MAX_DEPTH: usize = 48;
+/// Each wide level stacks at most 3 children.
+const STACK: usize = 3 * MAX_DEPTH + 1;
+/// Leaf flag in a child's `meta`.
 const LEAF: u32 = 1 << 31;
 
-/// One flat BVH node.
+/// Four children: boxes as `[min_x, min_y, min_z, max_x, max_y, max_z]`, one child per lane.
 #[derive(Clone, Copy, Debug)]
-struct Node {
-    min: Point3,
-    /// Interior: index of the second child. Leaf: first primitive.
-    offset: u32,
-    max: Point3,
-    /// Interior: split axis (0, 1, 2). Leaf: `LEAF | primitive count`.
+#[repr(C, align(64))]
+struct Wide {
+    bounds: [Vec4; 6],
+    /// Interior child: index of its wide node. Leaf child: its first primitive.
+    child: [u32; 4],
+    /// Interior child: 0. Leaf child: `LEAF | primitive count`. Unused slot: `LEAF | 0`.
+    meta: [u32; 4],
+}
+
+/// A reference to a subtree, as stacked during traversal.
+#[derive(Clone, Copy, Debug, Default)]
+struct Child {
+    index: u32,
     meta: u32,
 }
 
-impl Node {
-    fn leaf_count(&self) -> Option<usize> {
+impl Child {
+    fn leaf_count(self) -> Option<usize> {
         (self.meta & LEAF != 0).then_some((self.meta & !LEAF) as usize)
     }
 }
@@ -39,8 +50,58 @@ impl Node {
 /// The hierarchy and the primitives it owns, reordered so that each leaf's are contiguous.
 #[derive(Debug)]
 pub struct Bvh {
-    nodes: Vec<Node>,
+    root: Child,
+    bounds: Aabb,
+    nodes: Vec<Wide>,
     prims: Vec<Primitive>,
+}
+
+/// The per-ray constants of the box test, splatted across the four lanes once per ray.
+struct BoxQuery {
+    origin: [Vec4; 3],
+    inv: [Vec4; 3],
+    /// Index into [`Wide::bounds`] of the near plane per axis, chosen by direction sign;
+    /// the far plane's index is 3 away.
+    near: [usize; 3],
+    far: [usize; 3],
+}
+
+impl BoxQuery {
+    fn new(ray: &Ray) -> Self {
+        // Clamping 1/0 = inf to f32::MAX keeps 0 * inf = NaN out of the slab test for rays
+        // that lie in a box's face plane.
+        let inv = (Vec3A::ONE / Vec3A::from(ray.dir))
+            .clamp(Vec3A::splat(-f32::MAX), Vec3A::splat(f32::MAX));
+        let near = [0, 1, 2].map(|a| if inv[a] >= 0.0 { a } else { a + 3 });
+        Self {
+            origin: [0, 1, 2].map(|a| Vec4::splat(ray.origin[a])),
+            inv: [0, 1, 2].map(|a| Vec4::splat(inv[a])),
+            near,
+            far: near.map(|n| (n + 3) % 6),
+        }
+    }
+
+    /// Entry distances of the four children and the mask of those the ray enters within
+    /// `range`. Planes are picked by direction sign (not by min/max), so inverted boxes of
+    /// unused slots are never entered. The far distance is widened by `1 + 2 gamma(3)`
+    /// (pbrt's bound on the slab arithmetic's rounding) so grazing rays are not culled.
+    #[inline(always)]
+    fn test(&self, node: &Wide, range: Interval) -> (Vec4, u32) {
+        const WIDEN: f32 = 1.0 + 2.0 * 3.0 * f32::EPSILON * 0.5 / (1.0 - 3.0 * f32::EPSILON * 0.5);
+        // (plane - origin) * inv, not plane * inv - origin * inv: the latter cancels
+        // catastrophically far from the world origin, which the error bound does not cover.
+        let slab =
+            |axis: usize, plane: usize| (node.bounds[plane] - self.origin[axis]) * self.inv[axis];
+        let near = slab(0, self.near[0])
+            .max(slab(1, self.near[1]))
+            .max(slab(2, self.near[2]).max(Vec4::splat(range.min)));
+        let far = (slab(0, self.far[0])
+            .min(slab(1, self.far[1]))
+            .min(slab(2, self.far[2]))
+            * WIDEN)
+            .min(Vec4::splat(range.max));
+        (near, near.cmple(far).bitmask())
+    }
 }
 
 /// What the build works on: one entry per primitive.
@@ -48,6 +109,27 @@ struct BuildItem {
     bounds: Aabb,
     centroid: Point3,
     index: u32,
+}
+
+/// The binary tree the SAH build makes, before it is collapsed into wide nodes.
+enum BinNode {
+    Leaf {
+        bounds: Aabb,
+        first: usize,
+        count: usize,
+    },
+    Interior {
+        bounds: Aabb,
+        children: Box<[BinNode; 2]>,
+    },
+}
+
+impl BinNode {
+    fn bounds(&self) -> Aabb {
+        match self {
+            BinNode::Leaf { bounds, .. } | BinNode::Interior { bounds, .. } => *bounds,
+        }
+    }
 }
 
 impl Bvh {
@@ -65,22 +147,19 @@ impl Bvh {
                 }
             })
             .collect();
-        let mut nodes = Vec::with_capacity(2 * items.len().max(1));
-        if items.is_empty() {
-            nodes.push(Node {
-                min: Point3::splat(f32::INFINITY),
-                offset: 0,
-                max: Point3::splat(f32::NEG_INFINITY),
-                meta: LEAF,
-            });
-        } else {
-            build_node(&mut nodes, &mut items, 0);
-        }
+        let tree = build_binary(&mut items, 0, 0);
+        let mut nodes = Vec::with_capacity(items.len() / 2);
+        let root = collapse(&tree, &mut nodes);
         let prims = items.iter().map(|it| prims[it.index as usize]).collect();
-        Self { nodes, prims }
+        Self {
+            root,
+            bounds: tree.bounds(),
+            nodes,
+            prims,
+        }
     }
 
-    /// Number of nodes, for statistics.
+    /// Number of wide nodes, for statistics.
     pub fn node_count(&self) -> usize {
         self.nodes.len()
     }
@@ -92,10 +171,7 @@ impl Bvh {
 
     /// The bounds of everything in the hierarchy.
     pub fn bounds(&self) -> Aabb {
-        Aabb {
-            min: self.nodes[0].min,
-            max: self.nodes[0].max,
-        }
+        self.bounds
     }
 
     /// The nearest hit along `ray` with `t < t_max`.
@@ -103,7 +179,7 @@ impl Bvh {
         let q = RayQuery::new(*ray);
         let mut best: Option<(RawHit, usize)> = None;
         let mut range = Interval::new(0.0, t_max);
-        self.traverse(&q, &mut range, |prim, range| {
+        self.traverse::<true>(&q, &mut range, |prim, range| {
             let raw = self.prims[prim].intersect(&q, *range)?;
             range.max = raw.t;
             best = Some((raw, prim));
@@ -117,7 +193,7 @@ impl Bvh {
         let q = RayQuery::new(*ray);
         let mut range = Interval::new(0.0, t_max);
         let mut hit = false;
-        self.traverse(&q, &mut range, |prim, range| {
+        self.traverse::<false>(&q, &mut range, |prim, range| {
             self.prims[prim].intersect(&q, *range)?;
             hit = true;
             Some(true)
@@ -125,91 +201,164 @@ impl Bvh {
         hit
     }
 
-    /// Visits, front to back, every leaf primitive whose node box the ray enters within
-    /// `range`. `visit` returns `Some(true)` to stop, `Some(false)` after narrowing `range`
-    /// on a hit, `None` on a miss.
+    /// Visits, near to far, every leaf primitive whose boxes the ray enters within `range`.
+    /// `visit` returns `Some(true)` to stop, `Some(false)` after narrowing `range` on a
+    /// hit, `None` on a miss.
+    ///
+    /// At a wide node the entered children are sorted by entry distance when `ORDERED`
+    /// (closest-hit queries): the nearest is taken next, the others stacked with their
+    /// distances and skipped when popped if a hit has since come closer. Any-hit queries
+    /// must visit every entered node of an unoccluded ray anyway and skip the sort.
     #[inline]
-    fn traverse(
+    fn traverse<const ORDERED: bool>(
         &self,
         q: &RayQuery,
         range: &mut Interval,
         mut visit: impl FnMut(usize, &mut Interval) -> Option<bool>,
     ) {
-        let inv = Dir3::ONE / q.ray.dir;
-        let neg = [inv.x < 0.0, inv.y < 0.0, inv.z < 0.0];
-        let mut stack = [0u32; STACK];
+        let bq = BoxQuery::new(&q.ray);
+        let mut stack = [(Child::default(), 0.0f32); STACK];
         let mut top = 0usize;
-        let mut index = 0usize;
+        let mut current = self.root;
         loop {
-            let node = &self.nodes[index];
-            if enters(node, q.ray.origin, inv, *range) {
-                if let Some(count) = node.leaf_count() {
-                    let first = node.offset as usize;
-                    for prim in first..first + count {
-                        if visit(prim, range) == Some(true) {
-                            return;
-                        }
+            if let Some(count) = current.leaf_count() {
+                let first = current.index as usize;
+                for prim in first..first + count {
+                    if visit(prim, range) == Some(true) {
+                        return;
                     }
-                } else {
-                    let (near, far) = if neg[node.meta as usize] {
-                        (node.offset as usize, index + 1)
-                    } else {
-                        (index + 1, node.offset as usize)
-                    };
-                    stack[top] = far as u32;
-                    top += 1;
-                    index = near;
+                }
+            } else {
+                let node = &self.nodes[current.index as usize];
+                let (t, mut mask) = bq.test(node, *range);
+                if mask != 0 {
+                    // Push the entered children farthest first, so the nearest is on top.
+                    let base = top;
+                    while mask != 0 {
+                        let lane = mask.trailing_zeros() as usize;
+                        mask &= mask - 1;
+                        let entry = (
+                            Child {
+                                index: node.child[lane],
+                                meta: node.meta[lane],
+                            },
+                            t[lane],
+                        );
+                        let mut i = top;
+                        while ORDERED && i > base && stack[i - 1].1 < entry.1 {
+                            stack[i] = stack[i - 1];
+                            i -= 1;
+                        }
+                        stack[i] = entry;
+                        top += 1;
+                    }
+                    top -= 1;
+                    current = stack[top].0;
                     continue;
                 }
             }
-            if top == 0 {
-                return;
+            loop {
+                if top == 0 {
+                    return;
+                }
+                top -= 1;
+                let (next, t_near) = stack[top];
+                if t_near <= range.max {
+                    current = next;
+                    break;
+                }
             }
-            top -= 1;
-            index = stack[top] as usize;
         }
     }
 }
 
-/// Slab test. The far distance is widened by `1 + 2 gamma(3)` (pbrt's bound on the slab
-/// arithmetic's rounding) so that a ray grazing a box face is never culled by rounding.
-#[inline]
-fn enters(node: &Node, origin: Point3, inv: Dir3, range: Interval) -> bool {
-    const WIDEN: f32 = 1.0 + 2.0 * 3.0 * f32::EPSILON * 0.5 / (1.0 - 3.0 * f32::EPSILON * 0.5);
-    let t0 = (node.min - origin) * inv;
-    let t1 = (node.max - origin) * inv;
-    let near = t0.min(t1).max_element().max(range.min);
-    let far = (t0.max(t1).min_element() * WIDEN).min(range.max);
-    near <= far
-}
-
-/// Builds the subtree over `items` (whose primitives start at `first` in the final order)
-/// and returns its node index.
-fn build_node(nodes: &mut Vec<Node>, items: &mut [BuildItem], first: usize) -> usize {
+/// The binned-SAH binary tree over `items`, whose primitives start at `first` in the final
+/// order.
+fn build_binary(items: &mut [BuildItem], first: usize, depth: usize) -> BinNode {
     let bounds = items.iter().fold(Aabb::EMPTY, |b, it| b.union(it.bounds));
-    let index = nodes.len();
-    nodes.push(Node {
-        min: bounds.min,
-        offset: first as u32,
-        max: bounds.max,
-        meta: LEAF | items.len() as u32,
-    });
-    if items.len() <= 1 {
-        return index;
-    }
-    let Some((axis, mid)) = choose_split(items, bounds) else {
-        return index;
+    let split = if depth < MAX_DEPTH {
+        choose_split(items, bounds)
+    } else {
+        None
+    };
+    let Some(mid) = split else {
+        return BinNode::Leaf {
+            bounds,
+            first,
+            count: items.len(),
+        };
     };
     let (left, right) = items.split_at_mut(mid);
-    build_node(nodes, left, first);
-    let second = build_node(nodes, right, first + mid);
-    nodes[index].offset = second as u32;
-    nodes[index].meta = axis as u32;
-    index
+    let children = Box::new([
+        build_binary(left, first, depth + 1),
+        build_binary(right, first + mid, depth + 1),
+    ]);
+    BinNode::Interior { bounds, children }
 }
 
-/// Picks the binned-SAH split and partitions `items` around it; `None` makes a leaf.
-fn choose_split(items: &mut [BuildItem], bounds: Aabb) -> Option<(usize, usize)> {
+/// Appends the wide nodes of `tree` to `nodes` (parents before children) and returns the
+/// reference to its root. Each wide node gathers up to four descendants by repeatedly
+/// opening the interior child of largest surface area, the one most likely to be entered.
+fn collapse(tree: &BinNode, nodes: &mut Vec<Wide>) -> Child {
+    let BinNode::Interior { children, .. } = tree else {
+        let BinNode::Leaf { first, count, .. } = tree else {
+            unreachable!()
+        };
+        return Child {
+            index: *first as u32,
+            meta: LEAF | *count as u32,
+        };
+    };
+    let mut slots: Vec<&BinNode> = children.iter().collect();
+    while slots.len() < 4 {
+        let widest = slots
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| matches!(n, BinNode::Interior { .. }))
+            .max_by(|a, b| a.1.bounds().area().total_cmp(&b.1.bounds().area()))
+            .map(|(i, _)| i);
+        let Some(i) = widest else { break };
+        let BinNode::Interior { children, .. } = slots.swap_remove(i) else {
+            unreachable!()
+        };
+        slots.extend(children.iter());
+    }
+    let index = nodes.len();
+    nodes.push(Wide {
+        bounds: [
+            Vec4::INFINITY,
+            Vec4::INFINITY,
+            Vec4::INFINITY,
+            Vec4::NEG_INFINITY,
+            Vec4::NEG_INFINITY,
+            Vec4::NEG_INFINITY,
+        ],
+        child: [0; 4],
+        meta: [LEAF; 4],
+    });
+    for (lane, slot) in slots.iter().enumerate() {
+        let b = slot.bounds();
+        let child = collapse(slot, nodes);
+        let node = &mut nodes[index];
+        for axis in 0..3 {
+            node.bounds[axis][lane] = b.min[axis];
+            node.bounds[axis + 3][lane] = b.max[axis];
+        }
+        node.child[lane] = child.index;
+        node.meta[lane] = child.meta;
+    }
+    Child {
+        index: index as u32,
+        meta: 0,
+    }
+}
+
+/// Picks the binned-SAH split and partitions `items` around it, returning the size of the
+/// first part; `None` makes a leaf.
+fn choose_split(items: &mut [BuildItem], bounds: Aabb) -> Option<usize> {
+    if items.len() <= 1 {
+        return None;
+    }
     let cbounds = items.iter().fold(Aabb::EMPTY, |b, it| b.grow(it.centroid));
     let extent = cbounds.max - cbounds.min;
     let axis = extent.max_position();
@@ -235,9 +384,9 @@ fn choose_split(items: &mut [BuildItem], bounds: Aabb) -> Option<(usize, usize)>
         // Degenerate binning (e.g. a NaN-free but huge spread): fall back to the median.
         let mid = items.len() / 2;
         items.select_nth_unstable_by(mid, |a, b| a.centroid[axis].total_cmp(&b.centroid[axis]));
-        return Some((axis, mid));
+        return Some(mid);
     }
-    Some((axis, mid))
+    Some(mid)
 }
 
 /// The SAH cost (area-weighted counts, unnormalised) and the last bin of the left side of
@@ -279,6 +428,7 @@ fn partition(items: &mut [BuildItem], left: impl Fn(&BuildItem) -> bool) -> usiz
 mod tests {
     use super::*;
     use crate::geometry::{Shape, Sphere, Triangle};
+    use crate::math::Dir3;
     use crate::sampling::rng::{hash_with, unit_pair};
 
     fn spheres(n: usize) -> Vec<Primitive> {
@@ -339,7 +489,8 @@ mod tests {
             material: 0,
         };
         let bvh = Bvh::build(vec![t; 100]);
-        assert_eq!(bvh.node_count(), 1);
+        assert_eq!(bvh.node_count(), 0, "a single leaf needs no wide node");
+        assert_eq!(std::mem::size_of::<Wide>(), 128);
         let ray = Ray::new(Point3::new(0.2, 0.2, 1.0), -Dir3::Z);
         assert!((bvh.intersect(&ray, f32::INFINITY).unwrap().t - 1.0).abs() < 1e-6);
     }

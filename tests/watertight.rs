@@ -11,10 +11,11 @@ use penumbra::sampling::warp::Cone;
 /// The box's surface as `6 * k * k * 2` triangles. Each vertex is computed from its integer
 /// lattice position alone, so a vertex shared by several faces is bit-identical in all of
 /// them, as it would be in an indexed mesh.
-fn closed_box(k: i32, offset: Point3) -> Vec<[Point3; 3]> {
+fn closed_box(k: i32, scale: f32, offset: Point3) -> Vec<[Point3; 3]> {
     let rot = glam::Mat3::from_euler(glam::EulerRot::XYZ, 0.3, 0.7, -0.2);
     let vertex = |l: [i32; 3]| {
-        rot * (Point3::new(l[0] as f32, l[1] as f32, l[2] as f32) * (2.0 / k as f32) - 1.0) + offset
+        rot * (Point3::new(l[0] as f32, l[1] as f32, l[2] as f32) * (2.0 / k as f32) - 1.0) * scale
+            + offset
     };
     let mut tris = Vec::new();
     for axis in 0..3 {
@@ -40,17 +41,18 @@ fn closed_box(k: i32, offset: Point3) -> Vec<[Point3; 3]> {
     tris
 }
 
-fn scene_toml(tris: &[[Point3; 3]], eye: Point3, width: u32, height: u32) -> String {
+fn scene_toml(
+    tris: &[[Point3; 3]],
+    eye: Point3,
+    look_at: Point3,
+    width: u32,
+    height: u32,
+) -> String {
     let mut s = format!(
         "[render]\nwidth = {width}\nheight = {height}\nsamples = 1\nbackground = [1, 1, 1]\n\
          [camera]\neye = [{}, {}, {}]\nlook_at = [{}, {}, {}]\nfov = 150\n\
          [materials.black]\ncolor = [0, 0, 0]\n",
-        eye.x,
-        eye.y,
-        eye.z,
-        eye.x + 0.3,
-        eye.y - 0.2,
-        eye.z - 1.0
+        eye.x, eye.y, eye.z, look_at.x, look_at.y, look_at.z
     );
     for t in tris {
         let v = t.map(|p| format!("[{}, {}, {}]", p.x, p.y, p.z));
@@ -64,11 +66,22 @@ fn scene_toml(tris: &[[Point3; 3]], eye: Point3, width: u32, height: u32) -> Str
 
 #[test]
 fn camera_inside_a_closed_box_sees_no_background() {
-    for offset in [Point3::ZERO, Point3::new(1e4, -3e3, 7e2)] {
-        let tris = closed_box(6, offset);
-        let eye = offset + Point3::new(0.1, 0.2, -0.3);
+    // Far out the box is scaled up with the offset so that f32 still resolves its lattice.
+    for (scale, offset) in [
+        (1.0, Point3::ZERO),
+        (1.0, Point3::new(1e4, -3e3, 7e2)),
+        (1e3, Point3::new(-2e7, 1e7, 3e7)),
+    ] {
+        let tris = closed_box(6, scale, offset);
+        let eye = offset + Point3::new(0.1, 0.2, -0.3) * scale;
         for (w, h) in [(64, 64), (257, 131), (500, 400)] {
-            let img = common::render(common::scene(&scene_toml(&tris, eye, w, h)));
+            let img = common::render(common::scene(&scene_toml(
+                &tris,
+                eye,
+                eye + Point3::new(0.3, -0.2, -1.0) * scale,
+                w,
+                h,
+            )));
             let leaks = img.iter().filter(|c| c.x != 0.0).count();
             assert_eq!(leaks, 0, "{w}x{h} at offset {offset}: {leaks} rays escaped");
         }
@@ -77,7 +90,7 @@ fn camera_inside_a_closed_box_sees_no_background() {
 
 #[test]
 fn random_rays_from_inside_always_hit() {
-    let tris = closed_box(9, Point3::new(-2.5, 1e3, 0.25));
+    let tris = closed_box(9, 1.0, Point3::new(-2.5, 1e3, 0.25));
     let prims: Vec<Primitive> = tris
         .iter()
         .map(|v| Primitive {
