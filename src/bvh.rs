@@ -8,6 +8,7 @@
 
 use crate::geometry::{Hit, Primitive, RawHit, RayQuery};
 use crate::math::{Aabb, Interval, Point3, Ray};
+use arrayvec::ArrayVec;
 use glam::{Vec3A, Vec4};
 
 /// Number of SAH bins per axis: 16 is within a few percent of a full sweep in tree quality.
@@ -217,8 +218,8 @@ impl Bvh {
         mut visit: impl FnMut(usize, &mut Interval) -> Option<bool>,
     ) {
         let bq = BoxQuery::new(&q.ray);
-        let mut stack = [(Child::default(), 0.0f32); STACK];
-        let mut top = 0usize;
+        // ArrayVec: a fixed-capacity stack that, unlike an array, is not cleared per ray.
+        let mut stack: ArrayVec<(Child, f32), STACK> = ArrayVec::new();
         let mut current = self.root;
         loop {
             if let Some(count) = current.leaf_count() {
@@ -233,36 +234,29 @@ impl Bvh {
                 let (t, mut mask) = bq.test(node, *range);
                 if mask != 0 {
                     // Push the entered children farthest first, so the nearest is on top.
-                    let base = top;
+                    let base = stack.len();
                     while mask != 0 {
                         let lane = mask.trailing_zeros() as usize;
                         mask &= mask - 1;
-                        let entry = (
-                            Child {
-                                index: node.child[lane],
-                                meta: node.meta[lane],
-                            },
-                            t[lane],
-                        );
-                        let mut i = top;
-                        while ORDERED && i > base && stack[i - 1].1 < entry.1 {
-                            stack[i] = stack[i - 1];
+                        let child = Child {
+                            index: node.child[lane],
+                            meta: node.meta[lane],
+                        };
+                        stack.push((child, t[lane]));
+                        let mut i = stack.len() - 1;
+                        while ORDERED && i > base && stack[i - 1].1 < stack[i].1 {
+                            stack.swap(i - 1, i);
                             i -= 1;
                         }
-                        stack[i] = entry;
-                        top += 1;
                     }
-                    top -= 1;
-                    current = stack[top].0;
+                    current = stack.pop().expect("a child was pushed").0;
                     continue;
                 }
             }
             loop {
-                if top == 0 {
+                let Some((next, t_near)) = stack.pop() else {
                     return;
-                }
-                top -= 1;
-                let (next, t_near) = stack[top];
+                };
                 if t_near <= range.max {
                     current = next;
                     break;
