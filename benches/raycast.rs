@@ -12,7 +12,6 @@ use penumbra::render::RenderSession;
 use penumbra::sampling::rng::{hash_with, unit_pair};
 use penumbra::sampling::warp::Cone;
 use std::hint::black_box;
-use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 /// Grid cells per side of the terrain: 2 * 450^2 = 405,000 triangles.
@@ -159,9 +158,8 @@ fn bench_demo_pass(c: &mut Criterion) {
             .build()
             .unwrap();
         let mut session = RenderSession::new(scene).unwrap();
-        let never = AtomicBool::new(false);
         g.bench_function(format!("{threads}_threads"), |b| {
-            b.iter(|| pool.install(|| session.run_pass(&never)))
+            b.iter(|| pool.install(|| session.run_pass(&|| false)))
         });
     }
     g.finish();

@@ -1,32 +1,57 @@
 //! The command line: `penumbra render SCENE` renders headless to PNG, EXR or PFM with a
-//! progress bar and optional JSON statistics.
+//! progress bar and optional JSON statistics; `penumbra view [SCENE]` (the default, with the
+//! `gui` feature) opens the previewer on the bundled demo or the given scene.
 //!
 //! Exit status: 0 on success, 2 for bad input (scene file, flags, image size), 1 when the
 //! output cannot be written.
 
-use crate::output::{write_atomically, write_image, Image, ImageFormat};
+use crate::output::{
+    read_settings, render_metadata, write_atomically, write_image, Image, ImageFormat,
+};
 use crate::render::{RenderSession, SessionStats};
 use crate::sampling::SamplerKind;
-use crate::scene::{self, RenderSettings, Scene, MAX_SAMPLES};
+use crate::scene::{self, RenderSettings, MAX_SAMPLES};
+use crate::settings::Settings;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::atomic::AtomicBool;
 
 /// penumbra: a progressive distribution ray tracer.
 #[derive(Parser, Debug)]
 #[command(name = "penumbra", version, about)]
 pub struct Cli {
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
 }
+
+/// The scene the previewer opens when none is named.
+pub const DEMO_SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/demo.toml");
 
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Render a scene file headless to an image.
     Render(RenderArgs),
+    /// Open the interactive previewer (the default command).
+    #[cfg(feature = "gui")]
+    View(ViewArgs),
+}
+
+#[cfg(feature = "gui")]
+#[derive(clap::Args, Debug, Default)]
+struct ViewArgs {
+    /// The scene file to open (default: the bundled demo).
+    scene: Option<PathBuf>,
+    /// Render this many passes, save the image to --snapshot, and exit.
+    #[arg(long, requires = "snapshot", value_parser = clap::value_parser!(u32).range(1..=MAX_SAMPLES as i64))]
+    snapshot_after: Option<u32>,
+    /// Where --snapshot-after saves the image (PNG).
+    #[arg(long, requires = "snapshot_after")]
+    snapshot: Option<PathBuf>,
+    /// Worker threads (default: one per core).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
+    threads: Option<u16>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -58,6 +83,10 @@ struct RenderArgs {
     /// Write {"width","height","passes","rays","seconds","rays_per_second",...} here.
     #[arg(long)]
     stats_json: Option<PathBuf>,
+    /// Use the settings stored in a PNG that penumbra saved (a previewer snapshot), to
+    /// reproduce it; flags given here still override them.
+    #[arg(long)]
+    settings_from: Option<PathBuf>,
 }
 
 fn sampler_name(s: &str) -> Result<SamplerKind, String> {
@@ -77,7 +106,17 @@ enum Failure {
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Render(args) => render(args),
+        Some(Command::Render(args)) => render(args),
+        #[cfg(feature = "gui")]
+        Some(Command::View(args)) => return view(args),
+        #[cfg(feature = "gui")]
+        None => return view(ViewArgs::default()),
+        #[cfg(not(feature = "gui"))]
+        None => {
+            use clap::CommandFactory;
+            let _ = Cli::command().print_help();
+            return ExitCode::from(2);
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -92,8 +131,25 @@ pub fn main() -> ExitCode {
     }
 }
 
+#[cfg(feature = "gui")]
+fn view(args: ViewArgs) -> ExitCode {
+    let scene = args.scene.unwrap_or_else(|| PathBuf::from(DEMO_SCENE));
+    let snapshot = args
+        .snapshot_after
+        .zip(args.snapshot)
+        .map(|(after, path)| crate::app::SnapshotPlan { after, path });
+    crate::app::run(Some(scene), snapshot, args.threads.map_or(0, usize::from))
+}
+
 fn render(args: RenderArgs) -> Result<(), Failure> {
-    let mut scene = scene::load(&args.scene).map_err(|e| Failure::Input(e.to_string()))?;
+    let file_scene = scene::load(&args.scene).map_err(|e| Failure::Input(e.to_string()))?;
+    let settings = match &args.settings_from {
+        Some(png) => read_settings(png)
+            .map_err(Failure::Input)?
+            .clamped(&file_scene),
+        None => Settings::from_scene(&file_scene),
+    };
+    let mut scene = settings.apply(&file_scene);
     apply_overrides(&mut scene.settings, &args)?;
     let output = match &args.output {
         Some(p) => p.clone(),
@@ -117,13 +173,16 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
         width: film.width(),
         height: film.height(),
         pixels: &pixels,
+        exposure: settings.exposure(),
     };
-    write_image(
-        &output,
-        image,
-        &metadata(session.scene(), &args.scene, &stats),
-    )
-    .map_err(Failure::Output)?;
+    let settings = Settings {
+        samples: stats.passes,
+        sampler: session.scene().settings.sampler.name().to_string(),
+        seed: session.scene().settings.seed,
+        ..settings
+    };
+    let meta = render_metadata(session.scene(), &args.scene, &stats, &settings);
+    write_image(&output, image, &meta).map_err(Failure::Output)?;
     if let Some(path) = &args.stats_json {
         write_stats(path, &session, &stats, threads).map_err(Failure::Output)?;
     }
@@ -155,38 +214,13 @@ fn run_to_target(session: &mut RenderSession) {
         ProgressStyle::with_template("{bar:30} pass {pos}/{len} {msg} ETA {eta}")
             .expect("the template is valid"),
     );
-    let never = AtomicBool::new(false);
     while !session.is_done() {
-        session.run_pass(&never);
+        session.run_pass(&|| false);
         let stats = session.stats();
         bar.set_position(stats.passes as u64);
         bar.set_message(format!("{:.2} Mrays/s", stats.rays_per_second() / 1e6));
     }
     bar.finish_and_clear();
-}
-
-/// What it takes to reproduce the image, for the PNG's text chunks.
-fn metadata(scene: &Scene, path: &Path, stats: &SessionStats) -> Vec<(String, String)> {
-    let s = &scene.settings;
-    [
-        (
-            "Software",
-            format!("penumbra {}", env!("CARGO_PKG_VERSION")),
-        ),
-        ("penumbra.scene", scene.name.clone()),
-        ("penumbra.scene_file", path.display().to_string()),
-        ("penumbra.sampler", s.sampler.name().to_string()),
-        ("penumbra.samples", stats.passes.to_string()),
-        ("penumbra.seed", s.seed.to_string()),
-        ("penumbra.size", format!("{}x{}", s.width, s.height)),
-        (
-            "penumbra.render_seconds",
-            format!("{:.3}", stats.time.as_secs_f64()),
-        ),
-    ]
-    .into_iter()
-    .map(|(k, v)| (k.to_string(), v))
-    .collect()
 }
 
 fn write_stats(

@@ -58,7 +58,7 @@ impl Film {
     /// Adds one complete pass: one sample per pixel, row-major.
     pub fn add_pass(&mut self, samples: &[Rgb]) {
         assert_eq!(samples.len(), self.even.len(), "a pass covers every pixel");
-        let sums = if self.passes % 2 == 0 {
+        let sums = if self.passes.is_multiple_of(2) {
             &mut self.even
         } else {
             &mut self.odd

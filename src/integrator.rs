@@ -83,7 +83,7 @@ impl Integrator<'_> {
         }
         if m.reflect > 0.0 && depth < self.scene.settings.max_depth {
             let axis = mirror(ray.dir, hit.normal);
-            let dir = Frame::from_z(axis).to_world(m.lobe.sample(sampler.get_2d(base + lights)));
+            let dir = Frame::from_z(axis).to_world(m.lobe().sample(sampler.get_2d(base + lights)));
             // A direction below the surface gets weight 0 (as in Mitsuba): no light leaks
             // through, and no energy is made up to compensate.
             if dir.dot(hit.normal) > 0.0 {

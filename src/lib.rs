@@ -11,6 +11,8 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+#[cfg(feature = "gui")]
+pub mod app;
 pub mod bvh;
 pub mod camera;
 pub mod cli;
@@ -25,3 +27,4 @@ pub mod output;
 pub mod render;
 pub mod sampling;
 pub mod scene;
+pub mod settings;

@@ -23,14 +23,20 @@ pub struct Material {
     pub diffuse: f32,
     /// Glossy reflection weight.
     pub reflect: f32,
-    /// The reflection cone around the mirror direction (from `spread`, in radians).
-    pub lobe: Cone,
+    /// Half-angle of the reflection cone around the mirror direction, radians in
+    /// `[0, pi/2]`; 0 is a perfect mirror.
+    pub spread: f32,
 }
 
 impl Material {
     /// Lambertian albedo: `color * diffuse`.
     pub fn albedo(&self) -> Rgb {
         self.color * self.diffuse
+    }
+
+    /// The cone reflection rays are spread over.
+    pub fn lobe(&self) -> Cone {
+        Cone::from_half_angle(self.spread)
     }
 
     /// Reflectance of the glossy lobe: `color * reflect`.

@@ -3,6 +3,9 @@
 //! directory, renamed over the target only once complete).
 
 use crate::color::{to_srgb8, Rgb};
+use crate::render::SessionStats;
+use crate::scene::Scene;
+use crate::settings::Settings;
 use std::fs::File;
 use std::io::{self, BufWriter, Seek, Write};
 use std::path::{Path, PathBuf};
@@ -46,6 +49,64 @@ pub struct Image<'a> {
     pub height: u32,
     /// `width * height` linear RGB values.
     pub pixels: &'a [Rgb],
+    /// Factor applied before 8-bit encoding (PNG only); float formats keep raw radiance.
+    pub exposure: f32,
+}
+
+/// The PNG text-chunk key holding the [`Settings`] (JSON) an image was made with, which
+/// `penumbra render --settings-from IMAGE.png` reads back to reproduce it.
+pub const SETTINGS_KEY: &str = "penumbra.settings";
+
+/// What it takes to reproduce an image: scene, sampler, samples, seed, size, time, and the
+/// full settings as JSON under [`SETTINGS_KEY`].
+pub fn render_metadata(
+    scene: &Scene,
+    scene_file: &Path,
+    stats: &SessionStats,
+    settings: &Settings,
+) -> Vec<(String, String)> {
+    let s = &scene.settings;
+    let json = serde_json::to_string(settings).expect("settings serialise");
+    [
+        (
+            "Software",
+            format!("penumbra {}", env!("CARGO_PKG_VERSION")),
+        ),
+        ("penumbra.scene", scene.name.clone()),
+        ("penumbra.scene_file", scene_file.display().to_string()),
+        ("penumbra.sampler", s.sampler.name().to_string()),
+        ("penumbra.samples", stats.passes.to_string()),
+        ("penumbra.seed", s.seed.to_string()),
+        ("penumbra.size", format!("{}x{}", s.width, s.height)),
+        (
+            "penumbra.render_seconds",
+            format!("{:.3}", stats.time.as_secs_f64()),
+        ),
+        (SETTINGS_KEY, json),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect()
+}
+
+/// The [`Settings`] stored in a PNG written by penumbra.
+pub fn read_settings(path: &Path) -> Result<Settings, String> {
+    let fail = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
+    let file = File::open(path).map_err(|e| fail(&e))?;
+    let reader = png::Decoder::new(io::BufReader::new(file))
+        .read_info()
+        .map_err(|e| fail(&e))?;
+    let chunk = reader
+        .info()
+        .uncompressed_latin1_text
+        .iter()
+        .find(|t| t.keyword == SETTINGS_KEY)
+        .ok_or_else(|| {
+            fail(&format!(
+                "no `{SETTINGS_KEY}` text chunk: not a penumbra snapshot"
+            ))
+        })?;
+    serde_json::from_str(&chunk.text).map_err(|e| fail(&format!("bad `{SETTINGS_KEY}` chunk: {e}")))
 }
 
 /// Writes `image` to `path` in the format its extension names. `metadata` (key, value)
@@ -91,7 +152,7 @@ fn write_png(w: &mut impl Write, image: Image, metadata: &[(String, String)]) ->
     let data: Vec<u8> = image
         .pixels
         .iter()
-        .flat_map(|&c| to_srgb8(c, 1.0))
+        .flat_map(|&c| to_srgb8(c, image.exposure))
         .collect();
     let mut enc = png::Encoder::new(w, image.width, image.height);
     enc.set_color(png::ColorType::Rgb);
@@ -159,6 +220,7 @@ mod tests {
             width: 3,
             height: 2,
             pixels: &PIXELS,
+            exposure: 1.0,
         }
     }
 

@@ -1,5 +1,6 @@
 //! Rendering sessions: a scene with its hierarchy and film, advanced one pass at a time on
-//! the rayon pool, cancellable between rows.
+//! the rayon pool, cancellable between rows. The hierarchy is shared (`Arc`), so a session
+//! restarted with new shading settings over the same geometry does not rebuild it.
 //!
 //! Each pass is computed into a buffer of its own and added to the film only when every row
 //! is done, so a cancelled pass leaves no trace, and every pixel's value depends only on
@@ -13,7 +14,7 @@ use crate::math::Point2;
 use crate::sampling::SamplerSetup;
 use crate::scene::{RenderSettings, Scene};
 use rayon::prelude::*;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// What one finished pass cost.
@@ -53,7 +54,7 @@ impl SessionStats {
 /// A scene being rendered progressively.
 pub struct RenderSession {
     scene: Scene,
-    bvh: Bvh,
+    bvh: Arc<Bvh>,
     film: Film,
     pass_buffer: Vec<Rgb>,
     sampler: SamplerSetup,
@@ -63,6 +64,12 @@ pub struct RenderSession {
 impl RenderSession {
     /// Builds the hierarchy and an empty film for `scene` at its settings' size.
     pub fn new(scene: Scene) -> Result<Self, String> {
+        let bvh = Arc::new(Bvh::build(scene.primitives.clone()));
+        Self::with_bvh(scene, bvh)
+    }
+
+    /// A session over a hierarchy already built from `scene.primitives`.
+    pub fn with_bvh(scene: Scene, bvh: Arc<Bvh>) -> Result<Self, String> {
         let s = scene.settings;
         RenderSettings::check_size(s.width, s.height)?;
         let film = Film::new(s.width, s.height)?;
@@ -71,7 +78,6 @@ impl RenderSession {
             .try_reserve_exact(film.width() as usize * film.height() as usize)
             .map_err(|_| "cannot allocate the pass buffer".to_string())?;
         pass_buffer.resize(pass_buffer.capacity(), Rgb::ZERO);
-        let bvh = Bvh::build(scene.primitives.clone());
         Ok(Self {
             sampler: SamplerSetup::new(s.sampler, s.samples, s.seed),
             scene,
@@ -87,8 +93,8 @@ impl RenderSession {
         &self.scene
     }
 
-    /// The hierarchy.
-    pub fn bvh(&self) -> &Bvh {
+    /// The shared hierarchy.
+    pub fn bvh(&self) -> &Arc<Bvh> {
         &self.bvh
     }
 
@@ -107,9 +113,17 @@ impl RenderSession {
         self.film.passes() >= self.scene.settings.samples
     }
 
+    /// Changes the target sample count without touching the passes so far. The sample
+    /// pattern keeps the stratification it started with; passes past one full set of it
+    /// begin further sets, so a raised target keeps the image converging.
+    pub fn set_target(&mut self, samples: u32) {
+        self.scene.settings.samples = samples.max(1);
+    }
+
     /// Renders the next pass on the current rayon pool and adds it to the film, or returns
-    /// `None` (film untouched) if `cancel` was set before the pass finished.
-    pub fn run_pass(&mut self, cancel: &AtomicBool) -> Option<PassStats> {
+    /// `None` (film untouched) if `stop` said so before the pass finished. `stop` is asked
+    /// before every row.
+    pub fn run_pass(&mut self, stop: &(dyn Fn() -> bool + Sync)) -> Option<PassStats> {
         let start = Instant::now();
         let pass = self.film.passes();
         let width = self.film.width() as usize;
@@ -123,7 +137,7 @@ impl RenderSession {
             .par_chunks_mut(width)
             .enumerate()
             .map(|(y, row)| {
-                if cancel.load(Ordering::Relaxed) {
+                if stop() {
                     return RayCounts::default();
                 }
                 render_row(&integrator, sampler, film, pass, y as u32, row)
@@ -132,7 +146,7 @@ impl RenderSession {
                 a += b;
                 a
             });
-        if cancel.load(Ordering::Relaxed) {
+        if stop() {
             return None;
         }
         self.film.add_pass(&self.pass_buffer);

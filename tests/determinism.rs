@@ -2,7 +2,6 @@
 //! number of threads or their scheduling.
 
 use penumbra::render::RenderSession;
-use std::sync::atomic::AtomicBool;
 
 fn render_with_threads(threads: usize, seed: u64) -> Vec<u32> {
     let mut scene = penumbra::scene::load(std::path::Path::new("scenes/demo.toml")).unwrap();
@@ -15,10 +14,9 @@ fn render_with_threads(threads: usize, seed: u64) -> Vec<u32> {
         .build()
         .unwrap();
     let mut session = RenderSession::new(scene).unwrap();
-    let never = AtomicBool::new(false);
     pool.install(|| {
         while !session.is_done() {
-            session.run_pass(&never).unwrap();
+            session.run_pass(&|| false).unwrap();
         }
     });
     session
@@ -42,8 +40,7 @@ fn one_and_two_threads_give_bit_identical_images() {
 fn a_cancelled_pass_leaves_the_film_untouched() {
     let scene = penumbra::scene::load(std::path::Path::new("scenes/demo.toml")).unwrap();
     let mut session = RenderSession::new(scene).unwrap();
-    let cancel = AtomicBool::new(true);
-    assert!(session.run_pass(&cancel).is_none());
+    assert!(session.run_pass(&|| true).is_none());
     assert_eq!(session.film().passes(), 0);
     assert!(session
         .film()

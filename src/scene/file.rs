@@ -37,7 +37,6 @@ use crate::geometry::{Primitive, Shape, Sphere, Triangle};
 use crate::light::SphereLight;
 use crate::material::Material;
 use crate::math::{Dir3, Point3};
-use crate::sampling::warp::Cone;
 use crate::sampling::SamplerKind;
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -417,7 +416,7 @@ impl Ctx<'_> {
             color,
             diffuse,
             reflect,
-            lobe: Cone::from_half_angle(spread),
+            spread,
         })
     }
 

@@ -6,7 +6,6 @@ use penumbra::color::Rgb;
 use penumbra::render::RenderSession;
 use penumbra::scene::{self, Scene};
 use std::path::Path;
-use std::sync::atomic::AtomicBool;
 
 /// A scene from TOML source; panics with the loader's message if it is invalid.
 pub fn scene(src: &str) -> Scene {
@@ -16,9 +15,8 @@ pub fn scene(src: &str) -> Scene {
 /// Renders `scene` to its sample target and returns the resolved linear image.
 pub fn render(scene: Scene) -> Vec<Rgb> {
     let mut session = RenderSession::new(scene).expect("session");
-    let never = AtomicBool::new(false);
     while !session.is_done() {
-        session.run_pass(&never).expect("not cancelled");
+        session.run_pass(&|| false).expect("not cancelled");
     }
     assert_eq!(session.stats().rays.invalid, 0, "no NaN or infinite sample");
     session.film().resolve()

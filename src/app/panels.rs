@@ -1,0 +1,157 @@
+//! The side panel: one control per [`Settings`] field, all live, with ranges that cannot
+//! produce an invalid render, plus the status line text.
+//!
+//! Every control writes straight into the `Settings` value it is given; the caller compares
+//! before and after and decides whether the change restarts the render.
+
+use super::worker::Frame;
+use crate::sampling::SamplerKind;
+use crate::scene::{Scene, MAX_DEPTH};
+use crate::settings::{Settings, MAX_EXPOSURE_STOPS, MAX_MULTIPLIER, RESOLUTION_SCALES};
+use egui::{ComboBox, Slider};
+use std::f32::consts::FRAC_PI_2;
+use std::time::Duration;
+
+/// Buttons the panel offers, reported back to the caller.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Actions {
+    /// Open a scene file.
+    pub open: bool,
+    /// Save a snapshot.
+    pub save: bool,
+    /// Toggle pause.
+    pub toggle_pause: bool,
+    /// Restart the render from pass 0.
+    pub restart: bool,
+    /// Fit the image to the window.
+    pub fit: bool,
+    /// Show the image at 1:1 pixels.
+    pub actual_size: bool,
+}
+
+/// Draws the file and render controls for `scene` into `ui`, editing `settings`.
+pub fn controls(
+    ui: &mut egui::Ui,
+    settings: &mut Settings,
+    scene: &Scene,
+    paused: bool,
+) -> Actions {
+    let mut actions = Actions::default();
+    ui.horizontal(|ui| {
+        actions.open = ui.button("Open…").on_hover_text("Ctrl+O").clicked();
+        actions.save = ui
+            .button("Save snapshot…")
+            .on_hover_text("Ctrl+S")
+            .clicked();
+    });
+    ui.horizontal(|ui| {
+        let label = if paused { "Resume" } else { "Pause" };
+        actions.toggle_pause = ui.button(label).on_hover_text("Space").clicked();
+        actions.restart = ui.button("Restart").clicked();
+        actions.fit = ui.button("Fit").clicked();
+        actions.actual_size = ui.button("1:1").clicked();
+    });
+    ui.separator();
+    ui.heading("Sampling");
+    ui.add(
+        Slider::new(&mut settings.samples, 1..=4096)
+            .logarithmic(true)
+            .text("Samples per pixel"),
+    );
+    ComboBox::from_label("Sampler")
+        .selected_text(settings.sampler.clone())
+        .show_ui(ui, |ui| {
+            for (_, name) in SamplerKind::ALL {
+                ui.selectable_value(&mut settings.sampler, name.to_string(), name);
+            }
+        });
+    ui.horizontal(|ui| {
+        let label = ui.label("Seed");
+        ui.add(egui::DragValue::new(&mut settings.seed).speed(1.0))
+            .labelled_by(label.id);
+    });
+    ui.add(Slider::new(&mut settings.max_depth, 0..=MAX_DEPTH.min(16)).text("Max depth"));
+    ComboBox::from_label("Resolution")
+        .selected_text(scale_label(settings.resolution_scale))
+        .show_ui(ui, |ui| {
+            for s in RESOLUTION_SCALES {
+                ui.selectable_value(&mut settings.resolution_scale, s, scale_label(s));
+            }
+        });
+    ui.add(
+        Slider::new(
+            &mut settings.exposure_stops,
+            -MAX_EXPOSURE_STOPS..=MAX_EXPOSURE_STOPS,
+        )
+        .text("Exposure (stops)"),
+    );
+    ui.separator();
+    ui.heading("Glossy reflection");
+    ui.add(Slider::new(&mut settings.spread_scale, 0.0..=MAX_MULTIPLIER).text("Spread ×"));
+    for (i, m) in scene.materials.iter().enumerate() {
+        if m.reflect > 0.0 {
+            let label = format!("Spread {} (rad)", scene.material_names[i]);
+            ui.add(Slider::new(&mut settings.spreads[i], 0.0..=FRAC_PI_2).text(label));
+        }
+    }
+    ui.separator();
+    ui.heading("Lights");
+    ui.add(Slider::new(&mut settings.radius_scale, 0.0..=MAX_MULTIPLIER).text("Radius ×"));
+    for (i, light) in scene.lights.iter().enumerate() {
+        // Up to twice the file's radius, or a tenth of the light's distance to the camera
+        // for a point light, so the slider has a useful range either way.
+        let reach = (light.center - scene.camera.eye).length();
+        let max = (2.0 * light.radius).max(0.1 * reach).max(1e-3);
+        ui.add(
+            Slider::new(&mut settings.light_radii[i], 0.0..=max)
+                .text(format!("Light {} radius", i + 1)),
+        );
+    }
+    actions
+}
+
+fn scale_label(s: f32) -> String {
+    if s >= 1.0 {
+        "full".into()
+    } else {
+        format!("1/{}", (1.0 / s).round())
+    }
+}
+
+/// The status line: pass k / N, elapsed time, rays/s, passes/s and time to the target.
+pub fn status_text(frame: &Frame, paused: bool) -> String {
+    let s = &frame.stats;
+    let state = if paused {
+        "paused"
+    } else if s.passes >= frame.target {
+        "done"
+    } else {
+        "rendering"
+    };
+    let remaining = frame.target.saturating_sub(s.passes);
+    let eta = if s.passes > 0 && remaining > 0 {
+        format!(
+            ", {} to go",
+            fmt_duration(s.time.mul_f64(remaining as f64 / s.passes as f64))
+        )
+    } else {
+        String::new()
+    };
+    format!(
+        "pass {} / {} ({state}) · {} · {:.2} Mrays/s · {:.1} passes/s{eta}",
+        s.passes,
+        frame.target,
+        fmt_duration(s.time),
+        s.rays_per_second() / 1e6,
+        s.passes_per_second(),
+    )
+}
+
+fn fmt_duration(d: Duration) -> String {
+    let secs = d.as_secs_f64();
+    if secs < 60.0 {
+        format!("{secs:.1} s")
+    } else {
+        format!("{}:{:02} min", (secs / 60.0) as u64, secs as u64 % 60)
+    }
+}

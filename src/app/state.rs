@@ -1,0 +1,444 @@
+//! The previewer's state and its behaviour: which scene is open, what the controls say,
+//! what the worker is rendering, and the newest image; opening, reloading on change,
+//! restarting only when the image's meaning changes, and saving snapshots.
+
+use super::panels::{self, Actions};
+use super::view::ImageView;
+use super::worker::{Frame, Job, Worker};
+use crate::bvh::Bvh;
+use crate::output::{render_metadata, write_image, Image};
+use crate::scene::{self, Scene};
+use crate::settings::Settings;
+use egui::{Key, Modifiers, TextureHandle, TextureOptions, Vec2};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::{Arc, OnceLock};
+use std::time::{Duration, Instant, SystemTime};
+
+/// How often the open scene file is checked for changes.
+const RELOAD_POLL: Duration = Duration::from_millis(500);
+
+/// Save the image after a number of passes, then close: for scripts and CI.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SnapshotPlan {
+    /// Passes to render before saving.
+    pub after: u32,
+    /// Where to save the PNG.
+    pub path: PathBuf,
+}
+
+/// What identifies a version of the scene file on disk.
+type FileStamp = (SystemTime, u64);
+
+/// The previewer.
+pub struct Previewer {
+    scene_path: Option<PathBuf>,
+    base: Option<Scene>,
+    bvh: Option<Arc<Bvh>>,
+    /// The controls' values.
+    pub settings: Settings,
+    running: Option<Settings>,
+    generation: u64,
+    worker: Worker,
+    repaint: Arc<OnceLock<egui::Context>>,
+    frame: Option<Frame>,
+    texture: Option<TextureHandle>,
+    error: Option<String>,
+    notice: Option<String>,
+    stamp: Option<FileStamp>,
+    last_poll: Instant,
+    view: ImageView,
+    restart_at: Option<Instant>,
+    first_image: Option<Duration>,
+    ui_ms: f32,
+    snapshot: Option<SnapshotPlan>,
+    exit: Arc<AtomicU8>,
+}
+
+impl Previewer {
+    /// A previewer with no scene open, rendering on `threads` threads (0 = all cores).
+    /// With a `snapshot` plan it saves and closes by itself, leaving its exit status in
+    /// `exit` (0 saved, 1 could not save, 2 bad scene).
+    pub fn new(threads: usize, snapshot: Option<SnapshotPlan>, exit: Arc<AtomicU8>) -> Self {
+        let repaint: Arc<OnceLock<egui::Context>> = Arc::new(OnceLock::new());
+        let notify = Arc::clone(&repaint);
+        let worker = Worker::spawn(threads, move || {
+            if let Some(ctx) = notify.get() {
+                ctx.request_repaint();
+            }
+        });
+        Self {
+            scene_path: None,
+            base: None,
+            bvh: None,
+            settings: Settings::from_scene(&empty_scene()),
+            running: None,
+            generation: 0,
+            worker,
+            repaint,
+            frame: None,
+            texture: None,
+            error: None,
+            notice: None,
+            stamp: None,
+            last_poll: Instant::now(),
+            view: ImageView::default(),
+            restart_at: None,
+            first_image: None,
+            ui_ms: 0.0,
+            snapshot,
+            exit,
+        }
+    }
+
+    /// Connects the worker's "frame ready" signal to `ctx`'s repaint.
+    pub fn attach(&self, ctx: &egui::Context) {
+        let _ = self.repaint.set(ctx.clone());
+    }
+
+    /// The generation of the render the worker is asked for; bumps on every restart.
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    /// The newest image shown, if any.
+    pub fn frame(&self) -> Option<&Frame> {
+        self.frame.as_ref()
+    }
+
+    /// The scene error on display, if the last load failed.
+    pub fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
+    /// Opens `path`. A scene that fails to load leaves the previous scene and image in
+    /// place and shows the error. Reopening the same file keeps the user's control values
+    /// wherever the file did not change them.
+    pub fn open(&mut self, path: &Path) {
+        let stamp = file_stamp(path);
+        match scene::load(path) {
+            Ok(scene) => {
+                let same_file = self.scene_path.as_deref() == Some(path);
+                self.settings = match (&self.base, same_file) {
+                    (Some(old), true) => self.settings.rebase(old, &scene),
+                    _ => Settings::from_scene(&scene),
+                };
+                let same_geometry = self
+                    .base
+                    .as_ref()
+                    .is_some_and(|old| old.primitives == scene.primitives);
+                if !(same_file && same_geometry) || self.bvh.is_none() {
+                    self.bvh = Some(Arc::new(Bvh::build(scene.primitives.clone())));
+                }
+                if !same_file {
+                    self.view = ImageView::default();
+                }
+                self.notice = (!scene.warnings.is_empty()).then(|| scene.warnings.join("; "));
+                self.base = Some(scene);
+                self.error = None;
+                self.scene_path = Some(path.to_path_buf());
+                self.stamp = stamp;
+                self.restart();
+            }
+            Err(e) => {
+                self.error = Some(e.to_string());
+                if self.scene_path.as_deref() == Some(path) {
+                    self.stamp = stamp;
+                }
+                if self.snapshot.is_some() {
+                    eprintln!("error: {e}");
+                    self.finish(2);
+                }
+            }
+        }
+    }
+
+    /// Starts the render again from pass 0 with the current settings.
+    pub fn restart(&mut self) {
+        let (Some(base), Some(bvh)) = (&self.base, &self.bvh) else {
+            return;
+        };
+        self.settings = self.settings.clamped(base);
+        self.generation += 1;
+        self.worker.start(Job {
+            generation: self.generation,
+            scene: self.settings.apply(base),
+            bvh: Arc::clone(bvh),
+            exposure: self.settings.exposure(),
+        });
+        self.running = Some(self.settings.clone());
+        self.restart_at = Some(Instant::now());
+        self.first_image = None;
+    }
+
+    /// Tells the worker what changed in the settings since the render started: a restart
+    /// if the image's meaning changed, otherwise just a new target or exposure.
+    pub fn settings_changed(&mut self) {
+        let Some(base) = &self.base else { return };
+        self.settings = self.settings.clamped(base);
+        let Some(running) = self.running.clone() else {
+            return;
+        };
+        if running.restart_needed(&self.settings) {
+            self.restart();
+            return;
+        }
+        if running.samples != self.settings.samples {
+            self.worker.set_target(self.settings.samples);
+        }
+        if running.exposure_stops != self.settings.exposure_stops {
+            self.worker.set_exposure(self.settings.exposure());
+        }
+        self.running = Some(self.settings.clone());
+    }
+
+    /// Pauses or resumes the worker.
+    pub fn toggle_pause(&mut self) {
+        self.worker.set_paused(!self.worker.is_paused());
+    }
+
+    /// Writes the image on display to `path` as PNG (or EXR/PFM by extension, unexposed),
+    /// with everything needed to reproduce it in text chunks.
+    pub fn save_snapshot(&self, path: &Path) -> Result<(), String> {
+        let (Some(frame), Some(base)) = (&self.frame, &self.base) else {
+            return Err("nothing rendered yet".into());
+        };
+        let image = Image {
+            width: frame.width,
+            height: frame.height,
+            pixels: &frame.linear,
+            exposure: frame.exposure,
+        };
+        let scene = self.settings.apply(base);
+        let scene_file = self.scene_path.as_deref().unwrap_or(Path::new(""));
+        let meta = render_metadata(
+            &scene,
+            scene_file,
+            &frame.stats,
+            self.running.as_ref().unwrap_or(&self.settings),
+        );
+        write_image(path, image, &meta)
+    }
+
+    /// The default snapshot name: scene name and sample count.
+    pub fn default_snapshot_name(&self) -> String {
+        let name = self.base.as_ref().map_or("penumbra", |s| s.name.as_str());
+        let passes = self.frame.as_ref().map_or(0, |f| f.stats.passes);
+        format!("{name}-{passes}spp.png")
+    }
+
+    /// Takes the worker's newest frame, reloads a changed scene file, and runs the snapshot
+    /// plan. Called once per UI frame.
+    pub fn poll(&mut self, ctx: &egui::Context) {
+        if let Some(e) = self.worker.take_error() {
+            self.error = Some(e);
+        }
+        if let Some(frame) = self.worker.take_frame() {
+            if frame.generation == self.generation {
+                self.show_frame(ctx, frame);
+            }
+        }
+        if self.last_poll.elapsed() >= RELOAD_POLL {
+            self.last_poll = Instant::now();
+            if let Some(path) = self.scene_path.clone() {
+                if file_stamp(&path) != self.stamp {
+                    self.open(&path);
+                }
+            }
+            // Keep polling the file while idle.
+            ctx.request_repaint_after(RELOAD_POLL);
+        }
+        self.run_snapshot_plan(ctx);
+    }
+
+    fn show_frame(&mut self, ctx: &egui::Context, frame: Frame) {
+        if self.first_image.is_none() {
+            self.first_image = self.restart_at.map(|t| t.elapsed());
+        }
+        let image =
+            egui::ColorImage::from_rgb([frame.width as usize, frame.height as usize], &frame.srgb);
+        match &mut self.texture {
+            Some(t) => t.set(image, TextureOptions::LINEAR),
+            None => self.texture = Some(ctx.load_texture("render", image, TextureOptions::LINEAR)),
+        }
+        self.frame = Some(frame);
+    }
+
+    fn run_snapshot_plan(&mut self, ctx: &egui::Context) {
+        let Some(plan) = &self.snapshot else { return };
+        let done = self
+            .frame
+            .as_ref()
+            .is_some_and(|f| f.stats.passes >= plan.after.min(f.target));
+        if !done {
+            return;
+        }
+        let code = match self.save_snapshot(&plan.path) {
+            Ok(()) => 0,
+            Err(e) => {
+                eprintln!("error: {e}");
+                1
+            }
+        };
+        self.finish(code);
+        ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+    }
+
+    fn finish(&mut self, code: u8) {
+        self.exit.store(code, Ordering::SeqCst);
+        self.snapshot = None;
+        if let Some(ctx) = self.repaint.get() {
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+        }
+    }
+
+    /// Draws the whole previewer into `ui` and acts on what the user did.
+    pub fn ui(&mut self, ui: &mut egui::Ui) {
+        let start = Instant::now();
+        let ctx = ui.ctx().clone();
+        self.attach(&ctx);
+        self.poll(&ctx);
+        let mut actions = self.shortcuts(ui);
+        for file in ui.input(|i| i.raw.dropped_files.clone()) {
+            let path = file.path().to_path_buf();
+            if !path.as_os_str().is_empty() {
+                self.open(&path);
+            }
+        }
+        egui::Panel::left("controls")
+            .resizable(true)
+            .default_size(320.0)
+            .show(ui, |ui| {
+                egui::ScrollArea::vertical()
+                    .show(ui, |ui| actions = merge(actions, self.side_panel(ui)));
+            });
+        egui::CentralPanel::default().show(ui, |ui| self.image_panel(ui));
+        self.act(actions);
+        let ms = start.elapsed().as_secs_f32() * 1000.0;
+        self.ui_ms = if self.ui_ms == 0.0 {
+            ms
+        } else {
+            0.9 * self.ui_ms + 0.1 * ms
+        };
+    }
+
+    fn shortcuts(&self, ui: &mut egui::Ui) -> Actions {
+        ui.input_mut(|i| Actions {
+            open: i.consume_key(Modifiers::COMMAND, Key::O),
+            save: i.consume_key(Modifiers::COMMAND, Key::S),
+            toggle_pause: i.consume_key(Modifiers::NONE, Key::Space),
+            ..Actions::default()
+        })
+    }
+
+    fn side_panel(&mut self, ui: &mut egui::Ui) -> Actions {
+        let mut actions = Actions::default();
+        if let Some(base) = self.base.clone() {
+            let before = self.settings.clone();
+            actions = panels::controls(ui, &mut self.settings, &base, self.worker.is_paused());
+            if self.settings != before {
+                self.settings_changed();
+            }
+        } else {
+            actions.open = ui.button("Open a scene…").clicked();
+            ui.label("or drop a scene file (.toml) onto the window.");
+        }
+        ui.separator();
+        if let Some(frame) = &self.frame {
+            ui.label(panels::status_text(frame, self.worker.is_paused()));
+            let rmse = frame
+                .estimated_rmse
+                .map_or(String::new(), |e| format!(" · est. RMSE {e:.4}"));
+            let first = self.first_image.map_or(String::new(), |d| {
+                format!("first image {} ms · ", d.as_millis())
+            });
+            ui.label(format!("{}×{}{rmse}", frame.width, frame.height));
+            ui.label(format!("{first}UI {:.1} ms/frame", self.ui_ms));
+        }
+        if let Some(notice) = &self.notice {
+            ui.label(notice.clone());
+        }
+        if let Some(e) = &self.error {
+            ui.colored_label(ui.visuals().error_fg_color, e.clone());
+        }
+        actions
+    }
+
+    fn image_panel(&mut self, ui: &mut egui::Ui) {
+        match (&self.texture, &self.frame) {
+            (Some(texture), Some(frame)) => {
+                let size = Vec2::new(frame.width as f32, frame.height as f32);
+                self.view.show(ui, texture, size);
+            }
+            _ => {
+                ui.centered_and_justified(|ui| ui.label("No image yet"));
+            }
+        }
+    }
+
+    fn act(&mut self, a: Actions) {
+        if a.open {
+            if let Some(path) = rfd::FileDialog::new()
+                .add_filter("penumbra scene", &["toml"])
+                .pick_file()
+            {
+                self.open(&path);
+            }
+        }
+        if a.save {
+            let dialog = rfd::FileDialog::new()
+                .set_file_name(self.default_snapshot_name())
+                .add_filter("PNG image", &["png"])
+                .add_filter("OpenEXR (linear float)", &["exr"]);
+            if let Some(path) = dialog.save_file() {
+                self.notice = Some(match self.save_snapshot(&path) {
+                    Ok(()) => format!("saved {}", path.display()),
+                    Err(e) => e,
+                });
+            }
+        }
+        if a.toggle_pause {
+            self.toggle_pause();
+        }
+        if a.restart {
+            self.restart();
+        }
+        if a.fit {
+            self.view = ImageView::default();
+        }
+        if a.actual_size {
+            self.view.actual_size();
+        }
+    }
+}
+
+impl eframe::App for Previewer {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        Previewer::ui(self, ui);
+    }
+}
+
+fn merge(a: Actions, b: Actions) -> Actions {
+    Actions {
+        open: a.open || b.open,
+        save: a.save || b.save,
+        toggle_pause: a.toggle_pause || b.toggle_pause,
+        restart: a.restart || b.restart,
+        fit: a.fit || b.fit,
+        actual_size: a.actual_size || b.actual_size,
+    }
+}
+
+fn file_stamp(path: &Path) -> Option<FileStamp> {
+    let m = std::fs::metadata(path).ok()?;
+    Some((m.modified().ok()?, m.len()))
+}
+
+/// The settings of no scene, before one is opened.
+fn empty_scene() -> Scene {
+    scene::parse(
+        "[camera]\neye = [0, 0, 1]\nlook_at = [0, 0, 0]\n",
+        Path::new("none.toml"),
+    )
+    .expect("the empty scene is valid")
+}

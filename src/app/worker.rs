@@ -1,0 +1,256 @@
+//! The render worker: a thread of its own that runs passes on a private rayon pool and hands
+//! finished passes to whoever drives it (the previewer's UI thread), which never waits.
+//!
+//! The driver sends [`Job`]s (a scene with its hierarchy) tagged with a generation number.
+//! Starting a job bumps the shared generation, which the running pass checks before every
+//! row, so a stale pass is abandoned within one row's time and leaves the film untouched.
+//! Only the newest unstarted job is kept, so any burst of changes costs one restart.
+
+use crate::bvh::Bvh;
+use crate::color::{to_srgb8, Rgb};
+use crate::render::{RenderSession, SessionStats};
+use crate::scene::Scene;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+
+/// A render to start: the scene to render and the hierarchy over its primitives.
+pub struct Job {
+    /// Tags every frame this job produces.
+    pub generation: u64,
+    /// The scene, with the previewer's settings applied.
+    pub scene: Scene,
+    /// Hierarchy over `scene.primitives`, shared across jobs with the same geometry.
+    pub bvh: Arc<Bvh>,
+    /// Display exposure for the tone-mapped image.
+    pub exposure: f32,
+}
+
+/// One finished pass, resolved and tone-mapped.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    /// The job it belongs to.
+    pub generation: u64,
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Linear radiance, row-major, the mean of `stats.passes` passes.
+    pub linear: Vec<Rgb>,
+    /// The same, exposed and encoded as 8-bit sRGB (RGB triplets).
+    pub srgb: Vec<u8>,
+    /// Exposure used for `srgb`.
+    pub exposure: f32,
+    /// Totals of the session so far.
+    pub stats: SessionStats,
+    /// Target sample count when the frame was made.
+    pub target: u32,
+    /// Estimated RMSE of the image (from the even/odd pass split).
+    pub estimated_rmse: Option<f64>,
+}
+
+/// What the driver asks of the worker, guarded by one mutex.
+struct Control {
+    job: Option<Job>,
+    target: Option<u32>,
+    exposure: f32,
+    retonemap: bool,
+    quit: bool,
+    error: Option<String>,
+}
+
+struct Shared {
+    control: Mutex<Control>,
+    wake: Condvar,
+    generation: AtomicU64,
+    paused: AtomicBool,
+    busy: AtomicBool,
+    latest: Mutex<Option<Frame>>,
+    notify: Box<dyn Fn() + Send + Sync>,
+}
+
+/// The handle to the worker thread; dropping it stops the thread.
+pub struct Worker {
+    shared: Arc<Shared>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Worker {
+    /// Starts the worker with a rayon pool of `threads` threads (0 = one per core).
+    /// `notify` is called after every published frame (the UI's `request_repaint`).
+    pub fn spawn(threads: usize, notify: impl Fn() + Send + Sync + 'static) -> Self {
+        let shared = Arc::new(Shared {
+            control: Mutex::new(Control {
+                job: None,
+                target: None,
+                exposure: 1.0,
+                retonemap: false,
+                quit: false,
+                error: None,
+            }),
+            wake: Condvar::new(),
+            generation: AtomicU64::new(0),
+            paused: AtomicBool::new(false),
+            busy: AtomicBool::new(false),
+            latest: Mutex::new(None),
+            notify: Box::new(notify),
+        });
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .thread_name(|i| format!("penumbra-render-{i}"))
+            .build()
+            .expect("the render thread pool starts");
+        let worker_shared = Arc::clone(&shared);
+        let thread = std::thread::Builder::new()
+            .name("penumbra-worker".into())
+            .spawn(move || pool.install(|| run(&worker_shared)))
+            .expect("the worker thread starts");
+        Self {
+            shared,
+            thread: Some(thread),
+        }
+    }
+
+    /// Replaces whatever is rendering with `job`; the running pass is abandoned.
+    pub fn start(&self, job: Job) {
+        let mut c = lock(&self.shared.control);
+        self.shared
+            .generation
+            .store(job.generation, Ordering::SeqCst);
+        c.exposure = job.exposure;
+        c.target = None;
+        c.job = Some(job);
+        self.shared.wake.notify_all();
+    }
+
+    /// Changes the sample target of the running job without restarting it.
+    pub fn set_target(&self, samples: u32) {
+        lock(&self.shared.control).target = Some(samples);
+        self.shared.wake.notify_all();
+    }
+
+    /// Re-encodes the current image with a new exposure; the render is not touched.
+    pub fn set_exposure(&self, exposure: f32) {
+        let mut c = lock(&self.shared.control);
+        c.exposure = exposure;
+        c.retonemap = true;
+        self.shared.wake.notify_all();
+    }
+
+    /// Pauses (abandoning the pass in flight) or resumes.
+    pub fn set_paused(&self, paused: bool) {
+        let _c = lock(&self.shared.control);
+        self.shared.paused.store(paused, Ordering::SeqCst);
+        self.shared.wake.notify_all();
+    }
+
+    /// Whether the worker is paused.
+    pub fn is_paused(&self) -> bool {
+        self.shared.paused.load(Ordering::SeqCst)
+    }
+
+    /// Whether a pass is being rendered right now.
+    pub fn is_busy(&self) -> bool {
+        self.shared.busy.load(Ordering::SeqCst)
+    }
+
+    /// The newest finished frame since the last call, if any.
+    pub fn take_frame(&self) -> Option<Frame> {
+        lock(&self.shared.latest).take()
+    }
+
+    /// A job the worker could not start (for example, out of memory for the film).
+    pub fn take_error(&self) -> Option<String> {
+        lock(&self.shared.control).error.take()
+    }
+}
+
+impl Drop for Worker {
+    fn drop(&mut self) {
+        lock(&self.shared.control).quit = true;
+        self.shared.generation.fetch_add(1, Ordering::SeqCst);
+        self.shared.wake.notify_all();
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// A poisoned lock only means another thread panicked mid-update of plain values; the
+/// values are still usable, and the worker must not take the UI down with it.
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// The worker loop: wait for something to do, do one step of it, publish.
+fn run(shared: &Shared) {
+    let mut session: Option<(u64, RenderSession)> = None;
+    loop {
+        let (retonemap, exposure) = {
+            let mut c = lock(&shared.control);
+            loop {
+                let idle = session.as_ref().is_none_or(|(_, s)| s.is_done())
+                    || shared.paused.load(Ordering::SeqCst);
+                if c.quit || c.job.is_some() || c.target.is_some() || c.retonemap || !idle {
+                    break;
+                }
+                c = shared.wake.wait(c).unwrap_or_else(|e| e.into_inner());
+            }
+            if c.quit {
+                return;
+            }
+            if let Some(job) = c.job.take() {
+                // Drop the old session first, so two films never coexist.
+                session = None;
+                match RenderSession::with_bvh(job.scene, job.bvh) {
+                    Ok(s) => session = Some((job.generation, s)),
+                    Err(e) => c.error = Some(e),
+                }
+            }
+            if let (Some(target), Some((_, s))) = (c.target.take(), session.as_mut()) {
+                s.set_target(target);
+            }
+            (std::mem::take(&mut c.retonemap), c.exposure)
+        };
+        let Some((generation, s)) = session.as_mut() else {
+            continue;
+        };
+        let generation = *generation;
+        if retonemap && s.film().passes() > 0 {
+            publish(shared, generation, s, exposure);
+        }
+        if s.is_done() || shared.paused.load(Ordering::SeqCst) {
+            continue;
+        }
+        shared.busy.store(true, Ordering::SeqCst);
+        let stop = || {
+            shared.generation.load(Ordering::Relaxed) != generation
+                || shared.paused.load(Ordering::Relaxed)
+        };
+        let finished = s.run_pass(&stop).is_some();
+        shared.busy.store(false, Ordering::SeqCst);
+        if finished {
+            let exposure = lock(&shared.control).exposure;
+            publish(shared, generation, s, exposure);
+        }
+    }
+}
+
+fn publish(shared: &Shared, generation: u64, s: &RenderSession, exposure: f32) {
+    let film = s.film();
+    let linear = film.resolve();
+    let srgb = linear.iter().flat_map(|&c| to_srgb8(c, exposure)).collect();
+    let frame = Frame {
+        generation,
+        width: film.width(),
+        height: film.height(),
+        linear,
+        srgb,
+        exposure,
+        stats: s.stats(),
+        target: s.scene().settings.samples,
+        estimated_rmse: film.estimated_rmse(),
+    };
+    *lock(&shared.latest) = Some(frame);
+    (shared.notify)();
+}

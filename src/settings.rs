@@ -1,0 +1,295 @@
+//! The parameters a user changes while previewing: every slider of the previewer, as one
+//! value that can be compared, clamped, saved with a snapshot and applied to a base scene.
+//!
+//! A [`Settings`] starts from the scene file's values; [`Settings::apply`] gives the scene to
+//! render. Which changes invalidate the accumulated image is decided here, in one place
+//! ([`Settings::restart_needed`]), so the previewer and any other driver agree.
+
+use crate::sampling::SamplerKind;
+use crate::scene::{RenderSettings, Scene, MAX_DEPTH, MAX_SAMPLES};
+use serde::{Deserialize, Serialize};
+use std::f32::consts::FRAC_PI_2;
+
+/// Resolution scales offered for quick exploration.
+pub const RESOLUTION_SCALES: [f32; 3] = [0.25, 0.5, 1.0];
+/// Largest multiplier of the global spread and radius sliders.
+pub const MAX_MULTIPLIER: f32 = 4.0;
+/// Exposure range, in stops either side of 0.
+pub const MAX_EXPOSURE_STOPS: f32 = 8.0;
+
+/// Everything the previewer's controls set.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Settings {
+    /// Target samples per pixel.
+    pub samples: u32,
+    /// Sample pattern, by scene-file name.
+    pub sampler: String,
+    /// Random seed.
+    pub seed: u64,
+    /// Reflection recursion limit.
+    pub max_depth: u32,
+    /// Fraction of the scene's resolution to render at, one of [`RESOLUTION_SCALES`].
+    pub resolution_scale: f32,
+    /// Display exposure in stops (tone mapping only: never restarts a render).
+    pub exposure_stops: f32,
+    /// Reflection spread of each material, radians, in the scene's material order.
+    pub spreads: Vec<f32>,
+    /// Multiplier on every spread.
+    pub spread_scale: f32,
+    /// Radius of each light, scene units, in the scene's light order.
+    pub light_radii: Vec<f32>,
+    /// Multiplier on every light radius.
+    pub radius_scale: f32,
+}
+
+impl Settings {
+    /// The settings a scene file describes.
+    pub fn from_scene(scene: &Scene) -> Self {
+        let s = &scene.settings;
+        Self {
+            samples: s.samples,
+            sampler: s.sampler.name().to_string(),
+            seed: s.seed,
+            max_depth: s.max_depth,
+            resolution_scale: 1.0,
+            exposure_stops: 0.0,
+            spreads: scene.materials.iter().map(|m| m.spread).collect(),
+            spread_scale: 1.0,
+            light_radii: scene.lights.iter().map(|l| l.radius).collect(),
+            radius_scale: 1.0,
+        }
+    }
+
+    /// A copy with every value forced into its valid range (NaN to the default) and the
+    /// per-material and per-light lists fitted to `scene`, so no combination can break a
+    /// render.
+    pub fn clamped(&self, scene: &Scene) -> Self {
+        let base = Self::from_scene(scene);
+        let fit = |v: f32, lo: f32, hi: f32, default: f32| {
+            if v.is_nan() {
+                default
+            } else {
+                v.clamp(lo, hi)
+            }
+        };
+        let fit_list = |user: &[f32], base: &[f32], hi: f32| -> Vec<f32> {
+            base.iter()
+                .enumerate()
+                .map(|(i, &b)| fit(user.get(i).copied().unwrap_or(b), 0.0, hi, b))
+                .collect()
+        };
+        let scale = RESOLUTION_SCALES
+            .iter()
+            .copied()
+            .min_by(|a, b| {
+                (a - self.resolution_scale)
+                    .abs()
+                    .total_cmp(&(b - self.resolution_scale).abs())
+            })
+            .unwrap_or(1.0);
+        Self {
+            samples: self.samples.clamp(1, MAX_SAMPLES),
+            sampler: SamplerKind::from_name(&self.sampler)
+                .map_or(base.sampler, |k| k.name().to_string()),
+            seed: self.seed,
+            max_depth: self.max_depth.min(MAX_DEPTH),
+            resolution_scale: if self.resolution_scale.is_nan() {
+                1.0
+            } else {
+                scale
+            },
+            exposure_stops: fit(
+                self.exposure_stops,
+                -MAX_EXPOSURE_STOPS,
+                MAX_EXPOSURE_STOPS,
+                0.0,
+            ),
+            spreads: fit_list(&self.spreads, &base.spreads, FRAC_PI_2),
+            spread_scale: fit(self.spread_scale, 0.0, MAX_MULTIPLIER, 1.0),
+            light_radii: fit_list(&self.light_radii, &base.light_radii, f32::MAX),
+            radius_scale: fit(self.radius_scale, 0.0, MAX_MULTIPLIER, 1.0),
+        }
+    }
+
+    /// The exposure as a linear factor, `2^stops`.
+    pub fn exposure(&self) -> f32 {
+        self.exposure_stops.exp2()
+    }
+
+    /// The scene to render: `base` with these settings (clamped) applied.
+    pub fn apply(&self, base: &Scene) -> Scene {
+        let s = self.clamped(base);
+        let mut scene = base.clone();
+        let size = |n: u32| ((n as f32 * s.resolution_scale).round() as u32).max(1);
+        scene.settings = RenderSettings {
+            width: size(base.settings.width),
+            height: size(base.settings.height),
+            samples: s.samples,
+            sampler: SamplerKind::from_name(&s.sampler).unwrap_or_default(),
+            max_depth: s.max_depth,
+            seed: s.seed,
+            ..base.settings
+        };
+        for (m, spread) in scene.materials.iter_mut().zip(&s.spreads) {
+            m.spread = (spread * s.spread_scale).min(FRAC_PI_2);
+        }
+        for (l, r) in scene.lights.iter_mut().zip(&s.light_radii) {
+            l.radius = r * s.radius_scale;
+        }
+        scene
+    }
+
+    /// Whether going from `self` to `new` changes what the image means. Exposure is display
+    /// only, and a new sample target only says how far to go: the passes so far stay valid.
+    pub fn restart_needed(&self, new: &Settings) -> bool {
+        let strip = |s: &Settings| Settings {
+            samples: 0,
+            exposure_stops: 0.0,
+            ..s.clone()
+        };
+        strip(self) != strip(new)
+    }
+
+    /// After the scene file changed from `old_base` to `new_base`, keeps each value the user
+    /// set where the file left it unchanged, and takes the file's value where it changed.
+    pub fn rebase(&self, old_base: &Scene, new_base: &Scene) -> Self {
+        let (old, new) = (Self::from_scene(old_base), Self::from_scene(new_base));
+        let pick = |user: f32, o: Option<&f32>, n: f32| if o == Some(&n) { user } else { n };
+        let list = |user: &[f32], old: &[f32], new: &[f32]| -> Vec<f32> {
+            new.iter()
+                .enumerate()
+                .map(|(i, &n)| pick(user.get(i).copied().unwrap_or(n), old.get(i), n))
+                .collect()
+        };
+        Self {
+            samples: if old.samples == new.samples {
+                self.samples
+            } else {
+                new.samples
+            },
+            sampler: if old.sampler == new.sampler {
+                self.sampler.clone()
+            } else {
+                new.sampler
+            },
+            seed: if old.seed == new.seed {
+                self.seed
+            } else {
+                new.seed
+            },
+            max_depth: if old.max_depth == new.max_depth {
+                self.max_depth
+            } else {
+                new.max_depth
+            },
+            spreads: list(&self.spreads, &old.spreads, &new.spreads),
+            light_radii: list(&self.light_radii, &old.light_radii, &new.light_radii),
+            ..self.clone()
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    const SRC: &str = r#"
+[render]
+width = 64
+height = 48
+[camera]
+eye = [0, 1, 5]
+look_at = [0, 1, 0]
+[materials.chrome]
+reflect = 0.9
+spread = 0.1
+[[lights]]
+center = [0, 5, 0]
+radius = 0.5
+intensity = 60
+[[spheres]]
+center = [0, 1, 0]
+radius = 1
+material = "chrome"
+"#;
+
+    fn scene(src: &str) -> Scene {
+        crate::scene::parse(src, Path::new("s.toml")).unwrap()
+    }
+
+    #[test]
+    fn apply_scales_spreads_radii_and_resolution() {
+        let base = scene(SRC);
+        let mut s = Settings::from_scene(&base);
+        s.spread_scale = 2.0;
+        s.light_radii[0] = 0.25;
+        s.radius_scale = 4.0;
+        s.resolution_scale = 0.25;
+        let out = s.apply(&base);
+        assert!((out.materials[0].spread - 0.2).abs() < 1e-6);
+        assert_eq!(out.lights[0].radius, 1.0);
+        assert_eq!((out.settings.width, out.settings.height), (16, 12));
+    }
+
+    #[test]
+    fn clamping_tames_every_extreme() {
+        let base = scene(SRC);
+        let mut s = Settings::from_scene(&base);
+        s.samples = 0;
+        s.sampler = "nonsense".into();
+        s.max_depth = 10_000;
+        s.resolution_scale = f32::NAN;
+        s.exposure_stops = f32::INFINITY;
+        s.spreads = vec![f32::NAN, 3.0];
+        s.spread_scale = -1.0;
+        s.light_radii = vec![-5.0];
+        s.radius_scale = f32::NAN;
+        let c = s.clamped(&base);
+        assert_eq!(c.samples, 1);
+        assert_eq!(c.sampler, "jittered");
+        assert_eq!(c.max_depth, MAX_DEPTH);
+        assert_eq!(c.resolution_scale, 1.0);
+        assert_eq!(c.exposure_stops, MAX_EXPOSURE_STOPS);
+        assert_eq!(
+            c.spreads,
+            vec![0.1],
+            "NaN falls back to the scene's value; extra entries go"
+        );
+        assert_eq!(
+            (c.spread_scale, c.light_radii[0], c.radius_scale),
+            (0.0, 0.0, 1.0)
+        );
+    }
+
+    #[test]
+    fn only_meaningful_changes_restart() {
+        let s = Settings::from_scene(&scene(SRC));
+        let mut t = s.clone();
+        t.exposure_stops = 2.0;
+        t.samples = 1000;
+        assert!(!s.restart_needed(&t), "exposure and target only");
+        t.light_radii[0] = 0.1;
+        assert!(s.restart_needed(&t));
+    }
+
+    #[test]
+    fn rebase_keeps_user_values_the_file_did_not_touch() {
+        let old = scene(SRC);
+        let new = scene(&SRC.replace("radius = 0.5", "radius = 0.7"));
+        let mut user = Settings::from_scene(&old);
+        user.spreads[0] = 0.3;
+        user.light_radii[0] = 0.2;
+        user.exposure_stops = 1.0;
+        let r = user.rebase(&old, &new);
+        assert_eq!(
+            r.spreads[0], 0.3,
+            "the file kept the spread: the user's value stays"
+        );
+        assert_eq!(
+            r.light_radii[0], 0.7,
+            "the file changed the radius: its value wins"
+        );
+        assert_eq!(r.exposure_stops, 1.0);
+    }
+}

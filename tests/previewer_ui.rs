@@ -1,0 +1,171 @@
+//! The previewer's UI logic, driven through egui_kittest without a window: sliders found by
+//! their accessible labels change the settings and restart the worker; the status line
+//! counts passes; a broken scene shows its error and keeps the last image.
+#![cfg(feature = "gui")]
+
+use egui::accesskit::Role;
+use egui_kittest::kittest::Queryable;
+use egui_kittest::Harness;
+use penumbra::app::Previewer;
+use std::path::Path;
+use std::sync::atomic::AtomicU8;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+const SCENE: &str = r#"
+[render]
+width = 64
+height = 48
+samples = 6
+[camera]
+eye = [0, 1, 5]
+look_at = [0, 1, 0]
+[materials.floor]
+[materials.chrome]
+reflect = 0.9
+spread = 0.05
+[[lights]]
+center = [0, 5, 0]
+radius = 0.5
+intensity = 60
+[[spheres]]
+center = [0, 1, 0]
+radius = 1
+material = "chrome"
+[[triangles]]
+vertices = [[-4, 0, -4], [-4, 0, 4], [4, 0, 4]]
+material = "floor"
+"#;
+
+fn scene_file(tag: &str, src: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("penumbra-ui-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("scene.toml");
+    std::fs::write(&path, src).unwrap();
+    path
+}
+
+fn harness(path: &Path) -> Harness<'static, Previewer> {
+    let mut app = Previewer::new(2, None, Arc::new(AtomicU8::new(0)));
+    app.open(path);
+    Harness::builder()
+        .with_size(egui::vec2(1100.0, 700.0))
+        .build_ui_state(|ui, app: &mut Previewer| app.ui(ui), app)
+}
+
+/// Steps the UI until `done` holds (up to 20 s of real time).
+fn step_until(h: &mut Harness<'static, Previewer>, done: impl Fn(&Previewer) -> bool) {
+    let start = Instant::now();
+    while !done(h.state()) {
+        assert!(start.elapsed() < Duration::from_secs(20), "timed out");
+        h.step();
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    h.step();
+}
+
+#[test]
+fn slider_changes_settings_generation_and_restarts_the_worker() {
+    let path = scene_file("slider", SCENE);
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.frame().is_some_and(|f| f.stats.passes == 6));
+    let generation = h.state().generation();
+    h.get_by_role_and_label(Role::Slider, "Light 1 radius")
+        .set_value_accesskit(0.2);
+    h.step();
+    assert_eq!(h.state().settings.light_radii[0], 0.2);
+    assert_eq!(
+        h.state().generation(),
+        generation + 1,
+        "a radius change restarts"
+    );
+    step_until(&mut h, |a| {
+        a.frame()
+            .is_some_and(|f| f.generation == generation + 1 && f.stats.passes == 6)
+    });
+
+    // Exposure is display only: no restart.
+    h.get_by_role_and_label(Role::Slider, "Exposure (stops)")
+        .set_value_accesskit(1.0);
+    h.step();
+    assert_eq!(h.state().settings.exposure_stops, 1.0);
+    assert_eq!(h.state().generation(), generation + 1);
+
+    // An out-of-range value is clamped, not passed on.
+    h.get_by_role_and_label(Role::Slider, "Spread ×")
+        .set_value_accesskit(1e9);
+    h.step();
+    assert!(h.state().settings.spread_scale <= penumbra::settings::MAX_MULTIPLIER);
+}
+
+#[test]
+fn status_line_reports_the_pass_count() {
+    let path = scene_file("status", SCENE);
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.frame().is_some_and(|f| f.stats.passes == 6));
+    h.get_by_label_contains("pass 6 / 6 (done)");
+}
+
+#[test]
+fn a_broken_scene_shows_its_error_and_keeps_the_last_image() {
+    let path = scene_file("broken", SCENE);
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.frame().is_some_and(|f| f.stats.passes == 6));
+    std::fs::write(&path, SCENE.replace("radius = 1\n", "radius = -1\n")).unwrap();
+    h.state_mut().open(&path);
+    h.step();
+    let shown = h.state().error().expect("the error is shown").to_string();
+    assert!(
+        shown.contains("scene.toml:19:10: spheres[0].radius"),
+        "{shown}"
+    );
+    h.get_by_label_contains("spheres[0].radius");
+    assert!(h.state().frame().is_some(), "the last good image stays");
+}
+
+#[test]
+fn a_snapshot_is_reproduced_by_render_settings_from() {
+    let path = scene_file("reproduce", SCENE);
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.frame().is_some());
+    {
+        let app = h.state_mut();
+        app.settings.light_radii[0] = 0.3;
+        app.settings.spread_scale = 2.0;
+        app.settings.exposure_stops = 0.5;
+        app.settings.seed = 11;
+        app.settings_changed();
+    }
+    let generation = h.state().generation();
+    step_until(&mut h, |a| {
+        a.frame()
+            .is_some_and(|f| f.generation == generation && f.stats.passes == 6)
+    });
+    let dir = path.parent().unwrap();
+    let snap = dir.join("snap.png");
+    h.state().save_snapshot(&snap).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_penumbra"))
+        .args([
+            "render",
+            "scene.toml",
+            "-o",
+            "again.png",
+            "--settings-from",
+            "snap.png",
+        ])
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let a = image::open(&snap).unwrap().into_rgb8();
+    let b = image::open(dir.join("again.png")).unwrap().into_rgb8();
+    assert_eq!(
+        a.as_raw(),
+        b.as_raw(),
+        "the CLI reproduces the previewer's image exactly"
+    );
+}

@@ -1,0 +1,137 @@
+//! The previewer's render worker without a window: cancellation, restart, pause, and a
+//! storm of parameter changes.
+#![cfg(feature = "gui")]
+
+mod common;
+use penumbra::app::worker::{Frame, Job, Worker};
+use penumbra::bvh::Bvh;
+use penumbra::render::RenderSession;
+use penumbra::scene::Scene;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// A scene whose passes take tens of milliseconds, so there is time to interrupt one.
+fn slow_scene(radius: f32, samples: u32) -> Scene {
+    let mut s = penumbra::scene::load(std::path::Path::new("scenes/demo.toml")).unwrap();
+    s.settings.width = 320;
+    s.settings.height = 240;
+    s.settings.samples = samples;
+    s.lights[0].radius = radius;
+    s
+}
+
+fn job(generation: u64, scene: Scene, bvh: &Arc<Bvh>) -> Job {
+    Job {
+        generation,
+        scene,
+        bvh: Arc::clone(bvh),
+        exposure: 1.0,
+    }
+}
+
+/// Waits (up to 20 s) for a frame satisfying `done`, returning it.
+fn wait_for(worker: &Worker, done: impl Fn(&Frame) -> bool) -> Frame {
+    let start = Instant::now();
+    loop {
+        if let Some(f) = worker.take_frame() {
+            if done(&f) {
+                return f;
+            }
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "timed out waiting for a frame"
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+fn bits(v: &[penumbra::color::Rgb]) -> Vec<u32> {
+    v.iter()
+        .flat_map(|c| c.to_array())
+        .map(f32::to_bits)
+        .collect()
+}
+
+#[test]
+fn restart_mid_pass_leaves_no_sample_of_the_old_settings() {
+    let base = slow_scene(0.8, 4);
+    let bvh = Arc::new(Bvh::build(base.primitives.clone()));
+    let worker = Worker::spawn(2, || {});
+    worker.start(job(1, slow_scene(0.8, 50), &bvh));
+    // Let it finish a pass, then change the light radius while the next one is running.
+    wait_for(&worker, |f| f.generation == 1 && f.stats.passes >= 1);
+    let start = Instant::now();
+    while !worker.is_busy() {
+        assert!(start.elapsed() < Duration::from_secs(5));
+        std::hint::spin_loop();
+    }
+    worker.start(job(2, slow_scene(0.1, 4), &bvh));
+    let got = wait_for(&worker, |f| f.generation == 2 && f.stats.passes == 4);
+    // A clean render with the new radius and the same seed must match bit for bit.
+    let mut clean = RenderSession::with_bvh(slow_scene(0.1, 4), Arc::clone(&bvh)).unwrap();
+    while !clean.is_done() {
+        clean.run_pass(&|| false).unwrap();
+    }
+    assert_eq!(bits(&got.linear), bits(&clean.film().resolve()));
+}
+
+#[test]
+fn pause_stops_the_pass_count_and_resume_continues() {
+    let scene = slow_scene(0.8, 10_000);
+    let bvh = Arc::new(Bvh::build(scene.primitives.clone()));
+    let worker = Worker::spawn(2, || {});
+    worker.start(job(1, scene, &bvh));
+    wait_for(&worker, |f| f.stats.passes >= 2);
+    worker.set_paused(true);
+    std::thread::sleep(Duration::from_millis(200));
+    let _ = worker.take_frame(); // the pass that may have finished as the pause came in
+    std::thread::sleep(Duration::from_millis(400));
+    assert!(
+        worker.take_frame().is_none(),
+        "no pass may finish while paused"
+    );
+    assert!(!worker.is_busy());
+    worker.set_paused(false);
+    wait_for(&worker, |_| true);
+}
+
+#[test]
+fn a_thousand_rapid_changes_neither_deadlock_nor_leak() {
+    let scene = slow_scene(0.8, 2);
+    let bvh = Arc::new(Bvh::build(scene.primitives.clone()));
+    let worker = Worker::spawn(2, || {});
+    for generation in 1..=1000u64 {
+        let mut s = scene.clone();
+        s.lights[0].radius = (generation % 17) as f32 * 0.05;
+        s.materials[0].spread = (generation % 5) as f32 * 0.1;
+        worker.start(job(generation, s, &bvh));
+        if generation % 100 == 0 {
+            worker.set_paused(generation % 200 == 0);
+            worker.set_exposure(generation as f32 / 1000.0);
+        }
+    }
+    worker.set_paused(false);
+    let last = wait_for(&worker, |f| f.generation == 1000 && f.stats.passes == 2);
+    assert_eq!(last.target, 2);
+    // Only the test and the finished session hold the hierarchy: no job was left behind.
+    assert_eq!(Arc::strong_count(&bvh), 2);
+    drop(worker);
+    assert_eq!(
+        Arc::strong_count(&bvh),
+        1,
+        "dropping the worker releases its session"
+    );
+}
+
+#[test]
+fn raising_the_target_continues_instead_of_restarting() {
+    let scene = slow_scene(0.8, 3);
+    let bvh = Arc::new(Bvh::build(scene.primitives.clone()));
+    let worker = Worker::spawn(2, || {});
+    worker.start(job(1, scene, &bvh));
+    wait_for(&worker, |f| f.stats.passes == 3);
+    worker.set_target(6);
+    let f = wait_for(&worker, |f| f.stats.passes == 6);
+    assert_eq!((f.generation, f.target), (1, 6));
+}
