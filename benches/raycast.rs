@@ -34,10 +34,7 @@ fn terrain() -> Vec<Primitive> {
         for j in 0..GRID {
             let (a, b, c, d) = (p(i, j), p(i + 1, j), p(i + 1, j + 1), p(i, j + 1));
             for v in [[a, c, b], [a, d, c]] {
-                prims.push(Primitive {
-                    shape: Shape::Triangle(Triangle { v }),
-                    material: 0,
-                });
+                prims.push(Primitive::new(Shape::Triangle(Triangle { v }), 0));
             }
         }
     }
@@ -46,13 +43,13 @@ fn terrain() -> Vec<Primitive> {
         let [w, r] = unit_pair(hash_with(12, k));
         let (x, z) = (u * 36.0 - 18.0, v * 36.0 - 18.0);
         let radius = 0.1 + 0.4 * r;
-        prims.push(Primitive {
-            shape: Shape::Sphere(Sphere {
+        prims.push(Primitive::new(
+            Shape::Sphere(Sphere {
                 center: Point3::new(x, height(x, z) + radius + 2.0 * w, z),
                 radius,
             }),
-            material: 0,
-        });
+            0,
+        ));
     }
     prims
 }
@@ -95,7 +92,7 @@ fn shadow_rays(bvh: &Bvh) -> Vec<(Ray, f32)> {
     let light = Point3::new(5.0, 12.0, 4.0);
     camera_rays()
         .iter()
-        .filter_map(|r| bvh.intersect(r, f32::INFINITY))
+        .filter_map(|r| bvh.intersect(r, f32::INFINITY, &[]))
         .map(|h| {
             let to = light - h.point;
             (h.spawn(to.normalize()), to.length())
@@ -111,13 +108,13 @@ fn bench_bvh(c: &mut Criterion) {
     g.bench_function("build_405k_tris_300_spheres", |b| {
         b.iter_batched(
             || prims.clone(),
-            |p| black_box(Bvh::build(p)),
+            |p| black_box(Bvh::build(p, [0.0; 2])),
             BatchSize::LargeInput,
         )
     });
     g.finish();
 
-    let bvh = Bvh::build(prims);
+    let bvh = Bvh::build(prims, [0.0; 2]);
     let mut g = c.benchmark_group("rays_1_thread");
     g.sample_size(20).measurement_time(Duration::from_secs(4));
     let camera = camera_rays();
@@ -126,7 +123,7 @@ fn bench_bvh(c: &mut Criterion) {
         b.iter(|| {
             camera
                 .iter()
-                .filter(|r| bvh.intersect(r, f32::INFINITY).is_some())
+                .filter(|r| bvh.intersect(r, f32::INFINITY, &[]).is_some())
                 .count()
         })
     });
@@ -136,7 +133,7 @@ fn bench_bvh(c: &mut Criterion) {
         b.iter(|| {
             incoherent
                 .iter()
-                .filter(|r| bvh.intersect(r, f32::INFINITY).is_some())
+                .filter(|r| bvh.intersect(r, f32::INFINITY, &[]).is_some())
                 .count()
         })
     });

@@ -6,7 +6,7 @@
 //! A wide node is 128 bytes (two cache lines, aligned); unused child slots hold inverted
 //! boxes that no ray can enter.
 
-use crate::geometry::{Hit, Primitive, RawHit, RayQuery};
+use crate::geometry::{Hit, Primitive, RawHit, RayQuery, TriangleAttributes};
 use crate::math::{Aabb, Interval, Point3, Ray};
 use arrayvec::ArrayVec;
 use glam::{Vec3A, Vec4};
@@ -134,13 +134,14 @@ impl BinNode {
 }
 
 impl Bvh {
-    /// Builds the hierarchy over `prims` (which may be empty).
-    pub fn build(prims: Vec<Primitive>) -> Self {
+    /// Builds the hierarchy over `prims` (which may be empty), bounding moving primitives
+    /// over the whole `shutter` interval.
+    pub fn build(prims: Vec<Primitive>, shutter: [f32; 2]) -> Self {
         let mut items: Vec<BuildItem> = prims
             .iter()
             .enumerate()
             .map(|(i, p)| {
-                let bounds = p.bounds();
+                let bounds = p.bounds(shutter);
                 BuildItem {
                     bounds,
                     centroid: bounds.centroid(),
@@ -175,8 +176,14 @@ impl Bvh {
         self.bounds
     }
 
-    /// The nearest hit along `ray` with `t < t_max`.
-    pub fn intersect(&self, ray: &Ray, t_max: f32) -> Option<Hit> {
+    /// The nearest hit along `ray` with `t < t_max`; `attributes` is the scene's table of
+    /// triangle uvs and normals.
+    pub fn intersect(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+        attributes: &[TriangleAttributes],
+    ) -> Option<Hit> {
         let q = RayQuery::new(*ray);
         let mut best: Option<(RawHit, usize)> = None;
         let mut range = Interval::new(0.0, t_max);
@@ -186,7 +193,7 @@ impl Bvh {
             best = Some((raw, prim));
             Some(false)
         });
-        best.map(|(raw, i)| self.prims[i].hit(ray, raw))
+        best.map(|(raw, i)| self.prims[i].hit(ray, raw, attributes))
     }
 
     /// Whether anything blocks `ray` before `t_max` (stops at the first blocker).
@@ -430,13 +437,13 @@ mod tests {
             .map(|i| {
                 let [a, b] = unit_pair(hash_with(1, i as u64));
                 let [c, r] = unit_pair(hash_with(2, i as u64));
-                Primitive {
-                    shape: Shape::Sphere(Sphere {
+                Primitive::new(
+                    Shape::Sphere(Sphere {
                         center: Point3::new(a, b, c) * 20.0 - 10.0,
                         radius: 0.05 + 0.5 * r,
                     }),
-                    material: 0,
-                }
+                    0,
+                )
             })
             .collect()
     }
@@ -456,14 +463,14 @@ mod tests {
     #[test]
     fn closest_hit_agrees_with_brute_force() {
         let prims = spheres(500);
-        let bvh = Bvh::build(prims.clone());
+        let bvh = Bvh::build(prims.clone(), [0.0; 2]);
         assert_eq!(bvh.primitives().len(), 500);
         for i in 0..2000u64 {
             let [a, b] = unit_pair(hash_with(3, i));
             let [c, d] = unit_pair(hash_with(4, i));
             let dir = crate::sampling::warp::Cone { one_minus_cos: 2.0 }.sample((a, b).into());
             let ray = Ray::new(Point3::new(c, d, 0.5) * 30.0 - 15.0, dir);
-            let got = bvh.intersect(&ray, f32::INFINITY).map(|h| h.t);
+            let got = bvh.intersect(&ray, f32::INFINITY, &[]).map(|h| h.t);
             assert_eq!(got, brute_force(&prims, &ray), "ray {i}");
             assert_eq!(bvh.occluded(&ray, f32::INFINITY), got.is_some());
         }
@@ -471,42 +478,42 @@ mod tests {
 
     #[test]
     fn empty_and_coincident_inputs_build() {
-        let empty = Bvh::build(Vec::new());
+        let empty = Bvh::build(Vec::new(), [0.0; 2]);
         assert!(empty
-            .intersect(&Ray::new(Point3::ZERO, Dir3::X), f32::INFINITY)
+            .intersect(&Ray::new(Point3::ZERO, Dir3::X), f32::INFINITY, &[])
             .is_none());
         // 100 identical triangles: centroids coincide, so they must share one leaf.
-        let t = Primitive {
-            shape: Shape::Triangle(Triangle {
+        let t = Primitive::new(
+            Shape::Triangle(Triangle {
                 v: [Point3::ZERO, Point3::X, Point3::Y],
             }),
-            material: 0,
-        };
-        let bvh = Bvh::build(vec![t; 100]);
+            0,
+        );
+        let bvh = Bvh::build(vec![t; 100], [0.0; 2]);
         assert_eq!(bvh.node_count(), 0, "a single leaf needs no wide node");
         assert_eq!(std::mem::size_of::<Wide>(), 128);
         let ray = Ray::new(Point3::new(0.2, 0.2, 1.0), -Dir3::Z);
-        assert!((bvh.intersect(&ray, f32::INFINITY).unwrap().t - 1.0).abs() < 1e-6);
+        assert!((bvh.intersect(&ray, f32::INFINITY, &[]).unwrap().t - 1.0).abs() < 1e-6);
     }
 
     #[test]
     fn axis_parallel_rays_hit_flat_boxes() {
         // A floor is a zero-thickness box; rays along the axes produce 0 * inf in the slab test.
-        let floor = Primitive {
-            shape: Shape::Triangle(Triangle {
+        let floor = Primitive::new(
+            Shape::Triangle(Triangle {
                 v: [
                     Point3::new(-1.0, 0.0, -1.0),
                     Point3::new(1.0, 0.0, -1.0),
                     Point3::new(0.0, 0.0, 1.0),
                 ],
             }),
-            material: 0,
-        };
+            0,
+        );
         let ball = spheres(1)[0];
-        let bvh = Bvh::build(vec![floor, ball, floor]);
+        let bvh = Bvh::build(vec![floor, ball, floor], [0.0; 2]);
         let down = Ray::new(Point3::new(0.0, 30.0, 0.0), -Dir3::Y);
         let h = bvh
-            .intersect(&down, f32::INFINITY)
+            .intersect(&down, f32::INFINITY, &[])
             .expect("straight down onto the floor");
         assert_eq!((h.t, h.point.y), (30.0, 0.0));
     }

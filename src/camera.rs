@@ -1,14 +1,27 @@
-//! The pinhole camera: where each film position looks.
+//! The camera: a pinhole, or a thin lens when it has an aperture, with a shutter interval.
 //!
 //! Film coordinates run from (0, 0) at the top-left corner of the image to (1, 1) at the
 //! bottom-right, x to the right and y down, as image rows are stored.
+//!
+//! Scene block:
+//! ```toml
+//! [camera]
+//! eye = [0.0, 1.5, 6.0]
+//! look_at = [0.0, 0.8, 0.0]
+//! up = [0.0, 1.0, 0.0]
+//! fov = 40.0               # vertical field of view, degrees
+//! aperture = 0.0           # lens radius, scene units; 0 = pinhole (no lens sampling)
+//! focus_distance = 6.04    # distance to the plane in focus (default |look_at - eye|)
+//! shutter = [0.0, 0.0]     # open and close times; equal = no motion blur
+//! ```
 
 use crate::math::{Dir3, Point2, Point3, Ray};
+use crate::sampling::warp::concentric_disk;
 
-/// A pinhole camera with an orthonormal view basis.
+/// A camera with an orthonormal view basis.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Camera {
-    /// Centre of projection.
+    /// Centre of projection (the lens centre).
     pub eye: Point3,
     /// Unit vector to the right on the image.
     right: Dir3,
@@ -18,12 +31,19 @@ pub struct Camera {
     forward: Dir3,
     /// `tan(fov / 2)`: half the image height at unit distance.
     tan_half_fov: f32,
+    /// Lens radius, scene units; 0 for a pinhole.
+    pub aperture: f32,
+    /// Distance along `forward` to the plane in perfect focus.
+    pub focus_distance: f32,
+    /// Shutter open and close times.
+    pub shutter: [f32; 2],
 }
 
 impl Camera {
-    /// A camera at `eye` looking at `look_at`, with `up` giving the image's up direction and
-    /// `fov_degrees` the vertical field of view. The caller guarantees `eye != look_at`, `up`
-    /// not parallel to the view direction and `fov` in (0, 180) (the scene loader checks).
+    /// A pinhole camera at `eye` looking at `look_at`, with `up` giving the image's up
+    /// direction and `fov_degrees` the vertical field of view, focused at `look_at`, shutter
+    /// closed at time 0. The caller guarantees `eye != look_at`, `up` not parallel to the
+    /// view direction and `fov` in (0, 180) (the scene loader checks).
     pub fn new(eye: Point3, look_at: Point3, up: Dir3, fov_degrees: f32) -> Self {
         let forward = (look_at - eye).normalize();
         let right = forward.cross(up).normalize();
@@ -33,6 +53,9 @@ impl Camera {
             up: right.cross(forward),
             forward,
             tan_half_fov: (0.5 * fov_degrees.to_radians()).tan(),
+            aperture: 0.0,
+            focus_distance: (look_at - eye).length(),
+            shutter: [0.0, 0.0],
         }
     }
 
@@ -41,12 +64,36 @@ impl Camera {
         self.forward
     }
 
-    /// The primary ray through film position `film` of an image `aspect = width / height`.
-    pub fn ray(&self, film: Point2, aspect: f32) -> Ray {
+    /// Whether rays need a lens sample (the aperture is open).
+    pub fn has_lens(&self) -> bool {
+        self.aperture > 0.0
+    }
+
+    /// Whether rays need a time sample (the shutter is open for a while).
+    pub fn has_motion(&self) -> bool {
+        self.shutter[1] > self.shutter[0]
+    }
+
+    /// The time for a uniform sample `u` in `[0, 1)`: open plus `u` of the interval.
+    pub fn time(&self, u: f32) -> f32 {
+        self.shutter[0] + u * (self.shutter[1] - self.shutter[0])
+    }
+
+    /// The primary ray through film position `film` of an image `aspect = width / height`,
+    /// through lens sample `lens` (in `[0, 1)^2`; ignored by a pinhole) at `time`.
+    pub fn ray(&self, film: Point2, aspect: f32, lens: Point2, time: f32) -> Ray {
         let x = (2.0 * film.x - 1.0) * self.tan_half_fov * aspect;
         let y = (1.0 - 2.0 * film.y) * self.tan_half_fov;
-        let dir = (self.forward + x * self.right + y * self.up).normalize();
-        Ray::new(self.eye, dir)
+        let through = self.forward + x * self.right + y * self.up;
+        if !self.has_lens() {
+            return Ray::at_time(self.eye, through.normalize(), time);
+        }
+        // Thin lens: every ray through film point p meets the pinhole ray of p on the
+        // focus plane, wherever it crosses the lens.
+        let focus = self.eye + self.focus_distance * through;
+        let d = self.aperture * concentric_disk(lens);
+        let origin = self.eye + d.x * self.right + d.y * self.up;
+        Ray::at_time(origin, (focus - origin).normalize(), time)
     }
 }
 
@@ -54,15 +101,36 @@ impl Camera {
 mod tests {
     use super::*;
 
+    const CENTRE: Point2 = Point2::new(0.5, 0.5);
+
     #[test]
     fn centre_looks_forward_and_corners_span_the_fov() {
         let cam = Camera::new(Point3::ZERO, -Point3::Z, Dir3::Y, 90.0);
-        let c = cam.ray(Point2::splat(0.5), 2.0);
+        let c = cam.ray(CENTRE, 2.0, CENTRE, 0.0);
         assert!((c.dir - -Dir3::Z).length() < 1e-6);
         // Top edge at 45 degrees up for a 90 degree vertical fov; image top is +y.
-        let top = cam.ray(Point2::new(0.5, 0.0), 2.0);
+        let top = cam.ray(Point2::new(0.5, 0.0), 2.0, CENTRE, 0.0);
         assert!((top.dir.y - std::f32::consts::FRAC_1_SQRT_2).abs() < 1e-6);
-        let right = cam.ray(Point2::new(1.0, 0.5), 2.0);
+        let right = cam.ray(Point2::new(1.0, 0.5), 2.0, CENTRE, 0.0);
         assert!(right.dir.x > 0.0 && (right.dir.x / -right.dir.z - 2.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn lens_rays_meet_on_the_focus_plane() {
+        let mut cam = Camera::new(Point3::ZERO, -Point3::Z * 4.0, Dir3::Y, 40.0);
+        cam.aperture = 0.5;
+        let film = Point2::new(0.3, 0.6);
+        let pin = cam.ray(film, 1.5, CENTRE, 0.0);
+        for lens in [
+            Point2::new(0.1, 0.2),
+            Point2::new(0.9, 0.5),
+            Point2::new(0.4, 0.99),
+        ] {
+            let r = cam.ray(film, 1.5, lens, 0.0);
+            assert!(r.origin.length() <= 0.5 + 1e-6 && r.origin.z == 0.0);
+            // Both reach z = -4 at the same point.
+            let at = |r: &Ray| r.at(-4.0 / r.dir.z);
+            assert!((at(&r) - at(&pin)).length() < 1e-4);
+        }
     }
 }

@@ -239,6 +239,7 @@ fn write_stats(
         "camera_rays": stats.rays.camera,
         "shadow_rays": stats.rays.shadow,
         "reflection_rays": stats.rays.reflection,
+        "transmission_rays": stats.rays.transmission,
         "invalid_samples": stats.rays.invalid,
         "seconds": stats.time.as_secs_f64(),
         "rays_per_second": stats.rays_per_second(),

@@ -1,21 +1,29 @@
 //! Radiance along one ray, Cook-style: direct light from every sphere light by one shadow
-//! ray each, a constant ambient term on diffuse surfaces, and one glossy reflection ray
-//! distributed over the material's cone, recursively to `max_depth`.
+//! ray each, a constant ambient term on diffuse surfaces, one glossy reflection ray and one
+//! glossy transmission ray, each distributed over the material's cone, recursively to
+//! `max_depth`. Shadow rays treat every surface, glass included, as opaque.
 //!
 //! Sample dimensions are fixed by role, so that dimension `d` means the same thing in every
-//! pass (which is what keeps each dimension stratified): dimension 0 is the pixel area;
-//! bounce `b` uses `1 + b (L + 1) + i` for light `i` of `L` and `1 + b (L + 1) + L` for the
-//! reflection lobe.
+//! pass (which is what keeps each dimension stratified): 0 is the pixel area, 1 the lens,
+//! 2 the shutter time; bounce `b` uses `3 + b (L + 2) + i` for light `i` of `L`, then the
+//! reflection and the transmission lobe. Dimensions an effect does not use are never drawn.
 
 use crate::bvh::Bvh;
 use crate::color::Rgb;
 use crate::geometry::Hit;
-use crate::material::mirror;
-use crate::math::{Frame, Interval, Ray};
+use crate::material::{dielectric, mirror, Material};
+use crate::math::{Dir3, Frame, Interval, Point2, Ray};
 use crate::sampling::PixelSampler;
 use crate::scene::Scene;
 use std::f32::consts::FRAC_1_PI;
 use std::ops::AddAssign;
+
+/// The dimension of the pixel-area sample.
+pub const DIM_PIXEL: u32 = 0;
+/// The dimension of the lens sample.
+pub const DIM_LENS: u32 = 1;
+/// The dimension of the shutter-time sample.
+pub const DIM_TIME: u32 = 2;
 
 /// Rays traced, by kind.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -26,6 +34,8 @@ pub struct RayCounts {
     pub shadow: u64,
     /// Glossy reflection rays.
     pub reflection: u64,
+    /// Transmission (refraction) rays.
+    pub transmission: u64,
     /// Samples whose radiance came out NaN or infinite and were dropped (should stay 0).
     pub invalid: u64,
 }
@@ -33,7 +43,7 @@ pub struct RayCounts {
 impl RayCounts {
     /// Every ray traced.
     pub fn total(&self) -> u64 {
-        self.camera + self.shadow + self.reflection
+        self.camera + self.shadow + self.reflection + self.transmission
     }
 }
 
@@ -42,6 +52,7 @@ impl AddAssign for RayCounts {
         self.camera += o.camera;
         self.shadow += o.shadow;
         self.reflection += o.reflection;
+        self.transmission += o.transmission;
         self.invalid += o.invalid;
     }
 }
@@ -56,7 +67,7 @@ pub struct Integrator<'a> {
 }
 
 impl Integrator<'_> {
-    /// Radiance arriving at a ray's origin along it; `depth` counts reflections so far.
+    /// Radiance arriving at a ray's origin along it; `depth` counts bounces so far.
     pub fn radiance(
         &self,
         ray: &Ray,
@@ -64,7 +75,9 @@ impl Integrator<'_> {
         sampler: &PixelSampler,
         counts: &mut RayCounts,
     ) -> Rgb {
-        let hit = self.bvh.intersect(ray, f32::INFINITY);
+        let hit = self
+            .bvh
+            .intersect(ray, f32::INFINITY, &self.scene.attributes);
         let t_max = hit.map_or(f32::INFINITY, |h| h.t);
         if let Some(emitted) = self.light_seen(ray, t_max) {
             return emitted;
@@ -74,25 +87,74 @@ impl Integrator<'_> {
         };
         let m = &self.scene.materials[hit.material as usize];
         let lights = self.scene.lights.len() as u32;
-        let base = 1 + depth * (lights + 1);
+        let base = 3 + depth * (lights + 2);
         let mut l = Rgb::ZERO;
         if m.diffuse > 0.0 {
-            let albedo = m.albedo();
+            let albedo = self.albedo(m, &hit);
             l += albedo * self.scene.settings.ambient;
             l += albedo * FRAC_1_PI * self.direct(&hit, base, sampler, counts);
         }
-        if m.reflect > 0.0 && depth < self.scene.settings.max_depth {
-            let axis = mirror(ray.dir, hit.normal);
-            let dir = Frame::from_z(axis).to_world(m.lobe().sample(sampler.get_2d(base + lights)));
-            // A direction below the surface gets weight 0 (as in Mitsuba): no light leaks
-            // through, and no energy is made up to compensate.
-            if dir.dot(hit.normal) > 0.0 {
+        if depth >= self.scene.settings.max_depth || (m.reflect == 0.0 && m.transmit == 0.0) {
+            return l;
+        }
+        // A dielectric splits its weight by Fresnel; under total internal reflection all of
+        // it goes to the reflection ray.
+        let (fresnel, refracted) = if m.transmit > 0.0 {
+            let eta = if hit.front_face { m.ior } else { 1.0 / m.ior };
+            let split = dielectric(ray.dir, hit.normal, eta);
+            (split.reflected, split.refracted)
+        } else {
+            (0.0, None)
+        };
+        let reflect_weight = m.specular() + Rgb::splat(m.transmit * fresnel);
+        if reflect_weight != Rgb::ZERO {
+            let axis = mirror(ray.dir, hit.shading_normal);
+            let u = sampler.get_2d(base + lights);
+            if let Some(r) = self.lobe(m, &hit, axis, u, true, depth, sampler, counts) {
                 counts.reflection += 1;
-                l += m.specular()
-                    * self.radiance(&hit.spawn(dir.normalize()), depth + 1, sampler, counts);
+                l += reflect_weight * r;
+            }
+        }
+        if let Some(axis) = refracted.filter(|_| fresnel < 1.0) {
+            let u = sampler.get_2d(base + lights + 1);
+            if let Some(t) = self.lobe(m, &hit, axis, u, false, depth, sampler, counts) {
+                counts.transmission += 1;
+                l += m.color * (m.transmit * (1.0 - fresnel)) * t;
             }
         }
         l
+    }
+
+    /// Radiance from one direction spread uniformly over the material's cone around `axis`,
+    /// or `None` (weight 0, no ray traced) for a direction on the wrong side of the surface:
+    /// below it for reflection, above it for transmission. As in Mitsuba, no light leaks
+    /// through, and no energy is made up to compensate.
+    #[allow(clippy::too_many_arguments)]
+    fn lobe(
+        &self,
+        m: &Material,
+        hit: &Hit,
+        axis: Dir3,
+        u: Point2,
+        above: bool,
+        depth: u32,
+        sampler: &PixelSampler,
+        counts: &mut RayCounts,
+    ) -> Option<Rgb> {
+        let dir = Frame::from_z(axis).to_world(m.lobe().sample(u)).normalize();
+        if (dir.dot(hit.normal) > 0.0) != above {
+            return None;
+        }
+        Some(self.radiance(&hit.spawn(dir), depth + 1, sampler, counts))
+    }
+
+    /// The Lambertian albedo at the hit: the texture's texel (or the colour) times the
+    /// diffuse weight.
+    fn albedo(&self, m: &Material, hit: &Hit) -> Rgb {
+        let base = m
+            .texture
+            .map_or(m.color, |t| self.scene.textures[t as usize].sample(hit.uv));
+        base * m.diffuse
     }
 
     /// Irradiance at `hit` from all lights (one shadow ray each), before the `albedo / pi`.
@@ -102,8 +164,10 @@ impl Integrator<'_> {
             let Some(s) = light.sample(hit.point, sampler.get_2d(base + i as u32)) else {
                 continue;
             };
-            let cos = s.dir.dot(hit.normal);
-            if cos <= 0.0 {
+            // The light must be above the geometric surface (else the shadow ray would
+            // start below it) and in front of the shading normal.
+            let cos = s.dir.dot(hit.shading_normal);
+            if cos <= 0.0 || s.dir.dot(hit.normal) <= 0.0 {
                 continue;
             }
             counts.shadow += 1;

@@ -28,3 +28,4 @@ pub mod render;
 pub mod sampling;
 pub mod scene;
 pub mod settings;
+pub mod texture;

@@ -9,19 +9,28 @@ pub type Dir3 = glam::Vec3;
 /// A 2D point, used for sample positions in `[0, 1)^2` and texture coordinates.
 pub type Point2 = glam::Vec2;
 
-/// A half-line `origin + t * dir`, `t` in scene units when `dir` has unit length.
+/// A half-line `origin + t * dir`, `t` in scene units when `dir` has unit length, that sees
+/// the scene as it is at `time` (scene time units; moving primitives are displaced by
+/// `velocity * time`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Ray {
     /// Where the ray starts.
     pub origin: Point3,
     /// Direction of travel, unit length.
     pub dir: Dir3,
+    /// The instant the ray samples.
+    pub time: f32,
 }
 
 impl Ray {
-    /// A ray from `origin` along the unit direction `dir`.
+    /// A ray from `origin` along the unit direction `dir`, at time 0.
     pub fn new(origin: Point3, dir: Dir3) -> Self {
-        Self { origin, dir }
+        Self::at_time(origin, dir, 0.0)
+    }
+
+    /// A ray from `origin` along the unit direction `dir`, at `time`.
+    pub fn at_time(origin: Point3, dir: Dir3, time: f32) -> Self {
+        Self { origin, dir, time }
     }
 
     /// The point at parameter `t`.

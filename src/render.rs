@@ -9,7 +9,7 @@
 use crate::bvh::Bvh;
 use crate::color::Rgb;
 use crate::film::Film;
-use crate::integrator::{Integrator, RayCounts};
+use crate::integrator::{Integrator, RayCounts, DIM_LENS, DIM_PIXEL, DIM_TIME};
 use crate::math::Point2;
 use crate::sampling::SamplerSetup;
 use crate::scene::{RenderSettings, Scene};
@@ -58,13 +58,15 @@ pub struct RenderSession {
     film: Film,
     pass_buffer: Vec<Rgb>,
     sampler: SamplerSetup,
+    /// Whether rays need a time sample: the shutter is open and something moves.
+    sample_time: bool,
     stats: SessionStats,
 }
 
 impl RenderSession {
     /// Builds the hierarchy and an empty film for `scene` at its settings' size.
     pub fn new(scene: Scene) -> Result<Self, String> {
-        let bvh = Arc::new(Bvh::build(scene.primitives.clone()));
+        let bvh = Arc::new(Bvh::build(scene.primitives.clone(), scene.camera.shutter));
         Self::with_bvh(scene, bvh)
     }
 
@@ -80,6 +82,7 @@ impl RenderSession {
         pass_buffer.resize(pass_buffer.capacity(), Rgb::ZERO);
         Ok(Self {
             sampler: SamplerSetup::new(s.sampler, s.samples, s.seed),
+            sample_time: scene.camera.has_motion() && scene.has_motion(),
             scene,
             bvh,
             film,
@@ -131,7 +134,7 @@ impl RenderSession {
             scene: &self.scene,
             bvh: &self.bvh,
         };
-        let (sampler, film) = (&self.sampler, &self.film);
+        let (sampler, film, sample_time) = (&self.sampler, &self.film, self.sample_time);
         let rays = self
             .pass_buffer
             .par_chunks_mut(width)
@@ -140,7 +143,13 @@ impl RenderSession {
                 if stop() {
                     return RayCounts::default();
                 }
-                render_row(&integrator, sampler, film, pass, y as u32, row)
+                render_row(
+                    &integrator,
+                    sampler,
+                    film,
+                    (pass, y as u32, sample_time),
+                    row,
+                )
             })
             .reduce(RayCounts::default, |mut a, b| {
                 a += b;
@@ -167,20 +176,31 @@ fn render_row(
     integrator: &Integrator,
     sampler: &SamplerSetup,
     film: &Film,
-    pass: u32,
-    y: u32,
+    (pass, y, sample_time): (u32, u32, bool),
     row: &mut [Rgb],
 ) -> RayCounts {
     let (w, h) = (film.width(), film.height());
     let aspect = w as f32 / h as f32;
     let camera = &integrator.scene.camera;
+    let lens = camera.has_lens();
     let mut counts = RayCounts::default();
     for (x, out) in row.iter_mut().enumerate() {
         let pixel = y as u64 * w as u64 + x as u64;
         let s = sampler.pixel(pixel, pass);
-        let u = s.get_2d(0);
+        let u = s.get_2d(DIM_PIXEL);
         let film_pos = Point2::new((x as f32 + u.x) / w as f32, (y as f32 + u.y) / h as f32);
-        let ray = camera.ray(film_pos, aspect);
+        // A scene pays only for the effects it uses: no lens or time sample otherwise.
+        let lens_u = if lens {
+            s.get_2d(DIM_LENS)
+        } else {
+            Point2::splat(0.5)
+        };
+        let time = if sample_time {
+            camera.time(s.get_2d(DIM_TIME).x)
+        } else {
+            camera.shutter[0]
+        };
+        let ray = camera.ray(film_pos, aspect, lens_u, time);
         counts.camera += 1;
         let l = integrator.radiance(&ray, 0, &s, &mut counts);
         *out = if l.is_finite() {

@@ -278,7 +278,7 @@ fn bad_numbers_are_errors() {
         "energy",
         &SCENE.replace("reflect = 0.9", "reflect = 0.9\ndiffuse = 0.5"),
         &[],
-        "materials.chrome: diffuse + reflect = 1.4 is over 1",
+        "materials.chrome: diffuse + reflect + transmit = 1.4 is over 1",
     );
     refused(
         "nan",

@@ -93,12 +93,9 @@ fn random_rays_from_inside_always_hit() {
     let tris = closed_box(9, 1.0, Point3::new(-2.5, 1e3, 0.25));
     let prims: Vec<Primitive> = tris
         .iter()
-        .map(|v| Primitive {
-            shape: Shape::Triangle(Triangle { v: *v }),
-            material: 0,
-        })
+        .map(|v| Primitive::new(Shape::Triangle(Triangle { v: *v }), 0))
         .collect();
-    let bvh = Bvh::build(prims);
+    let bvh = Bvh::build(prims, [0.0; 2]);
     let sphere = Cone { one_minus_cos: 2.0 };
     // Rays aimed exactly at lattice vertices and edges are the hard cases: aim half of them
     // at vertices of the mesh.
@@ -116,7 +113,7 @@ fn random_rays_from_inside_always_hit() {
             (targets[(i / 2) as usize % targets.len()] - origin).normalize()
         };
         assert!(
-            bvh.intersect(&Ray::new(origin, dir), f32::INFINITY)
+            bvh.intersect(&Ray::new(origin, dir), f32::INFINITY, &[])
                 .is_some(),
             "ray {i} escaped"
         );

@@ -50,7 +50,11 @@ pub struct Previewer {
     view: ImageView,
     restart_at: Option<Instant>,
     first_image: Option<Duration>,
+    /// Smoothed CPU time per UI frame, ms: eframe's measure of its whole frame (layout and
+    /// tessellation included) when in a window, else this code's own part.
     ui_ms: f32,
+    /// eframe's CPU time of the previous frame, handed in before each frame.
+    frame_cpu_ms: Option<f32>,
     snapshot: Option<SnapshotPlan>,
     exit: Arc<AtomicU8>,
 }
@@ -86,6 +90,7 @@ impl Previewer {
             restart_at: None,
             first_image: None,
             ui_ms: 0.0,
+            frame_cpu_ms: None,
             snapshot,
             exit,
         }
@@ -128,7 +133,10 @@ impl Previewer {
                     .as_ref()
                     .is_some_and(|old| old.primitives == scene.primitives);
                 if !(same_file && same_geometry) || self.bvh.is_none() {
-                    self.bvh = Some(Arc::new(Bvh::build(scene.primitives.clone())));
+                    self.bvh = Some(Arc::new(Bvh::build(
+                        scene.primitives.clone(),
+                        scene.camera.shutter,
+                    )));
                 }
                 if !same_file {
                     self.view = ImageView::default();
@@ -254,6 +262,16 @@ impl Previewer {
     fn show_frame(&mut self, ctx: &egui::Context, frame: Frame) {
         if self.first_image.is_none() {
             self.first_image = self.restart_at.map(|t| t.elapsed());
+            if std::env::var_os("PENUMBRA_TIMING").is_some() {
+                eprintln!(
+                    "penumbra: generation {}: first image after {:.1} ms at {}x{}; UI {:.2} ms/frame",
+                    frame.generation,
+                    self.first_image.unwrap_or_default().as_secs_f64() * 1000.0,
+                    frame.width,
+                    frame.height,
+                    self.ui_ms
+                );
+            }
         }
         let image =
             egui::ColorImage::from_rgb([frame.width as usize, frame.height as usize], &frame.srgb);
@@ -314,7 +332,10 @@ impl Previewer {
             });
         egui::CentralPanel::default().show(ui, |ui| self.image_panel(ui));
         self.act(actions);
-        let ms = start.elapsed().as_secs_f32() * 1000.0;
+        let ms = self
+            .frame_cpu_ms
+            .take()
+            .unwrap_or(start.elapsed().as_secs_f32() * 1000.0);
         self.ui_ms = if self.ui_ms == 0.0 {
             ms
         } else {
@@ -413,7 +434,8 @@ impl Previewer {
 }
 
 impl eframe::App for Previewer {
-    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+    fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
+        self.frame_cpu_ms = frame.info().cpu_usage.map(|s| s * 1000.0);
         Previewer::ui(self, ui);
     }
 }

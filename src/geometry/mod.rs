@@ -1,25 +1,45 @@
 //! The shapes a scene is made of and how a ray meets them: spheres, watertight triangles
+//! (optionally moving, optionally with texture coordinates and vertex normals), OBJ meshes,
 //! and the [`Hit`] record with its self-intersection-free ray spawning.
 
 pub mod hit;
+pub mod mesh;
 pub mod sphere;
 pub mod triangle;
 
-pub use hit::Hit;
+pub use hit::{Hit, Surface};
 pub use sphere::Sphere;
 pub use triangle::{Shear, Triangle};
 
-use crate::math::{Aabb, Interval, Point3, Ray};
+use crate::math::{Aabb, Dir3, Interval, Point2, Point3, Ray};
 use crate::scene::MaterialId;
+use std::f32::consts::{FRAC_1_PI, PI};
 
-/// A closed set of shapes, dispatched by `match` (no virtual calls on the hot path).
+/// A closed set of shapes, dispatched by `match` (no virtual calls on the hot path). Moving
+/// shapes carry their velocity (scene units per unit time); static ones pay nothing for it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Shape {
     /// A sphere.
     Sphere(Sphere),
     /// A triangle.
     Triangle(Triangle),
+    /// A sphere at `center + velocity * time`.
+    MovingSphere(Sphere, Dir3),
+    /// A triangle at `v + velocity * time`.
+    MovingTriangle(Triangle, Dir3),
 }
+
+/// Per-vertex data of a triangle, beyond its positions.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TriangleAttributes {
+    /// Texture coordinates of the three vertices.
+    pub uvs: Option<[Point2; 3]>,
+    /// Unit vertex normals, interpolated for shading.
+    pub normals: Option<[Dir3; 3]>,
+}
+
+/// [`Primitive::attributes`] of a primitive without [`TriangleAttributes`].
+pub const NO_ATTRIBUTES: u32 = u32::MAX;
 
 /// A shape with its material: the unit the BVH stores.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -28,6 +48,8 @@ pub struct Primitive {
     pub shape: Shape,
     /// Its material.
     pub material: MaterialId,
+    /// Index into the scene's triangle attributes, or [`NO_ATTRIBUTES`].
+    pub attributes: u32,
 }
 
 /// A ray with what every primitive test reuses, computed once per traced ray.
@@ -59,43 +81,114 @@ pub struct RawHit {
 }
 
 impl Primitive {
-    /// The primitive's bounding box.
-    pub fn bounds(&self) -> Aabb {
+    /// A static primitive without vertex attributes.
+    pub fn new(shape: Shape, material: MaterialId) -> Self {
+        Self {
+            shape,
+            material,
+            attributes: NO_ATTRIBUTES,
+        }
+    }
+
+    /// The box holding the primitive at every time in `shutter`; for linear motion the
+    /// union of the boxes at the two ends is exact.
+    pub fn bounds(&self, shutter: [f32; 2]) -> Aabb {
+        let moved = |b: Aabb, v: Dir3| {
+            let at = |t: f32| Aabb {
+                min: b.min + v * t,
+                max: b.max + v * t,
+            };
+            at(shutter[0]).union(at(shutter[1]))
+        };
         match &self.shape {
             Shape::Sphere(s) => s.bounds(),
             Shape::Triangle(t) => t.bounds(),
+            Shape::MovingSphere(s, v) => moved(s.bounds(), *v),
+            Shape::MovingTriangle(t, v) => moved(t.bounds(), *v),
         }
     }
 
-    /// The centre used to sort primitives into BVH bins.
-    pub fn centroid(&self) -> Point3 {
-        self.bounds().centroid()
-    }
-
-    /// The nearest intersection in `range`.
+    /// The nearest intersection in `range`. A moving shape is tested in its own frame at
+    /// the ray's time: translating the ray by `-velocity * time` is exact for translation.
     #[inline]
     pub fn intersect(&self, q: &RayQuery, range: Interval) -> Option<RawHit> {
+        let sphere =
+            |s: &Sphere, r: &Ray| s.intersect(r, range).map(|t| RawHit { t, bary: [0.0; 3] });
+        let triangle =
+            |t: &Triangle, sh: &Shear| t.intersect(sh, range).map(|(t, bary)| RawHit { t, bary });
         match &self.shape {
-            Shape::Sphere(s) => s
-                .intersect(&q.ray, range)
-                .map(|t| RawHit { t, bary: [0.0; 3] }),
-            Shape::Triangle(tri) => tri
-                .intersect(&q.shear, range)
-                .map(|(t, bary)| RawHit { t, bary }),
+            Shape::Sphere(s) => sphere(s, &q.ray),
+            Shape::Triangle(t) => triangle(t, &q.shear),
+            Shape::MovingSphere(s, v) => sphere(
+                s,
+                &Ray {
+                    origin: q.ray.origin - *v * q.ray.time,
+                    ..q.ray
+                },
+            ),
+            Shape::MovingTriangle(t, v) => triangle(t, &q.shear.moved(-*v * q.ray.time)),
         }
     }
 
-    /// Resolves a raw hit into a shading record.
-    pub fn hit(&self, ray: &Ray, raw: RawHit) -> Hit {
-        match &self.shape {
-            Shape::Sphere(s) => {
-                let (p, n) = s.surface_at(ray.at(raw.t));
-                Hit::new(ray, raw.t, p, n, self.material)
+    /// Resolves a raw hit into a shading record; `attributes` is the scene's table.
+    pub fn hit(&self, ray: &Ray, raw: RawHit, attributes: &[TriangleAttributes]) -> Hit {
+        let (surface, offset) = match &self.shape {
+            Shape::Sphere(s) => (sphere_surface(s, ray.at(raw.t)), Dir3::ZERO),
+            Shape::MovingSphere(s, v) => {
+                let shift = *v * ray.time;
+                (sphere_surface(s, ray.at(raw.t) - shift), shift)
             }
-            Shape::Triangle(tri) => {
-                let n = tri.area_vector().normalize();
-                Hit::new(ray, raw.t, tri.point_at(raw.bary), n, self.material)
-            }
+            Shape::Triangle(t) => (self.triangle_surface(t, raw.bary, attributes), Dir3::ZERO),
+            Shape::MovingTriangle(t, v) => (
+                self.triangle_surface(t, raw.bary, attributes),
+                *v * ray.time,
+            ),
+        };
+        let surface = Surface {
+            point: surface.point + offset,
+            ..surface
+        };
+        Hit::new(ray, raw.t, surface, self.material)
+    }
+
+    fn triangle_surface(
+        &self,
+        t: &Triangle,
+        b: [f32; 3],
+        attributes: &[TriangleAttributes],
+    ) -> Surface {
+        let outward = t.area_vector().normalize();
+        let attr = attributes.get(self.attributes as usize);
+        let uv = attr
+            .and_then(|a| a.uvs)
+            .map_or(Point2::new(b[1], b[2]), |uv| {
+                b[0] * uv[0] + b[1] * uv[1] + b[2] * uv[2]
+            });
+        let shading = attr
+            .and_then(|a| a.normals)
+            .map(|n| (b[0] * n[0] + b[1] * n[1] + b[2] * n[2]).normalize_or_zero())
+            .filter(|n| *n != Dir3::ZERO)
+            // Vertex normals are authored for the outside; keep them on the geometric side.
+            .map_or(outward, |n| if n.dot(outward) < 0.0 { -n } else { n });
+        Surface {
+            point: t.point_at(b),
+            outward,
+            shading,
+            uv,
         }
+    }
+}
+
+/// A sphere's surface at (near) `p`, with equirectangular texture coordinates: u around the
+/// y axis from -x, v from the south pole (0) to the north pole (1).
+fn sphere_surface(s: &Sphere, p: Point3) -> Surface {
+    let (point, n) = s.surface_at(p);
+    let u = 0.5 + n.z.atan2(-n.x) * (0.5 * FRAC_1_PI);
+    let v = 0.5 + n.y.clamp(-1.0, 1.0).asin() / PI;
+    Surface {
+        point,
+        outward: n,
+        shading: n,
+        uv: Point2::new(u, v),
     }
 }

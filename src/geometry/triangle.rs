@@ -43,6 +43,17 @@ impl Shear {
     }
 }
 
+impl Shear {
+    /// The same shear for a ray whose origin is moved by `delta` (the direction, and so
+    /// the axes and shear factors, are unchanged).
+    pub fn moved(&self, delta: Dir3) -> Self {
+        Self {
+            origin: self.origin + delta,
+            ..*self
+        }
+    }
+}
+
 /// Barycentric coordinates of a hit, weights of vertices 0, 1 and 2.
 pub type Barycentric = [f32; 3];
 

@@ -57,9 +57,47 @@ impl Cone {
     }
 }
 
+/// Shirley and Chiu's concentric map of `u` in `[0, 1)^2` onto the unit disk: area
+/// preserving, continuous, and with less distortion than polar mapping, so strata stay
+/// compact (no rejection, so every sample lands).
+pub fn concentric_disk(u: Point2) -> Point2 {
+    let o = 2.0 * u - Point2::ONE;
+    if o == Point2::ZERO {
+        return Point2::ZERO;
+    }
+    let (r, theta) = if o.x.abs() > o.y.abs() {
+        (o.x, std::f32::consts::FRAC_PI_4 * (o.y / o.x))
+    } else {
+        (
+            o.y,
+            std::f32::consts::FRAC_PI_2 - std::f32::consts::FRAC_PI_4 * (o.x / o.y),
+        )
+    };
+    let (s, c) = theta.sin_cos();
+    Point2::new(r * c, r * s)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn concentric_disk_stays_inside_and_preserves_area() {
+        // Equal-area check: the fraction of a uniform grid landing within radius 0.5 is 1/4.
+        let n = 200;
+        let mut inner = 0;
+        for i in 0..n {
+            for j in 0..n {
+                let p = concentric_disk(Point2::new(
+                    (i as f32 + 0.5) / n as f32,
+                    (j as f32 + 0.5) / n as f32,
+                ));
+                assert!(p.length() <= 1.0 + 1e-6);
+                inner += (p.length() < 0.5) as i32;
+            }
+        }
+        assert!((inner as f32 / (n * n) as f32 - 0.25).abs() < 0.005);
+    }
 
     #[test]
     fn cone_samples_stay_inside_and_are_unit() {

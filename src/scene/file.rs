@@ -33,11 +33,12 @@
 use super::{MaterialId, RenderSettings, Scene, MAX_DEPTH, MAX_SAMPLES};
 use crate::camera::Camera;
 use crate::color::Rgb;
-use crate::geometry::{Primitive, Shape, Sphere, Triangle};
+use crate::geometry::{mesh, Primitive, Shape, Sphere, Triangle, TriangleAttributes};
 use crate::light::SphereLight;
-use crate::material::Material;
-use crate::math::{Dir3, Point3};
+use crate::material::{Material, TextureId};
+use crate::math::{Dir3, Point2, Point3};
 use crate::sampling::SamplerKind;
+use crate::texture::Texture;
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::fmt;
@@ -86,6 +87,8 @@ struct FileScene {
     spheres: Vec<Spanned<FileSphere>>,
     #[serde(default)]
     triangles: Vec<Spanned<FileTriangle>>,
+    #[serde(default)]
+    meshes: Vec<Spanned<FileMesh>>,
 }
 
 type Num = Spanned<f32>;
@@ -112,14 +115,20 @@ struct FileCamera {
     look_at: Vec3,
     up: Option<Vec3>,
     fov: Option<Num>,
+    aperture: Option<Num>,
+    focus_distance: Option<Num>,
+    shutter: Option<Spanned<[f32; 2]>>,
 }
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct FileMaterial {
     color: Option<Vec3>,
+    texture: Option<Spanned<String>>,
     diffuse: Option<Num>,
     reflect: Option<Num>,
+    transmit: Option<Num>,
+    ior: Option<Num>,
     spread: Option<Num>,
 }
 
@@ -138,6 +147,7 @@ struct FileSphere {
     center: Vec3,
     radius: Num,
     material: Spanned<String>,
+    velocity: Option<Vec3>,
 }
 
 #[derive(Deserialize)]
@@ -145,6 +155,20 @@ struct FileSphere {
 struct FileTriangle {
     vertices: Spanned<[[f32; 3]; 3]>,
     material: Spanned<String>,
+    uvs: Option<Spanned<[[f32; 2]; 3]>>,
+    normals: Option<Spanned<[[f32; 3]; 3]>>,
+    velocity: Option<Vec3>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileMesh {
+    file: Spanned<String>,
+    material: Spanned<String>,
+    scale: Option<Num>,
+    rotate: Option<Vec3>,
+    translate: Option<Vec3>,
+    velocity: Option<Vec3>,
 }
 
 /// Reads and validates the scene file at `path`.
@@ -199,10 +223,11 @@ impl Ctx<'_> {
         let settings = self.settings(file.render.map(Spanned::into_inner).unwrap_or_default())?;
         let camera = self.camera(&file.camera)?;
         let material_names: Vec<String> = file.materials.keys().cloned().collect();
+        let mut textures = Textures::default();
         let materials = file
             .materials
             .iter()
-            .map(|(name, m)| self.material(name, m.get_ref()))
+            .map(|(name, m)| self.material(name, m.get_ref(), &mut textures))
             .collect::<Result<Vec<_>, _>>()?;
         let lights = file
             .lights
@@ -210,61 +235,32 @@ impl Ctx<'_> {
             .enumerate()
             .map(|(i, l)| self.light(i, l.get_ref()))
             .collect::<Result<Vec<_>, _>>()?;
-        let mut warnings = Vec::new();
-        let mut primitives = Vec::with_capacity(file.spheres.len() + file.triangles.len());
-        let mut empty_spheres = 0;
+        let mut geometry = Geometry::default();
         for (i, s) in file.spheres.iter().enumerate() {
-            let s = s.get_ref();
-            let field = format!("spheres[{i}]");
-            let sphere = Sphere {
-                center: self.point(&s.center, &format!("{field}.center"))?,
-                radius: self.at_least(
-                    &s.radius,
-                    0.0,
-                    MAX_COORDINATE,
-                    &format!("{field}.radius"),
-                )?,
-            };
-            let material = self.material_id(&material_names, &s.material, &field)?;
-            if sphere.radius == 0.0 {
-                empty_spheres += 1;
-                continue;
-            }
-            primitives.push(Primitive {
-                shape: Shape::Sphere(sphere),
-                material,
-            });
+            self.sphere(
+                &format!("spheres[{i}]"),
+                s.get_ref(),
+                &material_names,
+                &mut geometry,
+            )?;
         }
-        if empty_spheres > 0 {
-            warnings.push(format!(
-                "skipped {empty_spheres} sphere(s) of radius 0 (they are empty)"
-            ));
-        }
-        let mut degenerate = 0;
         for (i, t) in file.triangles.iter().enumerate() {
-            let t = t.get_ref();
-            let field = format!("triangles[{i}]");
-            let verts = t.vertices.get_ref();
-            for v in verts {
-                self.check_point(v, &t.vertices, &format!("{field}.vertices"))?;
-            }
-            let tri = Triangle {
-                v: verts.map(Point3::from),
-            };
-            let material = self.material_id(&material_names, &t.material, &field)?;
-            // Below the smallest normal float the normal cannot be normalised reliably.
-            if tri.area_vector().length_squared() < f32::MIN_POSITIVE {
-                degenerate += 1;
-                continue;
-            }
-            primitives.push(Primitive {
-                shape: Shape::Triangle(tri),
-                material,
-            });
+            self.triangle(
+                &format!("triangles[{i}]"),
+                t.get_ref(),
+                &material_names,
+                &mut geometry,
+            )?;
         }
-        if degenerate > 0 {
-            warnings.push(format!("skipped {degenerate} triangle(s) of zero area"));
+        for (i, m) in file.meshes.iter().enumerate() {
+            self.mesh(
+                &format!("meshes[{i}]"),
+                m.get_ref(),
+                &material_names,
+                &mut geometry,
+            )?;
         }
+        let warnings = geometry.warnings();
         Ok(Scene {
             name: self
                 .path
@@ -274,10 +270,173 @@ impl Ctx<'_> {
             camera,
             materials,
             material_names,
+            textures: textures.list,
             lights,
-            primitives,
+            primitives: geometry.primitives,
+            attributes: geometry.attributes,
             warnings,
         })
+    }
+
+    fn sphere(
+        &self,
+        field: &str,
+        s: &FileSphere,
+        names: &[String],
+        g: &mut Geometry,
+    ) -> Result<(), SceneError> {
+        let sphere = Sphere {
+            center: self.point(&s.center, &format!("{field}.center"))?,
+            radius: self.at_least(&s.radius, 0.0, MAX_COORDINATE, &format!("{field}.radius"))?,
+        };
+        let material = self.material_id(names, &s.material, field)?;
+        let velocity = self.velocity(s.velocity.as_ref(), field)?;
+        if sphere.radius == 0.0 {
+            g.empty_spheres += 1;
+            return Ok(());
+        }
+        let shape = match velocity {
+            Some(v) => Shape::MovingSphere(sphere, v),
+            None => Shape::Sphere(sphere),
+        };
+        g.primitives.push(Primitive::new(shape, material));
+        Ok(())
+    }
+
+    fn triangle(
+        &self,
+        field: &str,
+        t: &FileTriangle,
+        names: &[String],
+        g: &mut Geometry,
+    ) -> Result<(), SceneError> {
+        let verts = t.vertices.get_ref();
+        for v in verts {
+            self.check_point(v, &t.vertices, &format!("{field}.vertices"))?;
+        }
+        let material = self.material_id(names, &t.material, field)?;
+        let velocity = self.velocity(t.velocity.as_ref(), field)?;
+        let uvs = match &t.uvs {
+            Some(uv) if uv.get_ref().iter().flatten().all(|x| x.is_finite()) => {
+                Some(uv.get_ref().map(Point2::from))
+            }
+            Some(uv) => {
+                return Err(self.error(uv.span(), format!("{field}.uvs: must be finite numbers")))
+            }
+            None => None,
+        };
+        let normals = match &t.normals {
+            Some(n) => {
+                let ns = n.get_ref().map(|v| Dir3::from(v).normalize_or_zero());
+                if ns.iter().any(|v| *v == Dir3::ZERO || !v.is_finite()) {
+                    return Err(self.error(
+                        n.span(),
+                        format!("{field}.normals: every normal must be finite and non-zero"),
+                    ));
+                }
+                Some(ns)
+            }
+            None => None,
+        };
+        g.push_triangle(
+            verts.map(Point3::from),
+            material,
+            velocity,
+            TriangleAttributes { uvs, normals },
+        );
+        Ok(())
+    }
+
+    fn mesh(
+        &self,
+        field: &str,
+        m: &FileMesh,
+        names: &[String],
+        g: &mut Geometry,
+    ) -> Result<(), SceneError> {
+        let material = self.material_id(names, &m.material, field)?;
+        let velocity = self.velocity(m.velocity.as_ref(), field)?;
+        let scale = match &m.scale {
+            Some(s) if *s.get_ref() > 0.0 && s.get_ref().is_finite() => *s.get_ref(),
+            Some(s) => {
+                return Err(self.error(
+                    s.span(),
+                    format!(
+                        "{field}.scale: must be a positive number, got {}",
+                        s.get_ref()
+                    ),
+                ))
+            }
+            None => 1.0,
+        };
+        let rotate = match &m.rotate {
+            Some(r) => self.point(r, &format!("{field}.rotate"))?,
+            None => Point3::ZERO,
+        };
+        let translate = match &m.translate {
+            Some(t) => self.point(t, &format!("{field}.translate"))?,
+            None => Point3::ZERO,
+        };
+        let path = self.resolve(m.file.get_ref());
+        let obj = mesh::load_obj(&path)
+            .map_err(|e| self.error(m.file.span(), format!("{field}.file: {e}")))?;
+        // Scale, then rotate about x, y, z in turn, then translate.
+        let r = glam::Mat3::from_euler(
+            glam::EulerRot::ZYX,
+            rotate.z.to_radians(),
+            rotate.y.to_radians(),
+            rotate.x.to_radians(),
+        );
+        let positions: Vec<Point3> = obj
+            .positions
+            .iter()
+            .map(|p| r * (*p * scale) + translate)
+            .collect();
+        if let Some(p) = positions
+            .iter()
+            .find(|p| !p.is_finite() || p.abs().max_element() > MAX_COORDINATE)
+        {
+            return Err(self.error(
+                m.file.span(),
+                format!("{field}: a transformed vertex {p} is beyond ±{MAX_COORDINATE:e}"),
+            ));
+        }
+        let normals: Vec<Dir3> = obj.normals.iter().map(|n| r * *n).collect();
+        for tri in &obj.triangles {
+            let uvs = tri
+                .iter()
+                .map(|c| c.t.map(|t| obj.uvs[t as usize]))
+                .collect::<Option<Vec<_>>>();
+            let ns = tri
+                .iter()
+                .map(|c| c.n.map(|n| normals[n as usize]))
+                .collect::<Option<Vec<_>>>();
+            let attributes = TriangleAttributes {
+                uvs: uvs.map(|u| [u[0], u[1], u[2]]),
+                normals: ns
+                    .filter(|n| n.iter().all(|v| *v != Dir3::ZERO))
+                    .map(|n| [n[0], n[1], n[2]]),
+            };
+            g.push_triangle(
+                tri.map(|c| positions[c.p as usize]),
+                material,
+                velocity,
+                attributes,
+            );
+        }
+        Ok(())
+    }
+
+    /// A path in the scene file, relative to the scene file's directory.
+    fn resolve(&self, relative: &str) -> PathBuf {
+        self.path.parent().unwrap_or(Path::new("")).join(relative)
+    }
+
+    /// A velocity, or `None` for a static primitive (absent or zero).
+    fn velocity(&self, v: Option<&Vec3>, field: &str) -> Result<Option<Dir3>, SceneError> {
+        let Some(v) = v else { return Ok(None) };
+        let velocity = self.point(v, &format!("{field}.velocity"))?;
+        Ok((velocity != Dir3::ZERO).then_some(velocity))
     }
 
     fn settings(&self, r: FileRender) -> Result<RenderSettings, SceneError> {
@@ -371,10 +530,36 @@ impl Ctx<'_> {
                 v
             }
         };
-        Ok(Camera::new(eye, look_at, up, fov))
+        let mut camera = Camera::new(eye, look_at, up, fov);
+        if let Some(a) = &cam.aperture {
+            camera.aperture = self.at_least(a, 0.0, MAX_COORDINATE, "camera.aperture")?;
+        }
+        if let Some(f) = &cam.focus_distance {
+            camera.focus_distance =
+                self.at_least(f, 0.0, MAX_COORDINATE, "camera.focus_distance")?;
+            if camera.focus_distance == 0.0 {
+                return Err(self.error(
+                    f.span(),
+                    "camera.focus_distance: must be greater than 0".into(),
+                ));
+            }
+        }
+        if let Some(sh) = &cam.shutter {
+            let [open, close] = *sh.get_ref();
+            if !(open.is_finite() && close.is_finite() && open <= close) {
+                return Err(self.error(sh.span(), format!("camera.shutter: must be [open, close] with open <= close, got [{open}, {close}]")));
+            }
+            camera.shutter = [open, close];
+        }
+        Ok(camera)
     }
 
-    fn material(&self, name: &str, m: &FileMaterial) -> Result<Material, SceneError> {
+    fn material(
+        &self,
+        name: &str,
+        m: &FileMaterial,
+        textures: &mut Textures,
+    ) -> Result<Material, SceneError> {
         let field = format!("materials.{name}");
         let color = self.color(m.color.as_ref(), 0.8, 1.0, &format!("{field}.color"))?;
         let weight = |w: &Option<Num>, key: &str| match w {
@@ -383,24 +568,23 @@ impl Ctx<'_> {
                 .at_least(w, 0.0, 1.0, &format!("{field}.{key}"))
                 .map(Some),
         };
-        let reflect = weight(&m.reflect, "reflect")?;
-        let diffuse = weight(&m.diffuse, "diffuse")?;
-        let (diffuse, reflect) = match (diffuse, reflect) {
-            (None, None) => (1.0, 0.0),
-            (d, r) => (d.unwrap_or(0.0), r.unwrap_or(0.0)),
+        let (diffuse, reflect, transmit) = match (
+            weight(&m.diffuse, "diffuse")?,
+            weight(&m.reflect, "reflect")?,
+            weight(&m.transmit, "transmit")?,
+        ) {
+            (None, None, None) => (1.0, 0.0, 0.0),
+            (d, r, t) => (d.unwrap_or(0.0), r.unwrap_or(0.0), t.unwrap_or(0.0)),
         };
-        if diffuse + reflect > 1.0 + 1e-6 {
-            let span = m
-                .reflect
-                .as_ref()
-                .or(m.diffuse.as_ref())
+        let total = diffuse + reflect + transmit;
+        if total > 1.0 + 1e-6 {
+            let span = [&m.transmit, &m.reflect, &m.diffuse]
+                .iter()
+                .find_map(|w| w.as_ref())
                 .map_or(0..0, Spanned::span);
             return Err(self.error(
                 span,
-                format!(
-                    "{field}: diffuse + reflect = {} is over 1, so the surface would create energy",
-                    diffuse + reflect
-                ),
+                format!("{field}: diffuse + reflect + transmit = {total} is over 1, so the surface would create energy"),
             ));
         }
         let spread = match &m.spread {
@@ -412,10 +596,29 @@ impl Ctx<'_> {
                 &format!("{field}.spread"),
             )?,
         };
+        let ior = match &m.ior {
+            None => 1.5,
+            Some(i) => self.at_least(i, 1e-3, 100.0, &format!("{field}.ior"))?,
+        };
+        let texture = match &m.texture {
+            None => None,
+            Some(t) => {
+                let path = self.resolve(t.get_ref());
+                Some(textures.load(&path).map_err(|e| {
+                    self.error(
+                        t.span(),
+                        format!("{field}.texture: cannot load `{}`: {e}", path.display()),
+                    )
+                })?)
+            }
+        };
         Ok(Material {
             color,
+            texture,
             diffuse,
             reflect,
+            transmit,
+            ior,
             spread,
         })
     }
@@ -527,6 +730,78 @@ impl Ctx<'_> {
                 "{field}: coordinates must be finite and within ±{MAX_COORDINATE:e}, got {p:?}"
             ),
         ))
+    }
+}
+
+/// Textures loaded so far, each file once.
+#[derive(Default)]
+struct Textures {
+    paths: Vec<PathBuf>,
+    list: Vec<Texture>,
+}
+
+impl Textures {
+    fn load(&mut self, path: &Path) -> Result<TextureId, String> {
+        if let Some(i) = self.paths.iter().position(|p| p == path) {
+            return Ok(i as TextureId);
+        }
+        self.list.push(Texture::load(path)?);
+        self.paths.push(path.to_path_buf());
+        Ok((self.list.len() - 1) as TextureId)
+    }
+}
+
+/// Primitives being collected, with counts of what was skipped.
+#[derive(Default)]
+struct Geometry {
+    primitives: Vec<Primitive>,
+    attributes: Vec<TriangleAttributes>,
+    empty_spheres: usize,
+    degenerate: usize,
+}
+
+impl Geometry {
+    /// Adds a triangle unless it has zero area, with its attributes if it has any.
+    fn push_triangle(
+        &mut self,
+        v: [Point3; 3],
+        material: MaterialId,
+        velocity: Option<Dir3>,
+        attributes: TriangleAttributes,
+    ) {
+        let tri = Triangle { v };
+        // Below the smallest normal float the normal cannot be normalised reliably.
+        if tri.area_vector().length_squared() < f32::MIN_POSITIVE {
+            self.degenerate += 1;
+            return;
+        }
+        let shape = match velocity {
+            Some(vel) => Shape::MovingTriangle(tri, vel),
+            None => Shape::Triangle(tri),
+        };
+        let mut prim = Primitive::new(shape, material);
+        if attributes.uvs.is_some() || attributes.normals.is_some() {
+            prim.attributes = self.attributes.len() as u32;
+            self.attributes.push(attributes);
+        }
+        self.primitives.push(prim);
+    }
+
+    fn warnings(&self) -> Vec<String> {
+        let mut w = Vec::new();
+        if self.empty_spheres > 0 {
+            w.push(format!(
+                "skipped {} sphere(s) of radius 0 (they are empty)",
+                self.empty_spheres
+            ));
+        }
+        if self.degenerate > 0 {
+            w.push(format!(
+                "skipped {} triangle(s) of zero area",
+                self.degenerate
+            ));
+        }
+        w
     }
 }
 
@@ -656,7 +931,7 @@ material = "floor"
     fn energy_creating_material_is_refused() {
         let e = err(&GOOD.replace("reflect = 0.9", "reflect = 0.9\ndiffuse = 0.2"));
         assert!(
-            e.contains("materials.chrome: diffuse + reflect = 1.1"),
+            e.contains("materials.chrome: diffuse + reflect + transmit = 1.1"),
             "{e}"
         );
     }

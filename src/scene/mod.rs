@@ -6,10 +6,11 @@ pub mod file;
 
 use crate::camera::Camera;
 use crate::color::Rgb;
-use crate::geometry::Primitive;
+use crate::geometry::{Primitive, TriangleAttributes};
 use crate::light::SphereLight;
 use crate::material::Material;
 use crate::sampling::SamplerKind;
+use crate::texture::Texture;
 
 pub use file::{load, parse, SceneError};
 
@@ -68,6 +69,19 @@ impl RenderSettings {
     }
 }
 
+impl Scene {
+    /// Whether anything moves (only then do rays need a time sample).
+    pub fn has_motion(&self) -> bool {
+        self.primitives.iter().any(|p| {
+            matches!(
+                p.shape,
+                crate::geometry::Shape::MovingSphere(..)
+                    | crate::geometry::Shape::MovingTriangle(..)
+            )
+        })
+    }
+}
+
 /// A scene ready to render.
 #[derive(Clone, Debug)]
 pub struct Scene {
@@ -81,10 +95,14 @@ pub struct Scene {
     pub materials: Vec<Material>,
     /// Material names, parallel to `materials`.
     pub material_names: Vec<String>,
+    /// Textures, indexed by [`crate::material::TextureId`].
+    pub textures: Vec<Texture>,
     /// Sphere lights.
     pub lights: Vec<SphereLight>,
-    /// Spheres and triangles.
+    /// Spheres and triangles (of triangle lists and meshes).
     pub primitives: Vec<Primitive>,
+    /// Vertex uvs and normals of the triangles that have them.
+    pub attributes: Vec<TriangleAttributes>,
     /// Things the loader skipped or changed, for the user to read.
     pub warnings: Vec<String>,
 }

@@ -1,0 +1,238 @@
+//! Wavefront OBJ meshes: a small line-by-line reader that keeps positions, texture
+//! coordinates and normals indexed (a vertex shared by several faces is one value, so its
+//! triangles meet bit-identically), fan-triangulates polygons, and reports every problem as
+//! `file:line: what`.
+//!
+//! Why not tobj: it reports no line numbers, and an error that names the line is what a user
+//! with a broken export needs. Materials come from the scene file, so `mtllib` and
+//! `usemtl` are ignored (a missing `.mtl` file does not stop a load), as are groups,
+//! smoothing groups, lines and points.
+//!
+//! Scene block:
+//! ```toml
+//! [[meshes]]
+//! file = "assets/icosphere.obj"
+//! scale = 1.0                 # uniform, > 0
+//! rotate = [0.0, 30.0, 0.0]   # degrees about x, then y, then z
+//! translate = [0.0, 1.0, 0.0]
+//! material = "clay"
+//! velocity = [0.0, 0.0, 0.0]  # optional, for motion blur
+//! ```
+
+use crate::math::{Dir3, Point2, Point3};
+use std::path::Path;
+
+/// One corner of a face: indices into the mesh's position, uv and normal lists.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Corner {
+    /// Position index.
+    pub p: u32,
+    /// Texture coordinate index.
+    pub t: Option<u32>,
+    /// Normal index.
+    pub n: Option<u32>,
+}
+
+/// An indexed triangle mesh as read from an OBJ file.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ObjMesh {
+    /// Vertex positions.
+    pub positions: Vec<Point3>,
+    /// Texture coordinates (u, v), (0, 0) at the image's bottom left.
+    pub uvs: Vec<Point2>,
+    /// Vertex normals (not necessarily unit length in the file; normalised here).
+    pub normals: Vec<Dir3>,
+    /// Triangles, counter-clockwise from the front.
+    pub triangles: Vec<[Corner; 3]>,
+}
+
+/// Reads the OBJ file at `path`; errors read `path:line: message`.
+pub fn load_obj(path: &Path) -> Result<ObjMesh, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+    let text = String::from_utf8_lossy(&bytes);
+    parse_obj(&text).map_err(|(line, msg)| format!("{}:{line}: {msg}", path.display()))
+}
+
+/// Parses OBJ source; an error carries its 1-based line number.
+pub fn parse_obj(src: &str) -> Result<ObjMesh, (usize, String)> {
+    let src = src.strip_prefix('\u{feff}').unwrap_or(src);
+    let mut mesh = ObjMesh::default();
+    let mut ignored_elements = 0usize;
+    for (i, raw) in src.lines().enumerate() {
+        let line_no = i + 1;
+        let line = raw.split('#').next().unwrap_or("").trim();
+        let mut words = line.split_whitespace();
+        let Some(keyword) = words.next() else {
+            continue;
+        };
+        let fail = |msg: String| (line_no, msg);
+        match keyword {
+            "v" => mesh
+                .positions
+                .push(numbers::<3>(&mut words, "vertex").map_err(fail)?.into()),
+            "vt" => {
+                let [u, v] = numbers::<2>(&mut words, "texture coordinate").map_err(fail)?;
+                mesh.uvs.push(Point2::new(u, v));
+            }
+            "vn" => {
+                let n = Dir3::from(numbers::<3>(&mut words, "normal").map_err(fail)?);
+                mesh.normals.push(n.normalize_or_zero());
+            }
+            "f" => {
+                let corners = words
+                    .map(|w| corner(w, &mesh))
+                    .collect::<Result<Vec<_>, _>>()
+                    .map_err(fail)?;
+                if corners.len() < 3 {
+                    return Err(fail(format!(
+                        "a face needs at least 3 vertices, this one has {}",
+                        corners.len()
+                    )));
+                }
+                for k in 1..corners.len() - 1 {
+                    mesh.triangles
+                        .push([corners[0], corners[k], corners[k + 1]]);
+                }
+            }
+            "l" | "p" => ignored_elements += 1,
+            _ => {}
+        }
+    }
+    if mesh.triangles.is_empty() {
+        let what = if ignored_elements > 0 {
+            " (only lines or points)"
+        } else {
+            ""
+        };
+        return Err((
+            src.lines().count().max(1),
+            format!("the file has no faces{what}"),
+        ));
+    }
+    Ok(mesh)
+}
+
+/// The next `N` numbers on the line, which must be finite (`nan`, `inf`, `1.#IND` refused).
+fn numbers<const N: usize>(
+    words: &mut std::str::SplitWhitespace,
+    what: &str,
+) -> Result<[f32; N], String> {
+    let mut out = [0.0f32; N];
+    for (k, slot) in out.iter_mut().enumerate() {
+        let w = words
+            .next()
+            .ok_or_else(|| format!("{what} needs {N} numbers, found {k}"))?;
+        let v: f64 = w
+            .parse()
+            .map_err(|_| format!("{what} coordinate `{w}` is not a number"))?;
+        let v32 = v as f32;
+        if !v32.is_finite() {
+            return Err(format!(
+                "{what} coordinate `{w}` is not a finite number in f32 range"
+            ));
+        }
+        *slot = v32;
+    }
+    Ok(out)
+}
+
+/// One `p`, `p/t`, `p//n` or `p/t/n` face corner; negative indices count back from the last
+/// element read so far, and 0 is not an index in OBJ.
+fn corner(word: &str, mesh: &ObjMesh) -> Result<Corner, String> {
+    let mut parts = word.split('/');
+    let index = |part: Option<&str>, len: usize, what: &str| -> Result<Option<u32>, String> {
+        let Some(s) = part.filter(|s| !s.is_empty()) else {
+            return Ok(None);
+        };
+        let i: i64 = s
+            .parse()
+            .map_err(|_| format!("face index `{s}` in `{word}` is not an integer"))?;
+        let resolved = match i {
+            0 => return Err(format!("face index 0 in `{word}`: OBJ indices start at 1")),
+            i if i > 0 => i - 1,
+            i => len as i64 + i,
+        };
+        if resolved < 0 || resolved >= len as i64 {
+            return Err(format!("face index {i} in `{word}` refers to {what} that does not exist ({len} defined so far)"));
+        }
+        Ok(Some(resolved as u32))
+    };
+    let p = index(parts.next(), mesh.positions.len(), "a vertex")?
+        .ok_or_else(|| format!("face corner `{word}` has no vertex index"))?;
+    let t = index(parts.next(), mesh.uvs.len(), "a texture coordinate")?;
+    let n = index(parts.next(), mesh.normals.len(), "a normal")?;
+    Ok(Corner { p, t, n })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quads_negative_indices_and_attributes() {
+        let m = parse_obj(
+            "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvn 0 0 2\nf -4/1/1 -3/1/1 -2/1/1 -1/1/1\n",
+        )
+        .unwrap();
+        assert_eq!(m.triangles.len(), 2);
+        assert_eq!(m.triangles[1][2].p, 3);
+        assert_eq!(m.normals[0], Dir3::Z, "normals are normalised");
+    }
+
+    #[test]
+    fn errors_name_the_line() {
+        assert_eq!(parse_obj("v 0 0 0\nv nan 0 0\n").unwrap_err().0, 2);
+        assert!(parse_obj("v 0 0 0\nv 1 0 0\nf 1 2\n")
+            .unwrap_err()
+            .1
+            .contains("at least 3"));
+        assert!(parse_obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n")
+            .unwrap_err()
+            .1
+            .contains("start at 1"));
+        assert!(parse_obj("f -4 -3 -2")
+            .unwrap_err()
+            .1
+            .contains("does not exist"));
+        assert!(parse_obj("v 0 0 0\nl 1 1\n")
+            .unwrap_err()
+            .1
+            .contains("only lines"));
+        assert!(parse_obj("v 1e39 0 0\n").unwrap_err().1.contains("finite"));
+    }
+
+    #[test]
+    fn every_file_of_the_corpus_loads_or_is_refused_cleanly() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/obj-corpus");
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            panic!("the OBJ corpus is missing at {}", dir.display());
+        };
+        let mut results = std::collections::BTreeMap::new();
+        for e in entries {
+            let path = e.unwrap().path();
+            if path.extension().is_some_and(|x| x == "obj") {
+                let name = path.file_name().unwrap().to_string_lossy().into_owned();
+                results.insert(name, load_obj(&path).map(|m| m.triangles.len()));
+            }
+        }
+        let ok = |n: &str| *results[n].as_ref().unwrap_or_else(|e| panic!("{n}: {e}"));
+        // The Cornell box: 18 quads (one more is commented out), fan-triangulated.
+        assert_eq!(ok("cornell_box.obj"), 36);
+        assert_eq!(ok("cube_w_BOM.obj"), 12, "6 quads behind a byte order mark");
+        assert!(ok("issue-295-triangulation-far.obj") > 0);
+        // Refused at its vertex near f64's limit, far outside f32 range; the other forms
+        // (.5, 1., exponents, subnormals, -0) parse.
+        let numeric = results["numeric-edge-cases.obj"].as_ref().unwrap_err();
+        assert!(numeric.contains("numeric-edge-cases.obj:32:"), "{numeric}");
+        for bad in [
+            "test-nan.obj",
+            "invalid-face-definition.obj",
+            "invalid-relative-face-index.obj",
+            "issue-140-zero-face-idx.obj",
+            "line-prim.obj",
+        ] {
+            let e = results[bad].as_ref().unwrap_err();
+            assert!(e.contains(&format!("{bad}:")), "{bad}: {e}");
+        }
+    }
+}
