@@ -70,6 +70,8 @@ fn camera_rays() -> Vec<Ray> {
                     (i / side) as f32 / side as f32,
                 ),
                 1.0,
+                Point2::splat(0.5),
+                0.0,
             )
         })
         .collect()
