@@ -6,6 +6,7 @@
 //! ([`Settings::restart_needed`]), so the previewer and any other driver agree.
 
 use crate::sampling::SamplerKind;
+use crate::scene::file::MAX_COORDINATE;
 use crate::scene::{RenderSettings, Scene, MAX_DEPTH, MAX_SAMPLES};
 use serde::{Deserialize, Serialize};
 use std::f32::consts::FRAC_PI_2;
@@ -40,6 +41,12 @@ pub struct Settings {
     pub light_radii: Vec<f32>,
     /// Multiplier on every light radius.
     pub radius_scale: f32,
+    /// Lens radius, scene units (0 = pinhole).
+    pub aperture: f32,
+    /// Distance to the plane in focus, scene units.
+    pub focus_distance: f32,
+    /// How long the shutter stays open from the scene's opening time.
+    pub shutter_length: f32,
 }
 
 impl Settings {
@@ -57,6 +64,9 @@ impl Settings {
             spread_scale: 1.0,
             light_radii: scene.lights.iter().map(|l| l.radius).collect(),
             radius_scale: 1.0,
+            aperture: scene.camera.aperture,
+            focus_distance: scene.camera.focus_distance,
+            shutter_length: scene.camera.shutter[1] - scene.camera.shutter[0],
         }
     }
 
@@ -108,6 +118,20 @@ impl Settings {
             spread_scale: fit(self.spread_scale, 0.0, MAX_MULTIPLIER, 1.0),
             light_radii: fit_list(&self.light_radii, &base.light_radii, f32::MAX),
             radius_scale: fit(self.radius_scale, 0.0, MAX_MULTIPLIER, 1.0),
+            aperture: fit(self.aperture, 0.0, MAX_COORDINATE, base.aperture),
+            // The focus plane must stay in front of the lens.
+            focus_distance: fit(
+                self.focus_distance,
+                1e-4,
+                MAX_COORDINATE,
+                base.focus_distance,
+            ),
+            shutter_length: fit(
+                self.shutter_length,
+                0.0,
+                MAX_COORDINATE,
+                base.shutter_length,
+            ),
         }
     }
 
@@ -136,6 +160,9 @@ impl Settings {
         for (l, r) in scene.lights.iter_mut().zip(&s.light_radii) {
             l.radius = r * s.radius_scale;
         }
+        scene.camera.aperture = s.aperture;
+        scene.camera.focus_distance = s.focus_distance;
+        scene.camera.shutter[1] = scene.camera.shutter[0] + s.shutter_length;
         scene
     }
 
@@ -184,6 +211,17 @@ impl Settings {
             },
             spreads: list(&self.spreads, &old.spreads, &new.spreads),
             light_radii: list(&self.light_radii, &old.light_radii, &new.light_radii),
+            aperture: pick(self.aperture, Some(&old.aperture), new.aperture),
+            focus_distance: pick(
+                self.focus_distance,
+                Some(&old.focus_distance),
+                new.focus_distance,
+            ),
+            shutter_length: pick(
+                self.shutter_length,
+                Some(&old.shutter_length),
+                new.shutter_length,
+            ),
             ..self.clone()
         }
     }

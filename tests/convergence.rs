@@ -52,20 +52,32 @@ fn errors(sampler: &str, counts: &[u32], reference: &[penumbra::color::Rgb]) -> 
 }
 
 #[test]
-fn jittered_converges_faster_than_random() {
+fn stratified_samplers_converge_faster_than_random() {
     // Reference: 4096 jittered samples (64 x 64 strata), a seed no estimate uses.
     let reference = render_src(SCENE, 4096, 1000);
     let counts = [4u32, 16, 64, 256];
     let xs: Vec<f64> = counts.iter().map(|&n| n as f64).collect();
-    let random = log_log_slope(&xs, &errors("random", &counts, &reference));
-    let jittered = log_log_slope(&xs, &errors("jittered", &counts, &reference));
-    eprintln!("slopes: random {random:.3}, jittered {jittered:.3}");
-    // Independent samples converge as N^-1/2 (measured: -0.50); stratifying edges and
-    // penumbrae gives up to N^-3/4 in the limit (measured: -0.67 over 4..256 samples).
+    let slope = |sampler: &str| log_log_slope(&xs, &errors(sampler, &counts, &reference));
+    let random = slope("random");
+    let jittered = slope("jittered");
+    let poisson = slope("poisson");
+    let sobol = slope("sobol");
+    eprintln!("slopes: random {random:.3}, jittered {jittered:.3}, poisson {poisson:.3}, sobol {sobol:.3}");
+    // Independent samples converge as N^-1/2 (measured: -0.51); stratifying edges and
+    // penumbrae gives up to N^-3/4 in the limit (measured: jittered -0.65, Sobol -0.64).
+    // Poisson-disk points are evenly spread but not stratified: in between (-0.59).
     assert!((-0.6..=-0.4).contains(&random), "random slope {random}");
     assert!(
         jittered < random - 0.1,
         "jittered slope {jittered} vs random {random}"
     );
     assert!(jittered < -0.6, "jittered slope {jittered}");
+    assert!(
+        sobol < random - 0.1,
+        "sobol slope {sobol} vs random {random}"
+    );
+    assert!(
+        poisson < random - 0.05,
+        "poisson slope {poisson} vs random {random}"
+    );
 }

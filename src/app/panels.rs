@@ -107,6 +107,17 @@ pub fn controls(
                 .text(format!("Light {} radius", i + 1)),
         );
     }
+    ui.separator();
+    ui.heading("Camera");
+    let reach = scene.camera.focus_distance.max(1e-3);
+    ui.add(Slider::new(&mut settings.aperture, 0.0..=0.25 * reach).text("Aperture (lens radius)"));
+    ui.add(
+        Slider::new(&mut settings.focus_distance, 1e-3 * reach..=4.0 * reach)
+            .logarithmic(true)
+            .text("Focus distance"),
+    )
+    .on_hover_text("Or click the image to focus on the point under the cursor");
+    ui.add(Slider::new(&mut settings.shutter_length, 0.0..=2.0).text("Shutter length"));
     actions
 }
 

@@ -6,6 +6,7 @@ use super::panels::{self, Actions};
 use super::view::ImageView;
 use super::worker::{Frame, Job, Worker};
 use crate::bvh::Bvh;
+use crate::math::Point2;
 use crate::output::{render_metadata, write_image, Image};
 use crate::scene::{self, Scene};
 use crate::settings::Settings;
@@ -35,6 +36,8 @@ pub struct Previewer {
     scene_path: Option<PathBuf>,
     base: Option<Scene>,
     bvh: Option<Arc<Bvh>>,
+    /// The shutter interval the hierarchy bounds moving primitives over.
+    bvh_shutter: [f32; 2],
     /// The controls' values.
     pub settings: Settings,
     running: Option<Settings>,
@@ -75,6 +78,7 @@ impl Previewer {
             scene_path: None,
             base: None,
             bvh: None,
+            bvh_shutter: [0.0; 2],
             settings: Settings::from_scene(&empty_scene()),
             running: None,
             generation: 0,
@@ -132,11 +136,8 @@ impl Previewer {
                     .base
                     .as_ref()
                     .is_some_and(|old| old.primitives == scene.primitives);
-                if !(same_file && same_geometry) || self.bvh.is_none() {
-                    self.bvh = Some(Arc::new(Bvh::build(
-                        scene.primitives.clone(),
-                        scene.camera.shutter,
-                    )));
+                if !(same_file && same_geometry) {
+                    self.bvh = None;
                 }
                 if !same_file {
                     self.view = ImageView::default();
@@ -163,15 +164,25 @@ impl Previewer {
 
     /// Starts the render again from pass 0 with the current settings.
     pub fn restart(&mut self) {
-        let (Some(base), Some(bvh)) = (&self.base, &self.bvh) else {
-            return;
-        };
+        let Some(base) = &self.base else { return };
         self.settings = self.settings.clamped(base);
+        let scene = self.settings.apply(base);
+        // Moving primitives are bounded over the shutter: a new interval needs a new tree.
+        let stale = scene.has_motion() && self.bvh_shutter != scene.camera.shutter;
+        let bvh = match &self.bvh {
+            Some(bvh) if !stale => Arc::clone(bvh),
+            _ => {
+                self.bvh_shutter = scene.camera.shutter;
+                let bvh = Arc::new(Bvh::build(scene.primitives.clone(), scene.camera.shutter));
+                self.bvh = Some(Arc::clone(&bvh));
+                bvh
+            }
+        };
         self.generation += 1;
         self.worker.start(Job {
             generation: self.generation,
-            scene: self.settings.apply(base),
-            bvh: Arc::clone(bvh),
+            scene,
+            bvh,
             exposure: self.settings.exposure(),
         });
         self.running = Some(self.settings.clone());
@@ -389,11 +400,34 @@ impl Previewer {
         match (&self.texture, &self.frame) {
             (Some(texture), Some(frame)) => {
                 let size = Vec2::new(frame.width as f32, frame.height as f32);
-                self.view.show(ui, texture, size);
+                if let Some(film) = self.view.show(ui, texture, size) {
+                    self.focus_at(Point2::new(film.x, film.y));
+                }
             }
             _ => {
                 ui.centered_and_justified(|ui| ui.label("No image yet"));
             }
+        }
+    }
+
+    /// Sets the focus distance to the surface seen at film position `film` (in `[0, 1]^2`,
+    /// origin top-left) through the lens centre; a click on the background changes nothing.
+    pub fn focus_at(&mut self, film: Point2) {
+        let (Some(base), Some(bvh)) = (&self.base, &self.bvh) else {
+            return;
+        };
+        let scene = self.settings.apply(base);
+        let cam = &scene.camera;
+        // The lens centre's ray is the pinhole ray.
+        let ray = cam.ray(
+            film,
+            scene.settings.aspect(),
+            Point2::splat(0.5),
+            cam.shutter[0],
+        );
+        if let Some(hit) = bvh.intersect(&ray, f32::INFINITY, &scene.attributes) {
+            self.settings.focus_distance = (hit.point - cam.eye).dot(cam.forward());
+            self.settings_changed();
         }
     }
 
