@@ -94,11 +94,19 @@ impl SamplerSetup {
     /// The sampler of one pixel (row-major index) in one pass.
     pub fn pixel(&self, pixel: u64, pass: u32) -> PixelSampler<'_> {
         let pixel_key = hash_with(self.seed, pixel);
+        // Which set of passes this one belongs to, and its place in it, once per pixel
+        // rather than per dimension (integer division is slow).
+        let set_size = match (self.kind, &self.pattern) {
+            (SamplerKind::Poisson, Some(p)) => p.points.len() as u32,
+            _ => self.side * self.side,
+        };
         PixelSampler {
             setup: self,
             pixel_key,
             sample_key: hash_with(pixel_key, pass as u64),
             pass,
+            set: pass / set_size,
+            in_set: pass % set_size,
         }
     }
 }
@@ -110,6 +118,8 @@ pub struct PixelSampler<'a> {
     pixel_key: u64,
     sample_key: u64,
     pass: u32,
+    set: u32,
+    in_set: u32,
 }
 
 impl PixelSampler<'_> {
@@ -135,9 +145,8 @@ impl PixelSampler<'_> {
         let jitter = unit_pair(hash_with(self.sample_key, dim as u64));
         let side = self.setup.side;
         let cells = side * side;
-        let set = self.pass / cells;
-        let perm_key = hash_with(self.pixel_key, ((set as u64) << 32) | dim as u64 | 1 << 63);
-        let stratum = permute(self.pass % cells, cells, perm_key as u32);
+        let perm_key = hash_with(self.pixel_key, ((self.set as u64) << 32) | dim as u64 | 1 << 63);
+        let stratum = permute(self.in_set, cells, perm_key as u32);
         let (cx, cy) = (stratum % side, stratum / side);
         let inv = 1.0 / side as f32;
         // min() keeps the point inside its cell (and below 1) when the sum rounds up.
@@ -149,9 +158,8 @@ impl PixelSampler<'_> {
     /// further run of `n` passes draws a fresh order and shift.
     fn poisson(&self, dim: u32, pattern: &Pattern) -> Point2 {
         let n = pattern.points.len() as u32;
-        let set = self.pass / n;
-        let key = hash_with(self.pixel_key, ((set as u64) << 32) | dim as u64 | 1 << 62);
-        let p = pattern.points[permute(self.pass % n, n, key as u32) as usize];
+        let key = hash_with(self.pixel_key, ((self.set as u64) << 32) | dim as u64 | 1 << 62);
+        let p = pattern.points[permute(self.in_set, n, key as u32) as usize];
         let shift = Point2::from(unit_pair(hash_with(key, 1)));
         // Both terms are below 1, so one subtraction wraps; the min guards the sum rounding
         // to exactly 1.0.

@@ -64,7 +64,13 @@ pub fn permute(index: u32, len: u32, key: u32) -> u32 {
             break;
         }
     }
-    ((i as u64 + p as u64) % len as u64) as u32
+    // (i + p) mod len without a 64-bit division: i < len, so one subtraction wraps.
+    let shifted = i + p % len;
+    if shifted >= len {
+        shifted - len
+    } else {
+        shifted
+    }
 }
 
 #[cfg(test)]
