@@ -119,9 +119,12 @@ mod tests {
         let a = t.sample(Point2::new(0.0, 0.25));
         let b = t.sample(Point2::new(1.0, 0.25));
         assert!((a - b).length() < 1e-6 && (a - (Rgb::Z + Rgb::ONE) * 0.5).length() < 1e-6);
-        assert!(
-            (t.sample(Point2::new(0.25, 1.25)) - t.sample(Point2::new(0.25, 0.25))).length() < 1e-6
-        );
+        // At v = 0 (the bottom edge) the lookup blends the bottom row with the top one.
+        let bottom = t.sample(Point2::new(0.25, 0.0));
+        assert!((bottom - t.sample(Point2::new(0.25, 1.0))).length() < 1e-6);
+        assert!((bottom - (Rgb::Z + Rgb::X) * 0.5).length() < 1e-6);
+        let repeated = t.sample(Point2::new(0.25, 1.25)) - t.sample(Point2::new(0.25, 0.25));
+        assert!(repeated.length() < 1e-6);
         assert!(t.sample(Point2::new(-3.7, 12.2)).is_finite());
     }
 

@@ -342,11 +342,18 @@ fn broken_meshes_and_textures_name_their_file_and_line() {
         let src = SCENE.to_string() + "[[meshes]]\nfile = \"m.obj\"\nmaterial = \"floor\"\n";
         std::fs::write(d.join("scene.toml"), src).unwrap();
         let out = penumbra(&["render", "scene.toml", "-o", "out.png"], &d);
-        (out.status.code(), String::from_utf8_lossy(&out.stderr).into_owned(), d)
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+            d,
+        )
     };
     let (code, err, d) = mesh("bad-obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 7\n");
     assert_eq!(code, Some(2), "{err}");
-    assert!(err.contains("scene.toml:27:8: meshes[0].file:") && err.contains("m.obj:4: face index 7"), "{err}");
+    assert!(
+        err.contains("scene.toml:27:8: meshes[0].file:") && err.contains("m.obj:4: face index 7"),
+        "{err}"
+    );
     assert!(!d.join("out.png").exists());
     let (code, err, _) = mesh("nan-obj", "v nan 0 0\n");
     assert_eq!(code, Some(2));
@@ -362,7 +369,10 @@ fn broken_meshes_and_textures_name_their_file_and_line() {
     );
     refused(
         "texture",
-        &SCENE.replace("[materials.floor]\n", "[materials.floor]\ntexture = \"nope.png\"\n"),
+        &SCENE.replace(
+            "[materials.floor]\n",
+            "[materials.floor]\ntexture = \"nope.png\"\n",
+        ),
         &[],
         "scene.toml:11:11: materials.floor.texture: cannot load",
     );

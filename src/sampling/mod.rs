@@ -145,7 +145,10 @@ impl PixelSampler<'_> {
         let jitter = unit_pair(hash_with(self.sample_key, dim as u64));
         let side = self.setup.side;
         let cells = side * side;
-        let perm_key = hash_with(self.pixel_key, ((self.set as u64) << 32) | dim as u64 | 1 << 63);
+        let perm_key = hash_with(
+            self.pixel_key,
+            ((self.set as u64) << 32) | dim as u64 | 1 << 63,
+        );
         let stratum = permute(self.in_set, cells, perm_key as u32);
         let (cx, cy) = (stratum % side, stratum / side);
         let inv = 1.0 / side as f32;
@@ -158,7 +161,10 @@ impl PixelSampler<'_> {
     /// further run of `n` passes draws a fresh order and shift.
     fn poisson(&self, dim: u32, pattern: &Pattern) -> Point2 {
         let n = pattern.points.len() as u32;
-        let key = hash_with(self.pixel_key, ((self.set as u64) << 32) | dim as u64 | 1 << 62);
+        let key = hash_with(
+            self.pixel_key,
+            ((self.set as u64) << 32) | dim as u64 | 1 << 62,
+        );
         let p = pattern.points[permute(self.in_set, n, key as u32) as usize];
         let shift = Point2::from(unit_pair(hash_with(key, 1)));
         // Both terms are below 1, so one subtraction wraps; the min guards the sum rounding
