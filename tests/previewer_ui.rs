@@ -169,3 +169,21 @@ fn a_snapshot_is_reproduced_by_render_settings_from() {
         "the CLI reproduces the previewer's image exactly"
     );
 }
+
+#[test]
+fn values_beyond_a_slider_range_are_kept_not_clamped_by_showing_it() {
+    // 10000 samples and depth 30 lie past the sliders' ranges (4096, 16): drawing the panel
+    // must neither change them nor restart the render.
+    let src = SCENE.replace("samples = 6", "samples = 10000\nmax_depth = 30");
+    let path = scene_file("beyond", &src);
+    let mut h = harness(&path);
+    let generation = h.state().generation();
+    for _ in 0..5 {
+        h.step();
+    }
+    assert_eq!(
+        (h.state().settings.samples, h.state().settings.max_depth),
+        (10000, 30)
+    );
+    assert_eq!(h.state().generation(), generation);
+}

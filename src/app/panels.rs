@@ -8,7 +8,7 @@ use super::worker::Frame;
 use crate::sampling::SamplerKind;
 use crate::scene::{Scene, MAX_DEPTH};
 use crate::settings::{Settings, MAX_EXPOSURE_STOPS, MAX_MULTIPLIER, RESOLUTION_SCALES};
-use egui::{ComboBox, Slider};
+use egui::{ComboBox, Slider, SliderClamping};
 use std::f32::consts::FRAC_PI_2;
 use std::time::Duration;
 
@@ -54,7 +54,7 @@ pub fn controls(
     ui.separator();
     ui.heading("Sampling");
     ui.add(
-        Slider::new(&mut settings.samples, 1..=4096)
+        slider(&mut settings.samples, 1..=4096)
             .logarithmic(true)
             .text("Samples per pixel"),
     );
@@ -70,7 +70,7 @@ pub fn controls(
         ui.add(egui::DragValue::new(&mut settings.seed).speed(1.0))
             .labelled_by(label.id);
     });
-    ui.add(Slider::new(&mut settings.max_depth, 0..=MAX_DEPTH.min(16)).text("Max depth"));
+    ui.add(slider(&mut settings.max_depth, 0..=MAX_DEPTH.min(16)).text("Max depth"));
     ComboBox::from_label("Resolution")
         .selected_text(scale_label(settings.resolution_scale))
         .show_ui(ui, |ui| {
@@ -79,7 +79,7 @@ pub fn controls(
             }
         });
     ui.add(
-        Slider::new(
+        slider(
             &mut settings.exposure_stops,
             -MAX_EXPOSURE_STOPS..=MAX_EXPOSURE_STOPS,
         )
@@ -87,38 +87,47 @@ pub fn controls(
     );
     ui.separator();
     ui.heading("Glossy reflection");
-    ui.add(Slider::new(&mut settings.spread_scale, 0.0..=MAX_MULTIPLIER).text("Spread ×"));
+    ui.add(slider(&mut settings.spread_scale, 0.0..=MAX_MULTIPLIER).text("Spread ×"));
     for (i, m) in scene.materials.iter().enumerate() {
         if m.reflect > 0.0 {
             let label = format!("Spread {} (rad)", scene.material_names[i]);
-            ui.add(Slider::new(&mut settings.spreads[i], 0.0..=FRAC_PI_2).text(label));
+            ui.add(slider(&mut settings.spreads[i], 0.0..=FRAC_PI_2).text(label));
         }
     }
     ui.separator();
     ui.heading("Lights");
-    ui.add(Slider::new(&mut settings.radius_scale, 0.0..=MAX_MULTIPLIER).text("Radius ×"));
+    ui.add(slider(&mut settings.radius_scale, 0.0..=MAX_MULTIPLIER).text("Radius ×"));
     for (i, light) in scene.lights.iter().enumerate() {
         // Up to twice the file's radius, or a tenth of the light's distance to the camera
         // for a point light, so the slider has a useful range either way.
         let reach = (light.center - scene.camera.eye).length();
         let max = (2.0 * light.radius).max(0.1 * reach).max(1e-3);
         ui.add(
-            Slider::new(&mut settings.light_radii[i], 0.0..=max)
-                .text(format!("Light {} radius", i + 1)),
+            slider(&mut settings.light_radii[i], 0.0..=max).text(format!("Light {} radius", i + 1)),
         );
     }
     ui.separator();
     ui.heading("Camera");
     let reach = scene.camera.focus_distance.max(1e-3);
-    ui.add(Slider::new(&mut settings.aperture, 0.0..=0.25 * reach).text("Aperture (lens radius)"));
+    ui.add(slider(&mut settings.aperture, 0.0..=0.25 * reach).text("Aperture (lens radius)"));
     ui.add(
-        Slider::new(&mut settings.focus_distance, 1e-3 * reach..=4.0 * reach)
+        slider(&mut settings.focus_distance, 1e-3 * reach..=4.0 * reach)
             .logarithmic(true)
             .text("Focus distance"),
     )
     .on_hover_text("Or click the image to focus on the point under the cursor");
-    ui.add(Slider::new(&mut settings.shutter_length, 0.0..=2.0).text("Shutter length"));
+    ui.add(slider(&mut settings.shutter_length, 0.0..=2.0).text("Shutter length"));
     actions
+}
+
+/// A slider that keeps values set elsewhere (the scene file, a click to focus) even when they
+/// lie outside its range; only the user's own edits are held to the range, and `Settings`
+/// clamps everything to what is valid anyway.
+fn slider<'a, N: egui::emath::Numeric>(
+    value: &'a mut N,
+    range: std::ops::RangeInclusive<N>,
+) -> Slider<'a> {
+    Slider::new(value, range).clamping(SliderClamping::Edits)
 }
 
 fn scale_label(s: f32) -> String {
