@@ -187,3 +187,29 @@ fn values_beyond_a_slider_range_are_kept_not_clamped_by_showing_it() {
     );
     assert_eq!(h.state().generation(), generation);
 }
+
+#[test]
+fn clicking_the_image_focuses_on_the_surface_under_the_cursor() {
+    // The image centre looks from z = 5 straight at the chrome sphere of radius 1 around
+    // (0, 1, 0): its front is 4 units away along the view direction.
+    let path = scene_file("focus", SCENE);
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.frame().is_some());
+    let generation = h.state().generation();
+    h.state_mut()
+        .focus_at(penumbra::math::Point2::new(0.5, 0.5));
+    assert!(
+        (h.state().settings.focus_distance - 4.0).abs() < 1e-3,
+        "{}",
+        h.state().settings.focus_distance
+    );
+    assert_eq!(
+        h.state().generation(),
+        generation + 1,
+        "refocusing restarts the render"
+    );
+    // A click on the background (above the sphere, into the sky) leaves the focus alone.
+    h.state_mut()
+        .focus_at(penumbra::math::Point2::new(0.5, 0.01));
+    assert!((h.state().settings.focus_distance - 4.0).abs() < 1e-3);
+}

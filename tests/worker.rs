@@ -24,7 +24,7 @@ fn job(generation: u64, scene: Scene, bvh: &Arc<Bvh>) -> Job {
     Job {
         generation,
         scene,
-        bvh: Arc::clone(bvh),
+        bvh: Some(Arc::clone(bvh)),
         exposure: 1.0,
     }
 }
@@ -114,6 +114,11 @@ fn a_thousand_rapid_changes_neither_deadlock_nor_leak() {
     worker.set_paused(false);
     let last = wait_for(&worker, |f| f.generation == 1000 && f.stats.passes == 2);
     assert_eq!(last.target, 2);
+    drop(last);
+    assert!(
+        worker.take_frame().is_none(),
+        "nothing newer than the last pass"
+    );
     // Only the test and the finished session hold the hierarchy: no job was left behind.
     assert_eq!(Arc::strong_count(&bvh), 2);
     drop(worker);

@@ -36,7 +36,7 @@ pub struct Previewer {
     scene_path: Option<PathBuf>,
     base: Option<Scene>,
     bvh: Option<Arc<Bvh>>,
-    /// The shutter interval the hierarchy bounds moving primitives over.
+    /// The shutter interval of the last job: the one `bvh` bounds moving primitives over.
     bvh_shutter: [f32; 2],
     /// The controls' values.
     pub settings: Settings,
@@ -168,16 +168,13 @@ impl Previewer {
         self.settings = self.settings.clamped(base);
         let scene = self.settings.apply(base);
         // Moving primitives are bounded over the shutter: a new interval needs a new tree.
+        // A new tree is built by the worker, not here; it comes back with the first frame.
         let stale = scene.has_motion() && self.bvh_shutter != scene.camera.shutter;
-        let bvh = match &self.bvh {
-            Some(bvh) if !stale => Arc::clone(bvh),
-            _ => {
-                self.bvh_shutter = scene.camera.shutter;
-                let bvh = Arc::new(Bvh::build(scene.primitives.clone(), scene.camera.shutter));
-                self.bvh = Some(Arc::clone(&bvh));
-                bvh
-            }
-        };
+        if stale {
+            self.bvh = None;
+        }
+        self.bvh_shutter = scene.camera.shutter;
+        let bvh = self.bvh.clone();
         self.generation += 1;
         self.worker.start(Job {
             generation: self.generation,
@@ -271,6 +268,9 @@ impl Previewer {
     }
 
     fn show_frame(&mut self, ctx: &egui::Context, frame: Frame) {
+        if self.bvh.is_none() {
+            self.bvh = Some(Arc::clone(&frame.bvh));
+        }
         if self.first_image.is_none() {
             self.first_image = self.restart_at.map(|t| t.elapsed());
             if std::env::var_os("PENUMBRA_TIMING").is_some() {

@@ -20,8 +20,9 @@ pub struct Job {
     pub generation: u64,
     /// The scene, with the previewer's settings applied.
     pub scene: Scene,
-    /// Hierarchy over `scene.primitives`, shared across jobs with the same geometry.
-    pub bvh: Arc<Bvh>,
+    /// Hierarchy over `scene.primitives`, shared across jobs with the same geometry, or
+    /// `None` to have the worker build it (off the UI thread).
+    pub bvh: Option<Arc<Bvh>>,
     /// Display exposure for the tone-mapped image.
     pub exposure: f32,
 }
@@ -47,6 +48,8 @@ pub struct Frame {
     pub target: u32,
     /// Estimated RMSE of the image (from the even/odd pass split).
     pub estimated_rmse: Option<f64>,
+    /// The hierarchy the frame was rendered with, for reuse and for picking.
+    pub bvh: Arc<Bvh>,
 }
 
 /// What the driver asks of the worker, guarded by one mutex.
@@ -186,7 +189,7 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 fn run(shared: &Shared) {
     let mut session: Option<(u64, RenderSession)> = None;
     loop {
-        let (retonemap, exposure) = {
+        let (job, target, retonemap, exposure) = {
             let mut c = lock(&shared.control);
             loop {
                 let idle = session.as_ref().is_none_or(|(_, s)| s.is_done())
@@ -199,22 +202,33 @@ fn run(shared: &Shared) {
             if c.quit {
                 return;
             }
-            if let Some(job) = c.job.take() {
-                // Drop the old session first, so two films never coexist.
-                session = None;
-                match RenderSession::with_bvh(job.scene, job.bvh) {
-                    Ok(s) => session = Some((job.generation, s)),
-                    Err(e) => c.error = Some(e),
-                }
-            }
-            if let (Some(target), Some((_, s))) = (c.target.take(), session.as_mut()) {
-                s.set_target(target);
-            }
-            (std::mem::take(&mut c.retonemap), c.exposure)
+            (
+                c.job.take(),
+                c.target.take(),
+                std::mem::take(&mut c.retonemap),
+                c.exposure,
+            )
         };
+        if let Some(job) = job {
+            // Drop the old session first, so two films never coexist. A job that arrives
+            // during a long build is picked up right after: the first pass of this one sees
+            // the newer generation and stops at once.
+            session = None;
+            let shutter = job.scene.camera.shutter;
+            let bvh = job
+                .bvh
+                .unwrap_or_else(|| Arc::new(Bvh::build(job.scene.primitives.clone(), shutter)));
+            match RenderSession::with_bvh(job.scene, bvh) {
+                Ok(s) => session = Some((job.generation, s)),
+                Err(e) => lock(&shared.control).error = Some(e),
+            }
+        }
         let Some((generation, s)) = session.as_mut() else {
             continue;
         };
+        if let Some(target) = target {
+            s.set_target(target);
+        }
         let generation = *generation;
         if retonemap && s.film().passes() > 0 {
             publish(shared, generation, s, exposure);
@@ -250,6 +264,7 @@ fn publish(shared: &Shared, generation: u64, s: &RenderSession, exposure: f32) {
         stats: s.stats(),
         target: s.scene().settings.samples,
         estimated_rmse: film.estimated_rmse(),
+        bvh: Arc::clone(s.bvh()),
     };
     *lock(&shared.latest) = Some(frame);
     (shared.notify)();
