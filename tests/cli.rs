@@ -377,3 +377,35 @@ fn broken_meshes_and_textures_name_their_file_and_line() {
         "scene.toml:11:11: materials.floor.texture: cannot load",
     );
 }
+
+#[test]
+fn one_and_two_threads_write_identical_float_images() {
+    let d = dir("threads");
+    std::fs::write(d.join("scene.toml"), SCENE).unwrap();
+    for t in ["1", "2"] {
+        let out = penumbra(
+            &[
+                "render",
+                "scene.toml",
+                "-o",
+                &format!("t{t}.pfm"),
+                "--threads",
+                t,
+                "--samples",
+                "9",
+            ],
+            &d,
+        );
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let (a, b) = (
+        std::fs::read(d.join("t1.pfm")).unwrap(),
+        std::fs::read(d.join("t2.pfm")).unwrap(),
+    );
+    assert_eq!(a.len(), "PF\n16 12\n-1\n".len() + 16 * 12 * 12);
+    assert!(a == b, "the thread count changed the image");
+}

@@ -235,3 +235,27 @@ fn meshes_load_transformed_and_skip_degenerate_faces() {
         vec!["skipped 1 triangle(s) of zero area".to_string()]
     );
 }
+
+#[test]
+fn a_sixteen_bit_ppm_texture_renders_its_exact_value() {
+    // A 1 x 1 texture of 16-bit samples 0x1234, 0x8000, 0xFFFF (big-endian) under ambient 1
+    // on a fully diffuse quad: every pixel is the decoded texel. Read little-endian, red
+    // would come out 0.034 instead of 0.0061.
+    let dir = std::env::temp_dir().join(format!("penumbra-ppm16-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut bytes = b"P6\n1 1\n65535\n".to_vec();
+    bytes.extend_from_slice(&[0x12, 0x34, 0x80, 0x00, 0xFF, 0xFF]);
+    std::fs::write(dir.join("t.ppm"), bytes).unwrap();
+    let src = "[render]\nwidth = 8\nheight = 8\nambient = [1, 1, 1]\n[camera]\neye = [0, 0, 2]\nlook_at = [0, 0, 0]\n\
+               [materials.t]\ntexture = \"t.ppm\"\n\
+               [[triangles]]\nvertices = [[-9, -9, 0], [9, -9, 0], [0, 9, 0]]\nuvs = [[0, 0], [1, 0], [0.5, 1]]\nmaterial = \"t\"\n";
+    let mut s = penumbra::scene::parse(src, &dir.join("s.toml")).unwrap();
+    s.settings.samples = 2;
+    let img = common::render(s);
+    let want =
+        [0x1234u32, 0x8000, 0xFFFF].map(|v| penumbra::color::srgb_decode(v as f32 / 65535.0));
+    for p in &img {
+        assert_eq!(p.to_array(), want);
+    }
+    assert!((want[0] - 0.00611).abs() < 1e-4);
+}
