@@ -113,7 +113,7 @@ fn a_broken_scene_shows_its_error_and_keeps_the_last_image() {
     step_until(&mut h, |a| a.frame().is_some_and(|f| f.stats.passes == 6));
     std::fs::write(&path, SCENE.replace("radius = 1\n", "radius = -1\n")).unwrap();
     h.state_mut().open(&path);
-    h.step();
+    step_until(&mut h, |a| a.error().is_some());
     let shown = h.state().error().expect("the error is shown").to_string();
     assert!(
         shown.contains("scene.toml:19:10: spheres[0].radius"),
@@ -212,4 +212,26 @@ fn clicking_the_image_focuses_on_the_surface_under_the_cursor() {
     h.state_mut()
         .focus_at(penumbra::math::Point2::new(0.5, 0.01));
     assert!((h.state().settings.focus_distance - 4.0).abs() < 1e-3);
+}
+
+#[test]
+fn a_changed_scene_file_reloads_and_keeps_what_the_user_set() {
+    let path = scene_file("reload", SCENE);
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.frame().is_some());
+    h.state_mut().settings.spreads[0] = 0.3; // chrome, set by the user
+    h.state_mut().settings_changed();
+    let generation = h.state().generation();
+    std::fs::write(&path, SCENE.replace("radius = 0.5", "radius = 0.75")).unwrap();
+    step_until(&mut h, |a| a.generation() > generation && !a.is_loading());
+    assert_eq!(
+        h.state().settings.light_radii[0],
+        0.75,
+        "the file's new radius is taken"
+    );
+    assert_eq!(
+        h.state().settings.spreads[0],
+        0.3,
+        "the user's spread survives the reload"
+    );
 }

@@ -8,12 +8,12 @@ use super::worker::{Frame, Job, Worker};
 use crate::bvh::Bvh;
 use crate::math::Point2;
 use crate::output::{render_metadata, write_image, Image};
-use crate::scene::{self, Scene};
+use crate::scene::{self, Scene, SceneError};
 use crate::settings::Settings;
 use egui::{Key, Modifiers, TextureHandle, TextureOptions, Vec2};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU8, Ordering};
-use std::sync::{Arc, OnceLock};
+use std::sync::{mpsc, Arc, OnceLock};
 use std::time::{Duration, Instant, SystemTime};
 
 /// How often the open scene file is checked for changes.
@@ -30,6 +30,13 @@ pub struct SnapshotPlan {
 
 /// What identifies a version of the scene file on disk.
 type FileStamp = (SystemTime, u64);
+
+/// A scene being read by a loader thread.
+struct Loading {
+    path: PathBuf,
+    stamp: Option<FileStamp>,
+    result: mpsc::Receiver<Result<Scene, SceneError>>,
+}
 
 /// The previewer.
 pub struct Previewer {
@@ -60,6 +67,7 @@ pub struct Previewer {
     frame_cpu_ms: Option<f32>,
     snapshot: Option<SnapshotPlan>,
     exit: Arc<AtomicU8>,
+    loading: Option<Loading>,
 }
 
 impl Previewer {
@@ -97,6 +105,7 @@ impl Previewer {
             frame_cpu_ms: None,
             snapshot,
             exit,
+            loading: None,
         }
     }
 
@@ -120,12 +129,52 @@ impl Previewer {
         self.error.as_deref()
     }
 
-    /// Opens `path`. A scene that fails to load leaves the previous scene and image in
-    /// place and shows the error. Reopening the same file keeps the user's control values
-    /// wherever the file did not change them.
+    /// Starts reading the scene at `path` on a thread of its own (meshes and textures can
+    /// take a while; the UI never waits for them); [`Previewer::poll`] takes the result.
+    /// A newer `open` supersedes one still loading.
     pub fn open(&mut self, path: &Path) {
-        let stamp = file_stamp(path);
-        match scene::load(path) {
+        let (tx, rx) = mpsc::channel();
+        let (file, repaint) = (path.to_path_buf(), Arc::clone(&self.repaint));
+        std::thread::spawn(move || {
+            // The receiver is gone only if a newer load superseded this one.
+            let _ = tx.send(scene::load(&file));
+            if let Some(ctx) = repaint.get() {
+                ctx.request_repaint();
+            }
+        });
+        self.loading = Some(Loading {
+            path: path.to_path_buf(),
+            stamp: file_stamp(path),
+            result: rx,
+        });
+    }
+
+    /// Whether a scene is still being read.
+    pub fn is_loading(&self) -> bool {
+        self.loading.is_some()
+    }
+
+    /// Takes the result of the load in flight, if it is done.
+    fn finish_loading(&mut self) {
+        let Some(loading) = &self.loading else { return };
+        let result = match loading.result.try_recv() {
+            Ok(result) => result,
+            Err(mpsc::TryRecvError::Empty) => return,
+            Err(mpsc::TryRecvError::Disconnected) => Err(SceneError {
+                path: loading.path.clone(),
+                location: None,
+                message: "the scene loader stopped unexpectedly".into(),
+            }),
+        };
+        let Loading { path, stamp, .. } = self.loading.take().expect("checked above");
+        self.loaded(&path, stamp, result);
+    }
+
+    /// Takes a loaded scene. One that failed leaves the previous scene and image in place
+    /// and shows the error. Reopening the same file keeps the user's control values
+    /// wherever the file did not change them.
+    fn loaded(&mut self, path: &Path, stamp: Option<FileStamp>, result: Result<Scene, SceneError>) {
+        match result {
             Ok(scene) => {
                 let same_file = self.scene_path.as_deref() == Some(path);
                 self.settings = match (&self.base, same_file) {
@@ -243,9 +292,10 @@ impl Previewer {
         format!("{name}-{passes}spp.png")
     }
 
-    /// Takes the worker's newest frame, reloads a changed scene file, and runs the snapshot
-    /// plan. Called once per UI frame.
+    /// Takes a finished load and the worker's newest frame, reloads a changed scene file, and
+    /// runs the snapshot plan. Called once per UI frame.
     pub fn poll(&mut self, ctx: &egui::Context) {
+        self.finish_loading();
         if let Some(e) = self.worker.take_error() {
             self.error = Some(e);
         }
@@ -256,7 +306,7 @@ impl Previewer {
         }
         if self.last_poll.elapsed() >= RELOAD_POLL {
             self.last_poll = Instant::now();
-            if let Some(path) = self.scene_path.clone() {
+            if let Some(path) = self.scene_path.clone().filter(|_| self.loading.is_none()) {
                 if file_stamp(&path) != self.stamp {
                     self.open(&path);
                 }
