@@ -3,7 +3,7 @@
 //!
 //! Run: `cargo bench --bench raycast`. Criterion prints `thrpt` in rays (elements) per second.
 
-use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use penumbra::bvh::Bvh;
 use penumbra::camera::Camera;
 use penumbra::geometry::{Primitive, Shape, Sphere, Triangle};
@@ -108,15 +108,11 @@ fn bench_bvh(c: &mut Criterion) {
     g.sample_size(10).measurement_time(Duration::from_secs(8));
     g.throughput(Throughput::Elements(prims.len() as u64));
     g.bench_function("build_405k_tris_300_spheres", |b| {
-        b.iter_batched(
-            || prims.clone(),
-            |p| black_box(Bvh::build(p, [0.0; 2])),
-            BatchSize::LargeInput,
-        )
+        b.iter(|| black_box(Bvh::build(&prims, [0.0; 2])))
     });
     g.finish();
 
-    let bvh = Bvh::build(prims, [0.0; 2]);
+    let bvh = Bvh::build(&prims, [0.0; 2]);
     let mut g = c.benchmark_group("rays_1_thread");
     g.sample_size(20).measurement_time(Duration::from_secs(4));
     let camera = camera_rays();

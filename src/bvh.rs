@@ -136,7 +136,7 @@ impl BinNode {
 impl Bvh {
     /// Builds the hierarchy over `prims` (which may be empty), bounding moving primitives
     /// over the whole `shutter` interval.
-    pub fn build(prims: Vec<Primitive>, shutter: [f32; 2]) -> Self {
+    pub fn build(prims: &[Primitive], shutter: [f32; 2]) -> Self {
         let mut items: Vec<BuildItem> = prims
             .iter()
             .enumerate()
@@ -463,7 +463,7 @@ mod tests {
     #[test]
     fn closest_hit_agrees_with_brute_force() {
         let prims = spheres(500);
-        let bvh = Bvh::build(prims.clone(), [0.0; 2]);
+        let bvh = Bvh::build(&prims, [0.0; 2]);
         assert_eq!(bvh.primitives().len(), 500);
         for i in 0..2000u64 {
             let [a, b] = unit_pair(hash_with(3, i));
@@ -478,7 +478,7 @@ mod tests {
 
     #[test]
     fn empty_and_coincident_inputs_build() {
-        let empty = Bvh::build(Vec::new(), [0.0; 2]);
+        let empty = Bvh::build(&[], [0.0; 2]);
         assert!(empty
             .intersect(&Ray::new(Point3::ZERO, Dir3::X), f32::INFINITY, &[])
             .is_none());
@@ -489,7 +489,7 @@ mod tests {
             }),
             0,
         );
-        let bvh = Bvh::build(vec![t; 100], [0.0; 2]);
+        let bvh = Bvh::build(&[t; 100], [0.0; 2]);
         assert_eq!(bvh.node_count(), 0, "a single leaf needs no wide node");
         assert_eq!(std::mem::size_of::<Wide>(), 128);
         let ray = Ray::new(Point3::new(0.2, 0.2, 1.0), -Dir3::Z);
@@ -510,7 +510,7 @@ mod tests {
             0,
         );
         let ball = spheres(1)[0];
-        let bvh = Bvh::build(vec![floor, ball, floor], [0.0; 2]);
+        let bvh = Bvh::build(&[floor, ball, floor], [0.0; 2]);
         let down = Ray::new(Point3::new(0.0, 30.0, 0.0), -Dir3::Y);
         let h = bvh
             .intersect(&down, f32::INFINITY, &[])

@@ -66,7 +66,7 @@ pub struct RenderSession {
 impl RenderSession {
     /// Builds the hierarchy and an empty film for `scene` at its settings' size.
     pub fn new(scene: Scene) -> Result<Self, String> {
-        let bvh = Arc::new(Bvh::build(scene.primitives.clone(), scene.camera.shutter));
+        let bvh = Arc::new(Bvh::build(&scene.primitives, scene.camera.shutter));
         Self::with_bvh(scene, bvh)
     }
 

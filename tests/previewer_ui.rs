@@ -177,6 +177,7 @@ fn values_beyond_a_slider_range_are_kept_not_clamped_by_showing_it() {
     let src = SCENE.replace("samples = 6", "samples = 10000\nmax_depth = 30");
     let path = scene_file("beyond", &src);
     let mut h = harness(&path);
+    step_until(&mut h, |a| !a.is_loading() && a.generation() > 0);
     let generation = h.state().generation();
     for _ in 0..5 {
         h.step();

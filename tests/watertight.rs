@@ -95,7 +95,7 @@ fn random_rays_from_inside_always_hit() {
         .iter()
         .map(|v| Primitive::new(Shape::Triangle(Triangle { v: *v }), 0))
         .collect();
-    let bvh = Bvh::build(prims, [0.0; 2]);
+    let bvh = Bvh::build(&prims, [0.0; 2]);
     let sphere = Cone { one_minus_cos: 2.0 };
     // Rays aimed exactly at lattice vertices and edges are the hard cases: aim half of them
     // at vertices of the mesh.

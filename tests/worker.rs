@@ -56,7 +56,7 @@ fn bits(v: &[penumbra::color::Rgb]) -> Vec<u32> {
 #[test]
 fn restart_mid_pass_leaves_no_sample_of_the_old_settings() {
     let base = slow_scene(0.8, 4);
-    let bvh = Arc::new(Bvh::build(base.primitives.clone(), base.camera.shutter));
+    let bvh = Arc::new(Bvh::build(&base.primitives, base.camera.shutter));
     let worker = Worker::spawn(2, || {});
     worker.start(job(1, slow_scene(0.8, 50), &bvh));
     // Let it finish a pass, then change the light radius while the next one is running.
@@ -79,7 +79,7 @@ fn restart_mid_pass_leaves_no_sample_of_the_old_settings() {
 #[test]
 fn pause_stops_the_pass_count_and_resume_continues() {
     let scene = slow_scene(0.8, 10_000);
-    let bvh = Arc::new(Bvh::build(scene.primitives.clone(), scene.camera.shutter));
+    let bvh = Arc::new(Bvh::build(&scene.primitives, scene.camera.shutter));
     let worker = Worker::spawn(2, || {});
     worker.start(job(1, scene, &bvh));
     wait_for(&worker, |f| f.stats.passes >= 2);
@@ -99,7 +99,7 @@ fn pause_stops_the_pass_count_and_resume_continues() {
 #[test]
 fn a_thousand_rapid_changes_neither_deadlock_nor_leak() {
     let scene = slow_scene(0.8, 2);
-    let bvh = Arc::new(Bvh::build(scene.primitives.clone(), scene.camera.shutter));
+    let bvh = Arc::new(Bvh::build(&scene.primitives, scene.camera.shutter));
     let worker = Worker::spawn(2, || {});
     for generation in 1..=1000u64 {
         let mut s = scene.clone();
@@ -132,7 +132,7 @@ fn a_thousand_rapid_changes_neither_deadlock_nor_leak() {
 #[test]
 fn raising_the_target_continues_instead_of_restarting() {
     let scene = slow_scene(0.8, 3);
-    let bvh = Arc::new(Bvh::build(scene.primitives.clone(), scene.camera.shutter));
+    let bvh = Arc::new(Bvh::build(&scene.primitives, scene.camera.shutter));
     let worker = Worker::spawn(2, || {});
     worker.start(job(1, scene, &bvh));
     wait_for(&worker, |f| f.stats.passes == 3);

@@ -217,7 +217,7 @@ fn run(shared: &Shared) {
             let shutter = job.scene.camera.shutter;
             let bvh = job
                 .bvh
-                .unwrap_or_else(|| Arc::new(Bvh::build(job.scene.primitives.clone(), shutter)));
+                .unwrap_or_else(|| Arc::new(Bvh::build(&job.scene.primitives, shutter)));
             match RenderSession::with_bvh(job.scene, bvh) {
                 Ok(s) => session = Some((job.generation, s)),
                 Err(e) => lock(&shared.control).error = Some(e),

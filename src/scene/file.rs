@@ -44,6 +44,7 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use toml::Spanned;
 
 /// Coordinates beyond this magnitude are refused: the squared lengths of edge cross
@@ -270,10 +271,10 @@ impl Ctx<'_> {
             camera,
             materials,
             material_names,
-            textures: textures.list,
+            textures: Arc::new(textures.list),
             lights,
-            primitives: geometry.primitives,
-            attributes: geometry.attributes,
+            primitives: Arc::new(geometry.primitives),
+            attributes: Arc::new(geometry.attributes),
             warnings,
         })
     }

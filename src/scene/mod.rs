@@ -11,6 +11,7 @@ use crate::light::SphereLight;
 use crate::material::Material;
 use crate::sampling::SamplerKind;
 use crate::texture::Texture;
+use std::sync::Arc;
 
 pub use file::{load, parse, SceneError};
 
@@ -95,14 +96,15 @@ pub struct Scene {
     pub materials: Vec<Material>,
     /// Material names, parallel to `materials`.
     pub material_names: Vec<String>,
-    /// Textures, indexed by [`crate::material::TextureId`].
-    pub textures: Vec<Texture>,
+    /// Textures, indexed by [`crate::material::TextureId`]. Shared: the previewer clones
+    /// a scene for every restart, and images and meshes can be large.
+    pub textures: Arc<Vec<Texture>>,
     /// Sphere lights.
     pub lights: Vec<SphereLight>,
     /// Spheres and triangles (of triangle lists and meshes).
-    pub primitives: Vec<Primitive>,
+    pub primitives: Arc<Vec<Primitive>>,
     /// Vertex uvs and normals of the triangles that have them.
-    pub attributes: Vec<TriangleAttributes>,
+    pub attributes: Arc<Vec<TriangleAttributes>>,
     /// Things the loader skipped or changed, for the user to read.
     pub warnings: Vec<String>,
 }
