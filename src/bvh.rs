@@ -52,7 +52,6 @@ impl Child {
 #[derive(Debug)]
 pub struct Bvh {
     root: Child,
-    bounds: Aabb,
     nodes: Vec<Wide>,
     prims: Vec<Primitive>,
 }
@@ -153,12 +152,7 @@ impl Bvh {
         let mut nodes = Vec::with_capacity(items.len() / 2);
         let root = collapse(&tree, &mut nodes);
         let prims = items.iter().map(|it| prims[it.index as usize]).collect();
-        Self {
-            root,
-            bounds: tree.bounds(),
-            nodes,
-            prims,
-        }
+        Self { root, nodes, prims }
     }
 
     /// Number of wide nodes, for statistics.
@@ -169,11 +163,6 @@ impl Bvh {
     /// The primitives in leaf order.
     pub fn primitives(&self) -> &[Primitive] {
         &self.prims
-    }
-
-    /// The bounds of everything in the hierarchy.
-    pub fn bounds(&self) -> Aabb {
-        self.bounds
     }
 
     /// The nearest hit along `ray` with `t < t_max`; `attributes` is the scene's table of
