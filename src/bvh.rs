@@ -1,58 +1,123 @@
 //! The bounding volume hierarchy over all primitives: a binned surface-area-heuristic
-//! binary build, collapsed into a four-wide tree whose nodes hold their children's boxes in
-//! structure-of-arrays form, so one ray is tested against four boxes with a few SSE
-//! instructions. Closest-hit and any-hit (shadow) traversal.
+//! binary build (every axis, in parallel for large sets), collapsed into an eight-wide tree
+//! whose nodes hold their children's boxes in structure-of-arrays form, so one ray is
+//! tested against four boxes with a few SSE instructions. Closest-hit and any-hit (shadow)
+//! traversal.
 //!
-//! A wide node is 128 bytes (two cache lines, aligned); unused child slots hold inverted
-//! boxes that no ray can enter.
+//! A wide node is 256 bytes (four cache lines, aligned); unused child slots hold inverted
+//! boxes that no ray can enter. Leaves hold either static triangles, packed four to a
+//! [`Triangle4`] and tested at once, or other primitives (spheres, moving shapes) tested one
+//! by one; the SAH counts a packet as one test, so it makes leaves of four triangles. A hit
+//! on a packed triangle is resolved from the packet itself (vertices, material, attribute
+//! index), so a ray touches no other primitive data.
+//!
+//! Why these choices (measured on the 405k-triangle benchmark, `cargo bench --bench
+//! raycast`): traversal is bound by the latency of one node load after another, so what
+//! pays is fewer levels (eight-wide nodes, leaves of four triangles) and fewer bytes per
+//! ray, not fewer instructions.
 
-use crate::geometry::{Hit, Primitive, RawHit, RayQuery, TriangleAttributes};
+use crate::geometry::{
+    Hit, Primitive, RawHit, RayQuery, Shape, Triangle, Triangle4, TriangleAttributes,
+};
 use crate::math::{Aabb, Interval, Point3, Ray};
+use crate::scene::MaterialId;
 use arrayvec::ArrayVec;
 use glam::{Vec3A, Vec4};
+use std::ops::Range;
 
 /// Number of SAH bins per axis: 16 is within a few percent of a full sweep in tree quality.
 const BINS: usize = 16;
+/// Sets at least this large build their two halves in parallel: below it the split into
+/// tasks costs more than it saves.
+const PARALLEL_BUILD: usize = 4096;
 /// Leaves never hold more than this many primitives unless they cannot be split.
 const MAX_LEAF: usize = 8;
-/// Cost of one node visit relative to one primitive test, for the SAH.
+/// Cost of one node visit relative to one primitive (or packet) test, for the SAH.
 const TRAVERSAL_COST: f32 = 1.0;
 /// The binary build stops splitting at this depth, which bounds the traversal stack.
 const MAX_DEPTH: usize = 48;
-/// Each wide level stacks at most 3 children.
-const STACK: usize = 3 * MAX_DEPTH + 1;
+/// Children per wide node: two groups of four, each tested with one set of SSE
+/// instructions. Eight-wide nodes make the tree a third shallower than four-wide ones, and
+/// traversal is bound by the latency of each level's node load.
+const WIDTH: usize = 8;
+/// Each wide level stacks at most `WIDTH - 1` children; separating a mixed leaf adds one
+/// level.
+const STACK: usize = (WIDTH - 1) * (MAX_DEPTH + 2);
 /// Leaf flag in a child's `meta`.
 const LEAF: u32 = 1 << 31;
+/// With [`LEAF`]: the leaf's count is of [`Packet`]s, not of primitives.
+const PACKETS: u32 = 1 << 30;
 
-/// Four children: boxes as `[min_x, min_y, min_z, max_x, max_y, max_z]`, one child per lane.
-#[derive(Clone, Copy, Debug)]
+/// Eight children in two groups of four: boxes as `[min_x, min_y, min_z, max_x, max_y,
+/// max_z]`, one child per lane.
+#[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(64))]
 struct Wide {
-    bounds: [Vec4; 6],
-    /// Interior child: index of its wide node. Leaf child: its first primitive.
-    child: [u32; 4],
-    /// Interior child: 0. Leaf child: `LEAF | primitive count`. Unused slot: `LEAF | 0`.
-    meta: [u32; 4],
+    bounds: [[Vec4; 6]; 2],
+    /// Interior child: index of its wide node. Leaf child: its first packet or primitive.
+    child: [u32; WIDTH],
+    /// Interior child: 0. Leaf child: `LEAF | count`, with `PACKETS` for a triangle leaf.
+    /// Unused slot: `LEAF | 0`.
+    meta: [u32; WIDTH],
+}
+
+/// Up to four static triangles of one leaf with their materials and attribute indices, so
+/// that a hit is resolved from the packet already in cache.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(64))]
+struct Packet {
+    tris: Triangle4,
+    material: [MaterialId; 4],
+    attributes: [u32; 4],
+}
+
+impl Packet {
+    /// The primitive in `lane`.
+    fn primitive(&self, lane: usize) -> Primitive {
+        Primitive {
+            shape: Shape::Triangle(self.tris.lane(lane)),
+            material: self.material[lane],
+            attributes: self.attributes[lane],
+        }
+    }
 }
 
 /// A reference to a subtree, as stacked during traversal.
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct Child {
     index: u32,
     meta: u32,
 }
 
+/// What a leaf holds: a range of [`Bvh::packets`] or of [`Bvh::prims`].
+enum Leaf {
+    Packets(Range<usize>),
+    Prims(Range<usize>),
+}
+
 impl Child {
-    fn leaf_count(self) -> Option<usize> {
-        (self.meta & LEAF != 0).then_some((self.meta & !LEAF) as usize)
+    fn leaf(self) -> Option<Leaf> {
+        if self.meta & LEAF == 0 {
+            return None;
+        }
+        let first = self.index as usize;
+        let range = first..first + (self.meta & !(LEAF | PACKETS)) as usize;
+        Some(if self.meta & PACKETS != 0 {
+            Leaf::Packets(range)
+        } else {
+            Leaf::Prims(range)
+        })
     }
 }
 
 /// The hierarchy and the primitives it owns, reordered so that each leaf's are contiguous.
-#[derive(Debug)]
+#[derive(Debug, PartialEq)]
 pub struct Bvh {
     root: Child,
     nodes: Vec<Wide>,
+    /// The static triangles, packed, in leaf order.
+    packets: Vec<Packet>,
+    /// The other primitives, in leaf order.
     prims: Vec<Primitive>,
 }
 
@@ -60,6 +125,10 @@ pub struct Bvh {
 struct BoxQuery {
     origin: [Vec4; 3],
     inv: [Vec4; 3],
+    /// `inv` widened by `1 + 2 gamma(4)`, for the far planes: pbrt bounds the slab
+    /// arithmetic's rounding by `1 + 2 gamma(3)`, and one more rounding step is folded in
+    /// here so that the widening costs the traversal nothing. Grazing rays are not culled.
+    inv_far: [Vec4; 3],
     /// Index into [`Wide::bounds`] of the near plane per axis, chosen by direction sign;
     /// the far plane's index is 3 away.
     near: [usize; 3],
@@ -70,36 +139,57 @@ impl BoxQuery {
     fn new(ray: &Ray) -> Self {
         // Clamping 1/0 = inf to f32::MAX keeps 0 * inf = NaN out of the slab test for rays
         // that lie in a box's face plane.
-        let inv = (Vec3A::ONE / Vec3A::from(ray.dir))
-            .clamp(Vec3A::splat(-f32::MAX), Vec3A::splat(f32::MAX));
-        let near = [0, 1, 2].map(|a| if inv[a] >= 0.0 { a } else { a + 3 });
+        const WIDEN: f32 = 1.0 + 2.0 * 4.0 * f32::EPSILON * 0.5 / (1.0 - 4.0 * f32::EPSILON * 0.5);
+        let finite = |v: Vec3A| v.clamp(Vec3A::splat(-f32::MAX), Vec3A::splat(f32::MAX));
+        let inv = Vec3A::ONE / Vec3A::new(ray.dir.x, ray.dir.y, ray.dir.z);
+        let inv_far = finite(inv * WIDEN);
+        let inv = finite(inv);
+        let planes = |a: usize| {
+            if inv[a] >= 0.0 {
+                (a, a + 3)
+            } else {
+                (a + 3, a)
+            }
+        };
+        let (p0, p1, p2) = (planes(0), planes(1), planes(2));
+        let o = ray.origin;
         Self {
-            origin: [0, 1, 2].map(|a| Vec4::splat(ray.origin[a])),
-            inv: [0, 1, 2].map(|a| Vec4::splat(inv[a])),
-            near,
-            far: near.map(|n| (n + 3) % 6),
+            origin: [Vec4::splat(o.x), Vec4::splat(o.y), Vec4::splat(o.z)],
+            inv: [Vec4::splat(inv.x), Vec4::splat(inv.y), Vec4::splat(inv.z)],
+            inv_far: [
+                Vec4::splat(inv_far.x),
+                Vec4::splat(inv_far.y),
+                Vec4::splat(inv_far.z),
+            ],
+            near: [p0.0, p1.0, p2.0],
+            far: [p0.1, p1.1, p2.1],
         }
     }
 
-    /// Entry distances of the four children and the mask of those the ray enters within
-    /// `range`. Planes are picked by direction sign (not by min/max), so inverted boxes of
-    /// unused slots are never entered. The far distance is widened by `1 + 2 gamma(3)`
-    /// (pbrt's bound on the slab arithmetic's rounding) so grazing rays are not culled.
+    /// Entry distances of a node's children and the mask of those the ray enters within
+    /// `range`.
     #[inline(always)]
-    fn test(&self, node: &Wide, range: Interval) -> (Vec4, u32) {
-        const WIDEN: f32 = 1.0 + 2.0 * 3.0 * f32::EPSILON * 0.5 / (1.0 - 3.0 * f32::EPSILON * 0.5);
+    fn test(&self, node: &Wide, range: Interval) -> ([Vec4; 2], u32) {
+        let (t0, m0) = self.test4(&node.bounds[0], range);
+        let (t1, m1) = self.test4(&node.bounds[1], range);
+        ([t0, t1], m0 | m1 << 4)
+    }
+
+    /// [`BoxQuery::test`] for one group of four boxes. Planes are picked by direction sign
+    /// (not by min/max), so inverted boxes of unused slots are never entered.
+    #[inline(always)]
+    fn test4(&self, bounds: &[Vec4; 6], range: Interval) -> (Vec4, u32) {
         // (plane - origin) * inv, not plane * inv - origin * inv: the latter cancels
         // catastrophically far from the world origin, which the error bound does not cover.
-        let slab =
-            |axis: usize, plane: usize| (node.bounds[plane] - self.origin[axis]) * self.inv[axis];
-        let near = slab(0, self.near[0])
-            .max(slab(1, self.near[1]))
-            .max(slab(2, self.near[2]).max(Vec4::splat(range.min)));
-        let far = (slab(0, self.far[0])
-            .min(slab(1, self.far[1]))
-            .min(slab(2, self.far[2]))
-            * WIDEN)
-            .min(Vec4::splat(range.max));
+        let slab = |axis: usize, plane: usize, inv: &[Vec4; 3]| {
+            (bounds[plane] - self.origin[axis]) * inv[axis]
+        };
+        let near = slab(0, self.near[0], &self.inv)
+            .max(slab(1, self.near[1], &self.inv))
+            .max(slab(2, self.near[2], &self.inv).max(Vec4::splat(range.min)));
+        let far = slab(0, self.far[0], &self.inv_far)
+            .min(slab(1, self.far[1], &self.inv_far))
+            .min(slab(2, self.far[2], &self.inv_far).min(Vec4::splat(range.max)));
         (near, near.cmple(far).bitmask())
     }
 }
@@ -109,6 +199,41 @@ struct BuildItem {
     bounds: Aabb,
     centroid: Point3,
     index: u32,
+    /// A static triangle, which goes into a packet.
+    packable: bool,
+}
+
+/// How many static triangles and other primitives a set holds, for the SAH's leaf cost.
+#[derive(Clone, Copy, Debug, Default)]
+struct Counts {
+    tris: usize,
+    others: usize,
+}
+
+impl Counts {
+    fn of(items: &[BuildItem]) -> Self {
+        items.iter().fold(Self::default(), |c, it| c.add(it))
+    }
+
+    fn add(self, it: &BuildItem) -> Self {
+        Self {
+            tris: self.tris + usize::from(it.packable),
+            others: self.others + usize::from(!it.packable),
+        }
+    }
+
+    fn union(self, o: Self) -> Self {
+        Self {
+            tris: self.tris + o.tris,
+            others: self.others + o.others,
+        }
+    }
+
+    /// Intersection tests a leaf of these takes: one per packet of four triangles, one per
+    /// other primitive.
+    fn tests(self) -> f32 {
+        (self.tris.div_ceil(4) + self.others) as f32
+    }
 }
 
 /// The binary tree the SAH build makes, before it is collapsed into wide nodes.
@@ -145,24 +270,25 @@ impl Bvh {
                     bounds,
                     centroid: bounds.centroid(),
                     index: i as u32,
+                    packable: p.static_triangle().is_some(),
                 }
             })
             .collect();
         let tree = build_binary(&mut items, 0, 0);
-        let mut nodes = Vec::with_capacity(items.len() / 2);
-        let root = collapse(&tree, &mut nodes);
-        let prims = items.iter().map(|it| prims[it.index as usize]).collect();
-        Self { root, nodes, prims }
+        let ordered: Vec<Primitive> = items.iter().map(|it| prims[it.index as usize]).collect();
+        let mut bvh = Self {
+            root: Child::default(),
+            nodes: Vec::with_capacity(items.len() / 8),
+            packets: Vec::with_capacity(items.len() / 3),
+            prims: Vec::new(),
+        };
+        bvh.root = bvh.collapse(&tree, &ordered);
+        bvh
     }
 
     /// Number of wide nodes, for statistics.
     pub fn node_count(&self) -> usize {
         self.nodes.len()
-    }
-
-    /// The primitives in leaf order.
-    pub fn primitives(&self) -> &[Primitive] {
-        &self.prims
     }
 
     /// The nearest hit along `ray` with `t < t_max`; `attributes` is the scene's table of
@@ -174,15 +300,30 @@ impl Bvh {
         attributes: &[TriangleAttributes],
     ) -> Option<Hit> {
         let q = RayQuery::new(*ray);
-        let mut best: Option<(RawHit, usize)> = None;
+        let mut best: Option<(RawHit, Primitive)> = None;
         let mut range = Interval::new(0.0, t_max);
-        self.traverse::<true>(&q, &mut range, |prim, range| {
-            let raw = self.prims[prim].intersect(&q, *range)?;
-            range.max = raw.t;
-            best = Some((raw, prim));
-            Some(false)
+        self.traverse::<true>(ray, &mut range, |leaf, range| {
+            match leaf {
+                Leaf::Packets(packets) => {
+                    for p in &self.packets[packets] {
+                        if let Some((lane, t, bary)) = p.tris.intersect(&q.shear, *range) {
+                            range.max = t;
+                            best = Some((RawHit { t, bary }, p.primitive(lane)));
+                        }
+                    }
+                }
+                Leaf::Prims(prims) => {
+                    for i in prims {
+                        if let Some(raw) = self.prims[i].intersect(&q, *range) {
+                            range.max = raw.t;
+                            best = Some((raw, self.prims[i]));
+                        }
+                    }
+                }
+            }
+            false
         });
-        best.map(|(raw, i)| self.prims[i].hit(ray, raw, attributes))
+        best.map(|(raw, prim)| prim.hit(ray, raw, attributes))
     }
 
     /// Whether anything blocks `ray` before `t_max` (stops at the first blocker).
@@ -190,17 +331,22 @@ impl Bvh {
         let q = RayQuery::new(*ray);
         let mut range = Interval::new(0.0, t_max);
         let mut hit = false;
-        self.traverse::<false>(&q, &mut range, |prim, range| {
-            self.prims[prim].intersect(&q, *range)?;
-            hit = true;
-            Some(true)
+        self.traverse::<false>(ray, &mut range, |leaf, range| {
+            hit = match leaf {
+                Leaf::Packets(packets) => self.packets[packets]
+                    .iter()
+                    .any(|p| p.tris.occludes(&q.shear, *range)),
+                Leaf::Prims(prims) => prims
+                    .into_iter()
+                    .any(|i| self.prims[i].intersect(&q, *range).is_some()),
+            };
+            hit
         });
         hit
     }
 
-    /// Visits, near to far, every leaf primitive whose boxes the ray enters within `range`.
-    /// `visit` returns `Some(true)` to stop, `Some(false)` after narrowing `range` on a
-    /// hit, `None` on a miss.
+    /// Visits, near to far, every leaf whose boxes the ray enters within `range`. `visit`
+    /// narrows `range` on a hit and returns `true` to stop.
     ///
     /// At a wide node the entered children are sorted by entry distance when `ORDERED`
     /// (closest-hit queries): the nearest is taken next, the others stacked with their
@@ -209,36 +355,43 @@ impl Bvh {
     #[inline]
     fn traverse<const ORDERED: bool>(
         &self,
-        q: &RayQuery,
+        ray: &Ray,
         range: &mut Interval,
-        mut visit: impl FnMut(usize, &mut Interval) -> Option<bool>,
+        mut visit: impl FnMut(Leaf, &mut Interval) -> bool,
     ) {
-        let bq = BoxQuery::new(&q.ray);
+        let bq = BoxQuery::new(ray);
         // ArrayVec: a fixed-capacity stack that, unlike an array, is not cleared per ray.
         let mut stack: ArrayVec<(Child, f32), STACK> = ArrayVec::new();
         let mut current = self.root;
         loop {
-            if let Some(count) = current.leaf_count() {
-                let first = current.index as usize;
-                for prim in first..first + count {
-                    if visit(prim, range) == Some(true) {
-                        return;
-                    }
+            if let Some(leaf) = current.leaf() {
+                if visit(leaf, range) {
+                    return;
                 }
             } else {
                 let node = &self.nodes[current.index as usize];
                 let (t, mut mask) = bq.test(node, *range);
                 if mask != 0 {
+                    let child = |lane: usize| Child {
+                        index: node.child[lane],
+                        meta: node.meta[lane],
+                    };
+                    // Any-hit queries never narrow `range`, so they need no entry distances.
+                    let entry = |lane: usize| if ORDERED { t[lane / 4][lane % 4] } else { 0.0 };
+                    let first = mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
+                    if mask == 0 {
+                        // One child entered (the common case low in the tree): no stack.
+                        current = child(first);
+                        continue;
+                    }
                     // Push the entered children farthest first, so the nearest is on top.
                     let base = stack.len();
+                    stack.push((child(first), entry(first)));
                     while mask != 0 {
                         let lane = mask.trailing_zeros() as usize;
                         mask &= mask - 1;
-                        let child = Child {
-                            index: node.child[lane],
-                            meta: node.meta[lane],
-                        };
-                        stack.push((child, t[lane]));
+                        stack.push((child(lane), entry(lane)));
                         let mut i = stack.len() - 1;
                         while ORDERED && i > base && stack[i - 1].1 < stack[i].1 {
                             stack.swap(i - 1, i);
@@ -263,7 +416,8 @@ impl Bvh {
 }
 
 /// The binned-SAH binary tree over `items`, whose primitives start at `first` in the final
-/// order.
+/// order. A leaf mixing static triangles with other primitives is split by kind, so that
+/// every leaf is either all packets or all primitives.
 fn build_binary(items: &mut [BuildItem], first: usize, depth: usize) -> BinNode {
     let bounds = items.iter().fold(Aabb::EMPTY, |b, it| b.union(it.bounds));
     let split = if depth < MAX_DEPTH {
@@ -271,75 +425,121 @@ fn build_binary(items: &mut [BuildItem], first: usize, depth: usize) -> BinNode 
     } else {
         None
     };
-    let Some(mid) = split else {
-        return BinNode::Leaf {
-            bounds,
-            first,
-            count: items.len(),
-        };
+    let mid = match split {
+        Some(mid) => mid,
+        None => {
+            let tris = partition(items, |it| it.packable);
+            if tris == 0 || tris == items.len() {
+                return BinNode::Leaf {
+                    bounds,
+                    first,
+                    count: items.len(),
+                };
+            }
+            tris
+        }
     };
+    let parallel = items.len() >= PARALLEL_BUILD;
     let (left, right) = items.split_at_mut(mid);
-    let children = Box::new([
-        build_binary(left, first, depth + 1),
-        build_binary(right, first + mid, depth + 1),
-    ]);
-    BinNode::Interior { bounds, children }
+    let mut build_left = || build_binary(left, first, depth + 1);
+    let mut build_right = || build_binary(right, first + mid, depth + 1);
+    // Subtrees are independent, so large ones build on two threads; the tree is the same
+    // whatever the thread count.
+    let (l, r) = if parallel {
+        rayon::join(build_left, build_right)
+    } else {
+        (build_left(), build_right())
+    };
+    BinNode::Interior {
+        bounds,
+        children: Box::new([l, r]),
+    }
 }
 
-/// Appends the wide nodes of `tree` to `nodes` (parents before children) and returns the
-/// reference to its root. Each wide node gathers up to four descendants by repeatedly
-/// opening the interior child of largest surface area, the one most likely to be entered.
-fn collapse(tree: &BinNode, nodes: &mut Vec<Wide>) -> Child {
-    let BinNode::Interior { children, .. } = tree else {
-        let BinNode::Leaf { first, count, .. } = tree else {
-            unreachable!()
+impl Bvh {
+    /// Appends the wide nodes of `tree` (parents before children) and the packets of its
+    /// triangle leaves, and returns the reference to its root. Each wide node gathers up to
+    /// four descendants by repeatedly opening the interior child of largest surface area,
+    /// the one most likely to be entered.
+    fn collapse(&mut self, tree: &BinNode, ordered: &[Primitive]) -> Child {
+        let BinNode::Interior { children, .. } = tree else {
+            let BinNode::Leaf { first, count, .. } = *tree else {
+                unreachable!()
+            };
+            return self.leaf(&ordered[first..first + count]);
         };
-        return Child {
-            index: *first as u32,
-            meta: LEAF | *count as u32,
-        };
-    };
-    let mut slots: Vec<&BinNode> = children.iter().collect();
-    while slots.len() < 4 {
-        let widest = slots
-            .iter()
-            .enumerate()
-            .filter(|(_, n)| matches!(n, BinNode::Interior { .. }))
-            .max_by(|a, b| a.1.bounds().area().total_cmp(&b.1.bounds().area()))
-            .map(|(i, _)| i);
-        let Some(i) = widest else { break };
-        let BinNode::Interior { children, .. } = slots.swap_remove(i) else {
-            unreachable!()
-        };
-        slots.extend(children.iter());
-    }
-    let index = nodes.len();
-    nodes.push(Wide {
-        bounds: [
-            Vec4::INFINITY,
-            Vec4::INFINITY,
-            Vec4::INFINITY,
-            Vec4::NEG_INFINITY,
-            Vec4::NEG_INFINITY,
-            Vec4::NEG_INFINITY,
-        ],
-        child: [0; 4],
-        meta: [LEAF; 4],
-    });
-    for (lane, slot) in slots.iter().enumerate() {
-        let b = slot.bounds();
-        let child = collapse(slot, nodes);
-        let node = &mut nodes[index];
-        for axis in 0..3 {
-            node.bounds[axis][lane] = b.min[axis];
-            node.bounds[axis + 3][lane] = b.max[axis];
+        let mut slots: Vec<&BinNode> = children.iter().collect();
+        while slots.len() < WIDTH {
+            let widest = slots
+                .iter()
+                .enumerate()
+                .filter(|(_, n)| matches!(n, BinNode::Interior { .. }))
+                .max_by(|a, b| a.1.bounds().area().total_cmp(&b.1.bounds().area()))
+                .map(|(i, _)| i);
+            let Some(i) = widest else { break };
+            let BinNode::Interior { children, .. } = slots.swap_remove(i) else {
+                unreachable!()
+            };
+            slots.extend(children.iter());
         }
-        node.child[lane] = child.index;
-        node.meta[lane] = child.meta;
+        let index = self.nodes.len();
+        let empty = [0, 1, 2, 3, 4, 5].map(|i| {
+            Vec4::splat(if i < 3 {
+                f32::INFINITY
+            } else {
+                f32::NEG_INFINITY
+            })
+        });
+        self.nodes.push(Wide {
+            bounds: [empty; 2],
+            child: [0; WIDTH],
+            meta: [LEAF; WIDTH],
+        });
+        for (lane, slot) in slots.iter().enumerate() {
+            let b = slot.bounds();
+            let child = self.collapse(slot, ordered);
+            let node = &mut self.nodes[index];
+            let group = &mut node.bounds[lane / 4];
+            for axis in 0..3 {
+                group[axis][lane % 4] = b.min[axis];
+                group[axis + 3][lane % 4] = b.max[axis];
+            }
+            node.child[lane] = child.index;
+            node.meta[lane] = child.meta;
+        }
+        Child {
+            index: index as u32,
+            meta: 0,
+        }
     }
-    Child {
-        index: index as u32,
-        meta: 0,
+
+    /// The reference to a new leaf over `prims` (all static triangles or none), packing
+    /// triangles four to a packet.
+    fn leaf(&mut self, prims: &[Primitive]) -> Child {
+        if prims.first().is_none_or(|p| p.static_triangle().is_none()) {
+            self.prims.extend_from_slice(prims);
+            return Child {
+                index: (self.prims.len() - prims.len()) as u32,
+                meta: LEAF | prims.len() as u32,
+            };
+        }
+        let first = self.packets.len();
+        for chunk in prims.chunks(4) {
+            let tris: Vec<Triangle> = chunk
+                .iter()
+                .filter_map(|p| p.static_triangle().copied())
+                .collect();
+            let lane = |l: usize| chunk.get(l).unwrap_or(&chunk[0]);
+            self.packets.push(Packet {
+                tris: Triangle4::new(&tris),
+                material: [0, 1, 2, 3].map(|l| lane(l).material),
+                attributes: [0, 1, 2, 3].map(|l| lane(l).attributes),
+            });
+        }
+        Child {
+            index: first as u32,
+            meta: LEAF | PACKETS | (self.packets.len() - first) as u32,
+        }
     }
 }
 
@@ -351,25 +551,33 @@ fn choose_split(items: &mut [BuildItem], bounds: Aabb) -> Option<usize> {
     }
     let cbounds = items.iter().fold(Aabb::EMPTY, |b, it| b.grow(it.centroid));
     let extent = cbounds.max - cbounds.min;
-    let axis = extent.max_position();
-    if extent[axis] <= 0.0 {
+    let bin_of = |axis: usize, c: Point3| {
+        let scale = BINS as f32 / extent[axis];
+        (((c[axis] - cbounds.min[axis]) * scale) as usize).min(BINS - 1)
+    };
+    // Bin along every axis with any spread and keep the cheapest split.
+    let Some((best_cost, axis, best_bin)) = (0..3)
+        .filter(|&axis| extent[axis] > 0.0)
+        .map(|axis| {
+            let mut bins = [(Aabb::EMPTY, Counts::default()); BINS];
+            for it in items.iter() {
+                let b = &mut bins[bin_of(axis, it.centroid)];
+                *b = (b.0.union(it.bounds), b.1.add(it));
+            }
+            let (cost, bin) = best_bin_split(&bins);
+            (cost, axis, bin)
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+    else {
         // All centroids coincide: no split can separate them.
         return None;
-    }
-    let scale = BINS as f32 / extent[axis];
-    let bin_of = |c: Point3| (((c[axis] - cbounds.min[axis]) * scale) as usize).min(BINS - 1);
-    let mut bins = [(Aabb::EMPTY, 0usize); BINS];
-    for it in items.iter() {
-        let b = &mut bins[bin_of(it.centroid)];
-        *b = (b.0.union(it.bounds), b.1 + 1);
-    }
-    let (best_cost, best_bin) = best_bin_split(&bins);
-    let leaf_cost = items.len() as f32;
+    };
+    let leaf_cost = Counts::of(items).tests();
     let split_cost = TRAVERSAL_COST + best_cost / bounds.area().max(f32::MIN_POSITIVE);
     if split_cost >= leaf_cost && items.len() <= MAX_LEAF {
         return None;
     }
-    let mid = partition(items, |it| bin_of(it.centroid) <= best_bin);
+    let mid = partition(items, |it| bin_of(axis, it.centroid) <= best_bin);
     if mid == 0 || mid == items.len() {
         // Degenerate binning (e.g. a NaN-free but huge spread): fall back to the median.
         let mid = items.len() / 2;
@@ -379,22 +587,22 @@ fn choose_split(items: &mut [BuildItem], bounds: Aabb) -> Option<usize> {
     Some(mid)
 }
 
-/// The SAH cost (area-weighted counts, unnormalised) and the last bin of the left side of
-/// the best of the `BINS - 1` splits between bins.
-fn best_bin_split(bins: &[(Aabb, usize); BINS]) -> (f32, usize) {
+/// The SAH cost (area-weighted test counts, unnormalised) and the last bin of the left side
+/// of the best of the `BINS - 1` splits between bins.
+fn best_bin_split(bins: &[(Aabb, Counts); BINS]) -> (f32, usize) {
     let mut right_cost = [0.0f32; BINS];
-    let (mut acc, mut count) = (Aabb::EMPTY, 0usize);
+    let (mut acc, mut count) = (Aabb::EMPTY, Counts::default());
     for i in (1..BINS).rev() {
         acc = acc.union(bins[i].0);
-        count += bins[i].1;
-        right_cost[i] = acc.area() * count as f32;
+        count = count.union(bins[i].1);
+        right_cost[i] = acc.area() * count.tests();
     }
-    let (mut acc, mut count) = (Aabb::EMPTY, 0usize);
+    let (mut acc, mut count) = (Aabb::EMPTY, Counts::default());
     let mut best = (f32::INFINITY, 0);
     for i in 0..BINS - 1 {
         acc = acc.union(bins[i].0);
-        count += bins[i].1;
-        let cost = acc.area() * count as f32 + right_cost[i + 1];
+        count = count.union(bins[i].1);
+        let cost = acc.area() * count.tests() + right_cost[i + 1];
         if cost < best.0 {
             best = (cost, i);
         }
@@ -438,31 +646,95 @@ mod tests {
     }
 
     /// The answer a linear scan gives, to check the tree against.
-    fn brute_force(prims: &[Primitive], ray: &Ray) -> Option<f32> {
+    /// A scene of every kind: random triangles of all sizes, spheres, and moving shapes,
+    /// so that leaves mix kinds and packets are padded. Material `i` marks primitive `i`.
+    fn mixed(n: u64) -> Vec<Primitive> {
+        let point = |k: u64| {
+            let [a, b] = unit_pair(hash_with(5, k));
+            let [c, _] = unit_pair(hash_with(6, k));
+            Point3::new(a, b, c) * 20.0 - 10.0
+        };
+        (0..n)
+            .map(|i| {
+                let [size, kind] = unit_pair(hash_with(7, i));
+                let p = point(3 * i);
+                let corner = |k: u64| p + (point(3 * i + k) - p) * size * size;
+                let tri = Triangle {
+                    v: [p, corner(1), corner(2)],
+                };
+                let sphere = Sphere {
+                    center: p,
+                    radius: 0.05 + size,
+                };
+                let v = Dir3::new(1.0, -0.5, 0.25);
+                let shape = match (kind * 10.0) as u32 {
+                    0..=5 => Shape::Triangle(tri),
+                    6 | 7 => Shape::Sphere(sphere),
+                    8 => Shape::MovingSphere(sphere, v),
+                    _ => Shape::MovingTriangle(tri, v),
+                };
+                Primitive::new(shape, i as u32)
+            })
+            .collect()
+    }
+
+    /// The nearest hit's distance and material by a linear scan, to check the tree against.
+    fn brute_force(prims: &[Primitive], ray: &Ray) -> Option<(f32, MaterialId)> {
         let q = RayQuery::new(*ray);
         let mut range = Interval::new(0.0, f32::INFINITY);
+        let mut best = None;
         for p in prims {
             if let Some(h) = p.intersect(&q, range) {
                 range.max = h.t;
+                best = Some((h.t, p.material));
             }
         }
-        range.max.is_finite().then_some(range.max)
+        best
+    }
+
+    /// Compares 3000 random rays at random times against the linear scan, for both queries.
+    fn check_against_brute_force(prims: &[Primitive]) {
+        let bvh = Bvh::build(prims, [0.0, 1.0]);
+        for i in 0..3000u64 {
+            let [a, b] = unit_pair(hash_with(3, i));
+            let [c, d] = unit_pair(hash_with(4, i));
+            let [e, time] = unit_pair(hash_with(8, i));
+            let dir = crate::sampling::warp::Cone { one_minus_cos: 2.0 }.sample((a, b).into());
+            let ray = Ray::at_time(Point3::new(c, d, e) * 30.0 - 15.0, dir, time);
+            let got = bvh.intersect(&ray, f32::INFINITY, &[]);
+            let expected = brute_force(prims, &ray);
+            assert_eq!(got.map(|h| (h.t, h.material)), expected, "ray {i}");
+            assert_eq!(bvh.occluded(&ray, f32::INFINITY), expected.is_some());
+            if let Some((t, _)) = expected {
+                assert!(
+                    !bvh.occluded(&ray, t),
+                    "ray {i}: nothing is nearer than {t}"
+                );
+            }
+        }
     }
 
     #[test]
     fn closest_hit_agrees_with_brute_force() {
-        let prims = spheres(500);
-        let bvh = Bvh::build(&prims, [0.0; 2]);
-        assert_eq!(bvh.primitives().len(), 500);
-        for i in 0..2000u64 {
-            let [a, b] = unit_pair(hash_with(3, i));
-            let [c, d] = unit_pair(hash_with(4, i));
-            let dir = crate::sampling::warp::Cone { one_minus_cos: 2.0 }.sample((a, b).into());
-            let ray = Ray::new(Point3::new(c, d, 0.5) * 30.0 - 15.0, dir);
-            let got = bvh.intersect(&ray, f32::INFINITY, &[]).map(|h| h.t);
-            assert_eq!(got, brute_force(&prims, &ray), "ray {i}");
-            assert_eq!(bvh.occluded(&ray, f32::INFINITY), got.is_some());
+        check_against_brute_force(&spheres(500));
+        check_against_brute_force(&mixed(2000));
+        // Few primitives: the root is one partly filled wide node, or a single leaf.
+        for n in [1, 3, 5, 9] {
+            check_against_brute_force(&mixed(n));
         }
+    }
+
+    #[test]
+    fn parallel_build_is_deterministic() {
+        let prims = mixed(20_000);
+        let build = |threads| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| Bvh::build(&prims, [0.0, 1.0]))
+        };
+        assert!(build(1) == build(2), "the tree depends on the thread count");
     }
 
     #[test]
@@ -480,7 +752,7 @@ mod tests {
         );
         let bvh = Bvh::build(&[t; 100], [0.0; 2]);
         assert_eq!(bvh.node_count(), 0, "a single leaf needs no wide node");
-        assert_eq!(std::mem::size_of::<Wide>(), 128);
+        assert_eq!(std::mem::size_of::<Wide>(), 256);
         let ray = Ray::new(Point3::new(0.2, 0.2, 1.0), -Dir3::Z);
         assert!((bvh.intersect(&ray, f32::INFINITY, &[]).unwrap().t - 1.0).abs() < 1e-6);
     }

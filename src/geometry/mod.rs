@@ -9,7 +9,7 @@ pub mod triangle;
 
 pub use hit::{Hit, Surface};
 pub use sphere::Sphere;
-pub use triangle::{Shear, Triangle};
+pub use triangle::{Shear, Triangle, Triangle4};
 
 use crate::math::{Aabb, Dir3, Interval, Point2, Point3, Ray};
 use crate::scene::MaterialId;
@@ -87,6 +87,14 @@ impl Primitive {
             shape,
             material,
             attributes: NO_ATTRIBUTES,
+        }
+    }
+
+    /// The triangle, if this is one that does not move (the kind the BVH packs).
+    pub fn static_triangle(&self) -> Option<&Triangle> {
+        match &self.shape {
+            Shape::Triangle(t) => Some(t),
+            _ => None,
         }
     }
 

@@ -7,6 +7,8 @@
 //! the edge hits at least one of them: no cracks.
 
 use crate::math::{Aabb, Dir3, Interval, Point3, Ray};
+use glam::{BVec4A, Vec4};
+use std::array;
 
 /// A triangle by its three vertices; counter-clockwise seen from the front.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -111,6 +113,138 @@ impl Triangle {
     }
 }
 
+/// Four triangles in structure-of-arrays form (`v[vertex][axis]`, one triangle per lane),
+/// tested against a ray at once with exactly the arithmetic of [`Triangle::intersect`], so
+/// both give the same answer bit for bit. Fewer than four are padded by repeating the
+/// first, which never changes an answer: ties go to the lowest lane.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Triangle4 {
+    v: [[Vec4; 3]; 3],
+}
+
+/// What the four-lane test found: edge functions, determinants, ray parameters, and which
+/// lanes hit.
+struct Lanes {
+    u: Vec4,
+    v: Vec4,
+    w: Vec4,
+    det: Vec4,
+    t: Vec4,
+    hit: BVec4A,
+}
+
+impl Triangle4 {
+    /// Packs one to four triangles.
+    ///
+    /// # Panics
+    /// If `tris` is empty or holds more than four.
+    pub fn new(tris: &[Triangle]) -> Self {
+        assert!(
+            (1..=4).contains(&tris.len()),
+            "a packet holds 1 to 4 triangles"
+        );
+        let lane = |l: usize| tris.get(l).unwrap_or(&tris[0]);
+        Self {
+            v: array::from_fn(|i| {
+                array::from_fn(|a| Vec4::from_array(array::from_fn(|l| lane(l).v[i][a])))
+            }),
+        }
+    }
+
+    /// The triangle in `lane`.
+    pub fn lane(&self, lane: usize) -> Triangle {
+        Triangle {
+            v: self
+                .v
+                .map(|p| Point3::new(p[0][lane], p[1][lane], p[2][lane])),
+        }
+    }
+
+    /// The nearest hit in `range`: its lane, ray parameter and barycentrics.
+    #[inline]
+    pub fn intersect(&self, shear: &Shear, range: Interval) -> Option<(usize, f32, Barycentric)> {
+        let Some(l) = self.lanes(shear, range) else {
+            return self.intersect_each(shear, range);
+        };
+        if !l.hit.any() {
+            return None;
+        }
+        let t = Vec4::select(l.hit, l.t, Vec4::INFINITY);
+        let nearest = t.min_element();
+        let lane = t.cmpeq(Vec4::splat(nearest)).bitmask().trailing_zeros() as usize;
+        let inv = 1.0 / l.det[lane];
+        Some((
+            lane,
+            nearest,
+            [l.u[lane] * inv, l.v[lane] * inv, l.w[lane] * inv],
+        ))
+    }
+
+    /// Whether any of the four is hit in `range`.
+    #[inline]
+    pub fn occludes(&self, shear: &Shear, range: Interval) -> bool {
+        match self.lanes(shear, range) {
+            Some(l) => l.hit.any(),
+            None => (0..4).any(|lane| self.lane(lane).intersect(shear, range).is_some()),
+        }
+    }
+
+    /// The scalar test lane by lane, narrowing `range` as a BVH leaf does.
+    fn intersect_each(
+        &self,
+        shear: &Shear,
+        mut range: Interval,
+    ) -> Option<(usize, f32, Barycentric)> {
+        let mut best = None;
+        for lane in 0..4 {
+            if let Some((t, b)) = self.lane(lane).intersect(shear, range) {
+                range.max = t;
+                best = Some((lane, t, b));
+            }
+        }
+        best
+    }
+
+    /// The four-lane form of [`Triangle::intersect`], or `None` when some edge function is
+    /// exactly 0 and the exact scalar path must decide.
+    #[inline(always)]
+    fn lanes(&self, shear: &Shear, range: Interval) -> Option<Lanes> {
+        let [kx, ky, kz] = shear.k;
+        let [sx, sy, sz] = shear.s.map(Vec4::splat);
+        let vertex = |i: usize| {
+            let rel = |k: usize| self.v[i][k] - Vec4::splat(shear.origin[k]);
+            let z = rel(kz);
+            (rel(kx) - sx * z, rel(ky) - sy * z, sz * z)
+        };
+        let (ax, ay, az) = vertex(0);
+        let (bx, by, bz) = vertex(1);
+        let (cx, cy, cz) = vertex(2);
+        let u = cx * by - cy * bx;
+        let v = ax * cy - ay * cx;
+        let w = bx * ay - by * ax;
+        let zero = Vec4::ZERO;
+        if (u.cmpeq(zero) | v.cmpeq(zero) | w.cmpeq(zero)).any() {
+            return None;
+        }
+        let outside = (u.cmplt(zero) | v.cmplt(zero) | w.cmplt(zero))
+            & (u.cmpgt(zero) | v.cmpgt(zero) | w.cmpgt(zero));
+        let det = u + v + w;
+        let t = (u * az + v * bz + w * cz) / det;
+        let hit = !outside
+            & det.cmpne(zero)
+            & t.cmpgt(Vec4::splat(range.min))
+            & t.cmplt(Vec4::splat(range.max));
+        Some(Lanes {
+            u,
+            v,
+            w,
+            det,
+            t,
+            hit,
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -158,6 +292,47 @@ mod tests {
             let ray = Ray::new(target - dist * dir, dir);
             let shear = Shear::new(&ray);
             prop_assert!(t1.intersect(&shear, ALL).is_some() || t2.intersect(&shear, ALL).is_some());
+        }
+
+        // A packet answers exactly as the scalar test run lane by lane with a narrowing
+        // range: same lane, same t, same barycentrics, bit for bit, for 1 to 4 triangles.
+        // Rays aim at a point of one triangle, often exactly at a vertex (an edge function
+        // of 0, which takes the exact path), from near and from far.
+        #[test]
+        fn packet_agrees_with_scalar(
+            coords in proptest::collection::vec(-10.0f32..10.0, 9..=36),
+            aim in 0usize..4, at_vertex in proptest::bool::ANY, u in 0.0f32..1.0,
+            v in 0.0f32..1.0, dir in proptest::array::uniform3(-1.0f32..1.0),
+            dist in 0.5f32..1e4,
+        ) {
+            let tris: Vec<Triangle> = coords
+                .chunks_exact(9)
+                .map(|c| tri([c[0], c[1], c[2]], [c[3], c[4], c[5]], [c[6], c[7], c[8]]))
+                .collect();
+            let dir = Dir3::from(dir);
+            prop_assume!(dir.length() > 0.1);
+            let dir = dir.normalize();
+            let target_tri = &tris[aim % tris.len()];
+            let target = if at_vertex {
+                target_tri.v[0]
+            } else {
+                let (u, v) = if u + v > 1.0 { (1.0 - u, 1.0 - v) } else { (u, v) };
+                target_tri.point_at([1.0 - u - v, u, v])
+            };
+            let shear = Shear::new(&Ray::new(target - dist * dir, dir));
+            let mut range = ALL;
+            let mut scalar = None;
+            for (lane, t) in tris.iter().enumerate() {
+                if let Some((tt, b)) = t.intersect(&shear, range) {
+                    range.max = tt;
+                    scalar = Some((lane, tt, b));
+                }
+            }
+            let packet = Triangle4::new(&tris);
+            prop_assert_eq!(packet.intersect(&shear, ALL), scalar);
+            prop_assert_eq!(packet.occludes(&shear, ALL), scalar.is_some());
+            let short = Interval::new(0.0, 0.5 * dist);
+            prop_assert_eq!(packet.occludes(&shear, short), tris.iter().any(|t| t.intersect(&shear, short).is_some()));
         }
 
         // Every returned hit is inside the triangle and on the ray.
