@@ -1,5 +1,6 @@
-//! Ray-casting throughput and BVH build time on a scene of 405k triangles and 300 spheres,
-//! single-threaded (rays per second per core), plus one demo pass at 1 and 2 threads.
+//! Ray-casting throughput on a scene of 405k triangles and 300 spheres, single-threaded (rays
+//! per second per core), the BVH build time on every core (it builds large subtrees in
+//! parallel), and one demo pass at 1 and 2 threads.
 //!
 //! Run: `cargo bench --bench raycast`. Criterion prints `thrpt` in rays (elements) per second.
 

@@ -1,15 +1,16 @@
 //! The bounding volume hierarchy over all primitives: a binned surface-area-heuristic
-//! binary build (every axis, in parallel for large sets), collapsed into an eight-wide tree
-//! whose nodes hold their children's boxes in structure-of-arrays form, so one ray is
-//! tested against four boxes with a few SSE instructions. Closest-hit and any-hit (shadow)
-//! traversal.
+//! binary build (every axis, in parallel for large sets), collapsed into a tree of up to
+//! eight children per node whose boxes are stored in structure-of-arrays form, so one ray
+//! is tested against four boxes with a few SSE instructions. Closest-hit and any-hit
+//! (shadow) traversal.
 //!
-//! A wide node is 256 bytes (four cache lines, aligned); unused child slots hold inverted
-//! boxes that no ray can enter. Leaves hold either static triangles, packed four to a
-//! [`Triangle4`] and tested at once, or other primitives (spheres, moving shapes) tested one
-//! by one; the SAH counts a packet as one test, so it makes leaves of four triangles. A hit
-//! on a packed triangle is resolved from the packet itself (vertices, material, attribute
-//! index), so a ray touches no other primitive data.
+//! A node is one or two groups of four children, 128 bytes each (two cache lines,
+//! aligned): nodes low in the tree rarely have more than four children and do not pay for
+//! eight. Unused child slots hold inverted boxes that no ray can enter. Leaves hold either
+//! static triangles, packed four to a [`Triangle4`] and tested at once, or other primitives
+//! (spheres, moving shapes) tested one by one; the SAH counts a packet as one test, so it
+//! makes leaves of four triangles. A hit on a packed triangle is resolved from the packet
+//! itself (vertices, material, attribute index), so a ray touches no other primitive data.
 //!
 //! Why these choices (measured on the 405k-triangle benchmark, `cargo bench --bench
 //! raycast`): traversal is bound by the latency of one node load after another, so what
@@ -36,7 +37,7 @@ const MAX_LEAF: usize = 8;
 const TRAVERSAL_COST: f32 = 1.0;
 /// The binary build stops splitting at this depth, which bounds the traversal stack.
 const MAX_DEPTH: usize = 48;
-/// Children per wide node: two groups of four, each tested with one set of SSE
+/// Most children of a node: two [`Wide`] groups of four, each tested with one set of SSE
 /// instructions. Eight-wide nodes make the tree a third shallower than four-wide ones, and
 /// traversal is bound by the latency of each level's node load.
 const WIDTH: usize = 8;
@@ -47,18 +48,22 @@ const STACK: usize = (WIDTH - 1) * (MAX_DEPTH + 2);
 const LEAF: u32 = 1 << 31;
 /// With [`LEAF`]: the leaf's count is of [`Packet`]s, not of primitives.
 const PACKETS: u32 = 1 << 30;
+/// Interior child `meta`: the node has more than four children, in two consecutive
+/// [`Wide`] groups. Nodes low in the tree mostly have four or fewer, and take one group.
+const PAIR: u32 = 1 << 29;
 
-/// Eight children in two groups of four: boxes as `[min_x, min_y, min_z, max_x, max_y,
-/// max_z]`, one child per lane.
+/// Four children of a node (its lanes 0-3, or 4-7 in the second group): boxes as
+/// `[min_x, min_y, min_z, max_x, max_y, max_z]`, one child per lane.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(64))]
 struct Wide {
-    bounds: [[Vec4; 6]; 2],
-    /// Interior child: index of its wide node. Leaf child: its first packet or primitive.
-    child: [u32; WIDTH],
-    /// Interior child: 0. Leaf child: `LEAF | count`, with `PACKETS` for a triangle leaf.
-    /// Unused slot: `LEAF | 0`.
-    meta: [u32; WIDTH],
+    bounds: [Vec4; 6],
+    /// Interior child: index of its node's first group. Leaf child: its first packet or
+    /// primitive.
+    child: [u32; 4],
+    /// Interior child: 0 or [`PAIR`]. Leaf child: `LEAF | count`, with `PACKETS` for a
+    /// triangle leaf. Unused slot: `LEAF | 0`.
+    meta: [u32; 4],
 }
 
 /// Up to four static triangles of one leaf with their materials and attribute indices, so
@@ -166,12 +171,15 @@ impl BoxQuery {
         }
     }
 
-    /// Entry distances of a node's children and the mask of those the ray enters within
-    /// `range`.
+    /// Entry distances of a node's children (one or two groups) and the mask of those the
+    /// ray enters within `range`.
     #[inline(always)]
-    fn test(&self, node: &Wide, range: Interval) -> ([Vec4; 2], u32) {
-        let (t0, m0) = self.test4(&node.bounds[0], range);
-        let (t1, m1) = self.test4(&node.bounds[1], range);
+    fn test(&self, groups: &[Wide], range: Interval) -> ([Vec4; 2], u32) {
+        let (t0, m0) = self.test4(&groups[0].bounds, range);
+        let Some(second) = groups.get(1) else {
+            return ([t0, Vec4::ZERO], m0);
+        };
+        let (t1, m1) = self.test4(&second.bounds, range);
         ([t0, t1], m0 | m1 << 4)
     }
 
@@ -286,7 +294,7 @@ impl Bvh {
         bvh
     }
 
-    /// Number of wide nodes, for statistics.
+    /// Number of four-child node groups, for statistics.
     pub fn node_count(&self) -> usize {
         self.nodes.len()
     }
@@ -369,12 +377,14 @@ impl Bvh {
                     return;
                 }
             } else {
-                let node = &self.nodes[current.index as usize];
+                let first_group = current.index as usize;
+                let groups = 1 + usize::from(current.meta & PAIR != 0);
+                let node = &self.nodes[first_group..first_group + groups];
                 let (t, mut mask) = bq.test(node, *range);
                 if mask != 0 {
                     let child = |lane: usize| Child {
-                        index: node.child[lane],
-                        meta: node.meta[lane],
+                        index: node[lane / 4].child[lane % 4],
+                        meta: node[lane / 4].meta[lane % 4],
                     };
                     // Any-hit queries never narrow `range`, so they need no entry distances.
                     let entry = |lane: usize| if ORDERED { t[lane / 4][lane % 4] } else { 0.0 };
@@ -459,7 +469,7 @@ fn build_binary(items: &mut [BuildItem], first: usize, depth: usize) -> BinNode 
 impl Bvh {
     /// Appends the wide nodes of `tree` (parents before children) and the packets of its
     /// triangle leaves, and returns the reference to its root. Each wide node gathers up to
-    /// four descendants by repeatedly opening the interior child of largest surface area,
+    /// eight descendants by repeatedly opening the interior child of largest surface area,
     /// the one most likely to be entered.
     fn collapse(&mut self, tree: &BinNode, ordered: &[Primitive]) -> Child {
         let BinNode::Interior { children, .. } = tree else {
@@ -483,33 +493,29 @@ impl Bvh {
             slots.extend(children.iter());
         }
         let index = self.nodes.len();
-        let empty = [0, 1, 2, 3, 4, 5].map(|i| {
-            Vec4::splat(if i < 3 {
-                f32::INFINITY
-            } else {
-                f32::NEG_INFINITY
-            })
-        });
-        self.nodes.push(Wide {
-            bounds: [empty; 2],
-            child: [0; WIDTH],
-            meta: [LEAF; WIDTH],
-        });
+        let groups = slots.len().div_ceil(4);
+        let (inf, neg) = (Vec4::INFINITY, Vec4::NEG_INFINITY);
+        let empty = Wide {
+            bounds: [inf, inf, inf, neg, neg, neg],
+            child: [0; 4],
+            meta: [LEAF; 4],
+        };
+        self.nodes.extend(std::iter::repeat_n(empty, groups));
         for (lane, slot) in slots.iter().enumerate() {
             let b = slot.bounds();
             let child = self.collapse(slot, ordered);
-            let node = &mut self.nodes[index];
-            let group = &mut node.bounds[lane / 4];
+            let group = &mut self.nodes[index + lane / 4];
+            let l = lane % 4;
             for axis in 0..3 {
-                group[axis][lane % 4] = b.min[axis];
-                group[axis + 3][lane % 4] = b.max[axis];
+                group.bounds[axis][l] = b.min[axis];
+                group.bounds[axis + 3][l] = b.max[axis];
             }
-            node.child[lane] = child.index;
-            node.meta[lane] = child.meta;
+            group.child[l] = child.index;
+            group.meta[l] = child.meta;
         }
         Child {
             index: index as u32,
-            meta: 0,
+            meta: if groups == 2 { PAIR } else { 0 },
         }
     }
 
@@ -752,7 +758,7 @@ mod tests {
         );
         let bvh = Bvh::build(&[t; 100], [0.0; 2]);
         assert_eq!(bvh.node_count(), 0, "a single leaf needs no wide node");
-        assert_eq!(std::mem::size_of::<Wide>(), 256);
+        assert_eq!(std::mem::size_of::<Wide>(), 128);
         let ray = Ray::new(Point3::new(0.2, 0.2, 1.0), -Dir3::Z);
         assert!((bvh.intersect(&ray, f32::INFINITY, &[]).unwrap().t - 1.0).abs() < 1e-6);
     }
