@@ -151,9 +151,9 @@ impl Integrator<'_> {
     /// The Lambertian albedo at the hit: the texture's texel (or the colour) times the
     /// diffuse weight.
     fn albedo(&self, m: &Material, hit: &Hit) -> Rgb {
-        let base = m
-            .texture
-            .map_or(m.color, |t| self.scene.textures[t as usize].sample(hit.uv));
+        let base = m.texture.map_or(m.color, |t| {
+            self.scene.textures[t as usize].sample(hit.uv())
+        });
         base * m.diffuse
     }
 

@@ -3,6 +3,7 @@
 
 use crate::math::{offset_ray_origin, Dir3, Point2, Point3, Ray};
 use crate::scene::MaterialId;
+use std::f32::consts::{FRAC_1_PI, PI};
 
 /// A ray-surface intersection, resolved to a shading point.
 #[derive(Clone, Copy, Debug)]
@@ -17,8 +18,8 @@ pub struct Hit {
     /// Unit shading normal (interpolated vertex normals, else the geometric normal), on the
     /// same side as `normal`.
     pub shading_normal: Dir3,
-    /// Texture coordinates: (0, 0) is the bottom-left of an image, u right, v up.
-    pub uv: Point2,
+    /// Texture coordinates; see [`Hit::uv`].
+    pub uv: TexCoords,
     /// Whether the ray arrived at the outside (a sphere's exterior, a triangle's
     /// counter-clockwise face).
     pub front_face: bool,
@@ -38,7 +39,17 @@ pub struct Surface {
     /// Outward unit shading normal.
     pub shading: Dir3,
     /// Texture coordinates.
-    pub uv: Point2,
+    pub uv: TexCoords,
+}
+
+/// Texture coordinates as a shape provides them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TexCoords {
+    /// Known at the hit (a triangle's, interpolated).
+    At(Point2),
+    /// A sphere's equirectangular coordinates, worked out from the normal only when a
+    /// texture asks: two inverse trigonometric functions that untextured spheres skip.
+    Sphere,
 }
 
 impl Hit {
@@ -58,6 +69,25 @@ impl Hit {
         }
     }
 
+    /// Texture coordinates: (0, 0) is the bottom-left of an image, u right, v up. On a
+    /// sphere, u runs around the y axis from -x and v from the south pole (0) to the north
+    /// pole (1).
+    pub fn uv(&self) -> Point2 {
+        match self.uv {
+            TexCoords::At(uv) => uv,
+            TexCoords::Sphere => {
+                let n = if self.front_face {
+                    self.normal
+                } else {
+                    -self.normal
+                };
+                let u = 0.5 + n.z.atan2(-n.x) * (0.5 * FRAC_1_PI);
+                let v = 0.5 + n.y.clamp(-1.0, 1.0).asin() / PI;
+                Point2::new(u, v)
+            }
+        }
+    }
+
     /// A ray leaving this point in direction `dir`, started far enough off the surface on
     /// `dir`'s side that it cannot re-hit the surface through rounding.
     pub fn spawn(&self, dir: Dir3) -> Ray {
@@ -67,5 +97,54 @@ impl Hit {
             -self.normal
         };
         Ray::at_time(offset_ray_origin(self.point, side), dir, self.time)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::geometry::{Primitive, RayQuery, Shape, Sphere};
+    use crate::math::{Dir3, Interval, Point2, Point3, Ray};
+
+    /// A sphere's texture coordinates depend on the point only, not on the side the ray
+    /// came from: v is 1 at the north pole, and u is 0.75 where the normal is +z and 0.25
+    /// where it is -z (u = 0.5 + atan2(z, -x) / 2 pi).
+    #[test]
+    fn sphere_uv_is_the_same_from_either_side() {
+        let center = Point3::new(1.0, 2.0, 3.0);
+        let s = Primitive::new(
+            Shape::Sphere(Sphere {
+                center,
+                radius: 2.0,
+            }),
+            0,
+        );
+        let uv = |origin: Point3, dir: Dir3, outside: bool| {
+            let q = RayQuery::new(Ray::new(origin, dir));
+            let raw = s.intersect(&q, Interval::new(0.0, f32::INFINITY)).unwrap();
+            let hit = s.hit(&q.ray, raw, &[]);
+            assert_eq!(hit.front_face, outside);
+            hit.uv()
+        };
+        // At the pole u is arbitrary: compare v only there.
+        let close = |a: Point2, b: Point2, pole: bool| {
+            (a.y - b.y).abs() < 1e-6 && (pole || (a.x - b.x).abs() < 1e-6)
+        };
+        for (dir, expected) in [
+            (Dir3::Y, Point2::new(0.5, 1.0)),
+            (Dir3::Z, Point2::new(0.75, 0.5)),
+            (-Dir3::Z, Point2::new(0.25, 0.5)),
+        ] {
+            let pole = dir == Dir3::Y;
+            let from_outside = uv(center + 10.0 * dir, -dir, true);
+            let from_inside = uv(center, dir, false);
+            assert!(
+                close(from_outside, expected, pole),
+                "{from_outside} for {dir}"
+            );
+            assert!(
+                close(from_inside, expected, pole),
+                "{from_inside} for {dir}"
+            );
+        }
     }
 }

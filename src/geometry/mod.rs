@@ -7,13 +7,12 @@ pub mod mesh;
 pub mod sphere;
 pub mod triangle;
 
-pub use hit::{Hit, Surface};
+pub use hit::{Hit, Surface, TexCoords};
 pub use sphere::Sphere;
 pub use triangle::{Shear, Triangle, Triangle4};
 
 use crate::math::{Aabb, Dir3, Interval, Point2, Point3, Ray};
 use crate::scene::MaterialId;
-use std::f32::consts::{FRAC_1_PI, PI};
 
 /// A closed set of shapes, dispatched by `match` (no virtual calls on the hot path). Moving
 /// shapes carry their velocity (scene units per unit time); static ones pay nothing for it.
@@ -182,21 +181,18 @@ impl Primitive {
             point: t.point_at(b),
             outward,
             shading,
-            uv,
+            uv: TexCoords::At(uv),
         }
     }
 }
 
-/// A sphere's surface at (near) `p`, with equirectangular texture coordinates: u around the
-/// y axis from -x, v from the south pole (0) to the north pole (1).
+/// A sphere's surface at (near) `p`; its texture coordinates wait until a texture asks.
 fn sphere_surface(s: &Sphere, p: Point3) -> Surface {
     let (point, n) = s.surface_at(p);
-    let u = 0.5 + n.z.atan2(-n.x) * (0.5 * FRAC_1_PI);
-    let v = 0.5 + n.y.clamp(-1.0, 1.0).asin() / PI;
     Surface {
         point,
         outward: n,
         shading: n,
-        uv: Point2::new(u, v),
+        uv: TexCoords::Sphere,
     }
 }
