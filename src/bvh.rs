@@ -87,6 +87,13 @@ impl Packet {
     }
 }
 
+/// The nearest hit's primitive so far; a packed triangle is unpacked only once traversal
+/// has found the nearest.
+enum Nearest<'a> {
+    Packed(&'a Packet, usize),
+    Prim(&'a Primitive),
+}
+
 /// A reference to a subtree, as stacked during traversal.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct Child {
@@ -308,7 +315,7 @@ impl Bvh {
         attributes: &[TriangleAttributes],
     ) -> Option<Hit> {
         let q = RayQuery::new(*ray);
-        let mut best: Option<(RawHit, Primitive)> = None;
+        let mut best: Option<(RawHit, Nearest)> = None;
         let mut range = Interval::new(0.0, t_max);
         self.traverse::<true>(ray, &mut range, |leaf, range| {
             match leaf {
@@ -316,22 +323,28 @@ impl Bvh {
                     for p in &self.packets[packets] {
                         if let Some((lane, t, bary)) = p.tris.intersect(&q.shear, *range) {
                             range.max = t;
-                            best = Some((RawHit { t, bary }, p.primitive(lane)));
+                            best = Some((RawHit { t, bary }, Nearest::Packed(p, lane)));
                         }
                     }
                 }
                 Leaf::Prims(prims) => {
-                    for i in prims {
-                        if let Some(raw) = self.prims[i].intersect(&q, *range) {
+                    for p in &self.prims[prims] {
+                        if let Some(raw) = p.intersect(&q, *range) {
                             range.max = raw.t;
-                            best = Some((raw, self.prims[i]));
+                            best = Some((raw, Nearest::Prim(p)));
                         }
                     }
                 }
             }
             false
         });
-        best.map(|(raw, prim)| prim.hit(ray, raw, attributes))
+        best.map(|(raw, nearest)| {
+            let prim = match nearest {
+                Nearest::Packed(p, lane) => p.primitive(lane),
+                Nearest::Prim(p) => *p,
+            };
+            prim.hit(ray, raw, attributes)
+        })
     }
 
     /// Whether anything blocks `ray` before `t_max` (stops at the first blocker).
@@ -344,9 +357,9 @@ impl Bvh {
                 Leaf::Packets(packets) => self.packets[packets]
                     .iter()
                     .any(|p| p.tris.occludes(&q.shear, *range)),
-                Leaf::Prims(prims) => prims
-                    .into_iter()
-                    .any(|i| self.prims[i].intersect(&q, *range).is_some()),
+                Leaf::Prims(prims) => self.prims[prims]
+                    .iter()
+                    .any(|p| p.intersect(&q, *range).is_some()),
             };
             hit
         });
@@ -557,9 +570,9 @@ fn choose_split(items: &mut [BuildItem], bounds: Aabb) -> Option<usize> {
     }
     let cbounds = items.iter().fold(Aabb::EMPTY, |b, it| b.grow(it.centroid));
     let extent = cbounds.max - cbounds.min;
+    let scale = Point3::splat(BINS as f32) / extent;
     let bin_of = |axis: usize, c: Point3| {
-        let scale = BINS as f32 / extent[axis];
-        (((c[axis] - cbounds.min[axis]) * scale) as usize).min(BINS - 1)
+        (((c[axis] - cbounds.min[axis]) * scale[axis]) as usize).min(BINS - 1)
     };
     // Bin along every axis with any spread and keep the cheapest split.
     let Some((best_cost, axis, best_bin)) = (0..3)

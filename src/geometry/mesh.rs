@@ -182,23 +182,12 @@ mod tests {
     #[test]
     fn errors_name_the_line() {
         assert_eq!(parse_obj("v 0 0 0\nv nan 0 0\n").unwrap_err().0, 2);
-        assert!(parse_obj("v 0 0 0\nv 1 0 0\nf 1 2\n")
-            .unwrap_err()
-            .1
-            .contains("at least 3"));
-        assert!(parse_obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n")
-            .unwrap_err()
-            .1
-            .contains("start at 1"));
-        assert!(parse_obj("f -4 -3 -2")
-            .unwrap_err()
-            .1
-            .contains("does not exist"));
-        assert!(parse_obj("v 0 0 0\nl 1 1\n")
-            .unwrap_err()
-            .1
-            .contains("only lines"));
-        assert!(parse_obj("v 1e39 0 0\n").unwrap_err().1.contains("finite"));
+        let message = |src: &str| parse_obj(src).unwrap_err().1;
+        assert!(message("v 0 0 0\nv 1 0 0\nf 1 2\n").contains("at least 3"));
+        assert!(message("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n").contains("start at 1"));
+        assert!(message("f -4 -3 -2").contains("does not exist"));
+        assert!(message("v 0 0 0\nl 1 1\n").contains("only lines"));
+        assert!(message("v 1e39 0 0\n").contains("finite"));
     }
 
     #[test]

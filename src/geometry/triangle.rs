@@ -210,7 +210,8 @@ impl Triangle4 {
     #[inline(always)]
     fn lanes(&self, shear: &Shear, range: Interval) -> Option<Lanes> {
         let [kx, ky, kz] = shear.k;
-        let [sx, sy, sz] = shear.s.map(Vec4::splat);
+        let [sx, sy, sz] = shear.s;
+        let (sx, sy, sz) = (Vec4::splat(sx), Vec4::splat(sy), Vec4::splat(sz));
         let vertex = |i: usize| {
             let rel = |k: usize| self.v[i][k] - Vec4::splat(shear.origin[k]);
             let z = rel(kz);
