@@ -301,6 +301,28 @@ impl Bvh {
         bvh
     }
 
+    /// An upper bound of the memory [`Bvh::build`] holds at its peak over `primitives`:
+    /// the build items, the binary tree (at most `2n` nodes), the reordered copy of the
+    /// primitives, and the finished arrays with room for a leaf of one or two triangles
+    /// per packet and vector growth.
+    pub fn build_bytes_bound(primitives: usize) -> u64 {
+        use std::mem::size_of;
+        let per = size_of::<BuildItem>()
+            + 2 * size_of::<BinNode>()
+            + 2 * size_of::<Primitive>()
+            + size_of::<Packet>()
+            + size_of::<Wide>() / 2;
+        (primitives * per) as u64 + 4096
+    }
+
+    /// Heap bytes of the finished hierarchy.
+    pub fn heap_bytes(&self) -> u64 {
+        use std::mem::size_of;
+        (self.nodes.capacity() * size_of::<Wide>()
+            + self.packets.capacity() * size_of::<Packet>()
+            + self.prims.capacity() * size_of::<Primitive>()) as u64
+    }
+
     /// Number of four-child node groups, for statistics.
     pub fn node_count(&self) -> usize {
         self.nodes.len()
@@ -796,5 +818,20 @@ mod tests {
             .intersect(&down, f32::INFINITY, &[])
             .expect("straight down onto the floor");
         assert_eq!((h.t, h.point.y), (30.0, 0.0));
+    }
+
+    #[test]
+    fn the_memory_bound_holds_for_every_kind() {
+        // The finished arrays of 20 000 mixed primitives, and of 20 000 spheres, which get
+        // no packets: the bound covers them with room for the transient build data.
+        for prims in [mixed(20_000), spheres(20_000)] {
+            let bvh = Bvh::build(&prims, [0.0, 1.0]);
+            let bound = Bvh::build_bytes_bound(prims.len());
+            assert!(
+                bvh.heap_bytes() * 2 < bound,
+                "{} of {bound}",
+                bvh.heap_bytes()
+            );
+        }
     }
 }

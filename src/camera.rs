@@ -14,6 +14,7 @@
 //! focus_distance = 6.04    # distance to the plane in focus (default |look_at - eye|)
 //! shutter = [0.0, 0.0]     # open and close times; equal = no motion blur
 //! ```
+//! With `up` left out and the view straight down, the image's up is -z (+z straight up).
 
 use crate::math::{Dir3, Point2, Point3, Ray};
 use crate::sampling::warp::concentric_disk;
@@ -44,9 +45,18 @@ impl Camera {
     /// direction and `fov_degrees` the vertical field of view, focused at `look_at`, shutter
     /// closed at time 0. The caller guarantees `eye != look_at`, `up` not parallel to the
     /// view direction and `fov` in (0, 180) (the scene loader checks).
+    ///
+    /// An `up` parallel to the view (the default +y when looking straight down or up) is
+    /// replaced by -z looking down and +z looking up (by ±y if `up` is near z): the image's
+    /// top is then where it was for a camera tilted down (up) from a view along -z.
     pub fn new(eye: Point3, look_at: Point3, up: Dir3, fov_degrees: f32) -> Self {
         let forward = (look_at - eye).normalize();
-        let right = forward.cross(up).normalize();
+        let mut right = forward.cross(up.normalize());
+        if right.length_squared() < 1e-12 {
+            let across = if up.z.abs() < 0.9 { Dir3::Z } else { Dir3::Y };
+            right = forward.cross(across * forward.dot(up).signum());
+        }
+        let right = right.normalize();
         Self {
             eye,
             right,
@@ -113,6 +123,27 @@ mod tests {
         assert!((top.dir.y - std::f32::consts::FRAC_1_SQRT_2).abs() < 1e-6);
         let right = cam.ray(Point2::new(1.0, 0.5), 2.0, CENTRE, 0.0);
         assert!(right.dir.x > 0.0 && (right.dir.x / -right.dir.z - 2.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn a_vertical_view_with_the_default_up_keeps_a_basis() {
+        // Without the fallback, forward x up is 0 and every ray direction is NaN.
+        let down = Camera::new(Point3::Y * 10.0, Point3::ZERO, Dir3::Y, 40.0);
+        let top = down.ray(Point2::new(0.5, 0.0), 1.0, CENTRE, 0.0);
+        assert!(
+            top.dir.is_finite() && top.dir.z < 0.0,
+            "image top is -z: {}",
+            top.dir
+        );
+        let right = down.ray(Point2::new(1.0, 0.5), 1.0, CENTRE, 0.0);
+        assert!(right.dir.x > 0.0, "image right stays +x: {}", right.dir);
+        let up = Camera::new(Point3::ZERO, Point3::Y * 3.0, Dir3::Y, 40.0);
+        let top = up.ray(Point2::new(0.5, 0.0), 1.0, CENTRE, 0.0);
+        assert!(
+            top.dir.is_finite() && top.dir.z > 0.0,
+            "image top is +z: {}",
+            top.dir
+        );
     }
 
     #[test]

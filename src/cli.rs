@@ -2,12 +2,13 @@
 //! progress bar and optional JSON statistics; `penumbra view [SCENE]` (the default, with the
 //! `gui` feature) opens the previewer on the bundled demo or the given scene.
 //!
-//! Exit status: 0 on success, 2 for bad input (scene file, flags, image size), 1 when the
-//! output cannot be written.
+//! Exit status: 0 on success, 2 for bad input (scene file, flags, image size, a render over
+//! the memory limit), 1 when an output cannot be written (checked before rendering where
+//! it can be), 130 / 143 after SIGINT / SIGTERM (no temporary file left, old outputs kept).
 
-use crate::output::{
-    read_settings, render_metadata, write_atomically, write_image, Image, ImageFormat,
-};
+use crate::files::write_output;
+use crate::memory::{Estimate, Limit};
+use crate::output::{read_settings, render_metadata, write_image, Image, ImageFormat};
 use crate::render::{RenderSession, SessionStats};
 use crate::sampling::SamplerKind;
 use crate::scene::{self, RenderSettings, MAX_SAMPLES};
@@ -25,6 +26,10 @@ pub struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
 }
+
+/// The most worker threads a command may ask for: far past any core count, short of the
+/// seconds it takes to start tens of thousands.
+pub const MAX_THREADS: i64 = 256;
 
 /// The scene the previewer opens when none is named.
 pub const DEMO_SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/demo.toml");
@@ -49,8 +54,8 @@ struct ViewArgs {
     /// Where --snapshot-after saves the image (PNG).
     #[arg(long, requires = "snapshot_after")]
     snapshot: Option<PathBuf>,
-    /// Worker threads (default: one per core).
-    #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
+    /// Worker threads (default: one per core), at most 256.
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=MAX_THREADS))]
     threads: Option<u16>,
 }
 
@@ -71,9 +76,14 @@ struct RenderArgs {
     /// Random seed (overrides [render] seed).
     #[arg(long)]
     seed: Option<u64>,
-    /// Worker threads (default: one per core).
-    #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
+    /// Worker threads (default: one per core), at most 256.
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=MAX_THREADS))]
     threads: Option<u16>,
+    /// Refuse, before rendering, a render whose memory estimate is over this size (4G,
+    /// 512M, bytes). The address-space and cgroup limits and the machine's memory always
+    /// count.
+    #[arg(long, value_parser = crate::memory::parse_size)]
+    max_memory: Option<u64>,
     /// Image width in pixels (overrides [render] width).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     width: Option<u32>,
@@ -105,6 +115,9 @@ enum Failure {
 /// Parses the process arguments and runs the command.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Err(e) = crate::files::remove_temporaries_on_signal() {
+        eprintln!("warning: {e}");
+    }
     let result = match cli.command {
         Some(Command::Render(args)) => render(args),
         #[cfg(feature = "gui")]
@@ -145,8 +158,8 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     let file_scene = scene::load(&args.scene).map_err(|e| Failure::Input(e.to_string()))?;
     let settings = match &args.settings_from {
         Some(png) => read_settings(png)
-            .map_err(Failure::Input)?
-            .clamped(&file_scene),
+            .and_then(|s| s.checked(&file_scene))
+            .map_err(|e| Failure::Input(format!("--settings-from {}: {e}", png.display())))?,
         None => Settings::from_scene(&file_scene),
     };
     let mut scene = settings.apply(&file_scene);
@@ -155,19 +168,31 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
         Some(p) => p.clone(),
         None => PathBuf::from(format!("{}.png", scene.name)),
     };
-    ImageFormat::from_path(&output).map_err(Failure::Input)?;
+    let format = ImageFormat::from_path(&output).map_err(Failure::Input)?;
     for w in &scene.warnings {
         eprintln!("warning: {}: {w}", args.scene.display());
     }
+    check_outputs(&args, &output, &scene)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.map_or(0, usize::from))
         .build()
         .map_err(|e| Failure::Input(format!("--threads: {e}")))?;
+    let threads = pool.current_num_threads();
+    let estimate = Estimate::render(&scene, format);
+    if let Some(limit) = Limit::current(args.max_memory) {
+        estimate.check(&limit, threads).map_err(Failure::Input)?;
+    }
     let mut session = RenderSession::new(scene).map_err(Failure::Input)?;
     pool.install(|| run_to_target(&mut session));
-    let threads = pool.current_num_threads();
     let stats = session.stats();
-    let film = session.film();
+    if stats.rays.invalid > 0 {
+        eprintln!(
+            "warning: {} sample(s) came out NaN or infinite and were left out of the image",
+            stats.rays.invalid
+        );
+    }
+    // The pass buffer and the hierarchy go before the image is resolved and encoded.
+    let (scene, film) = session.finish();
     let pixels = film.resolve();
     let image = Image {
         width: film.width(),
@@ -177,16 +202,36 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     };
     let settings = Settings {
         samples: stats.passes,
-        sampler: session.scene().settings.sampler.name().to_string(),
-        seed: session.scene().settings.seed,
+        sampler: scene.settings.sampler.name().to_string(),
+        seed: scene.settings.seed,
         ..settings
     };
-    let meta = render_metadata(session.scene(), &args.scene, &stats, &settings);
+    let meta = render_metadata(&scene, &args.scene, &stats, &settings);
     write_image(&output, image, &meta).map_err(Failure::Output)?;
+    drop(pixels);
     if let Some(path) = &args.stats_json {
-        write_stats(path, &session, &stats, threads).map_err(Failure::Output)?;
+        let report = Report {
+            scene: &scene,
+            film: &film,
+            stats: &stats,
+            threads,
+            estimate: &estimate,
+        };
+        write_stats(path, &report).map_err(Failure::Output)?;
     }
     Ok(())
+}
+
+/// Refuses, before any work, outputs that would destroy an input or each other, or whose
+/// folder takes no new file.
+fn check_outputs(args: &RenderArgs, output: &Path, scene: &scene::Scene) -> Result<(), Failure> {
+    let mut outputs = vec![("-o", output)];
+    if let Some(stats) = &args.stats_json {
+        outputs.push(("--stats-json", stats.as_path()));
+    }
+    let mut inputs = scene.sources.clone();
+    inputs.extend(args.settings_from.iter().cloned());
+    crate::files::check_outputs(&outputs, &inputs).map_err(Failure::Output)
 }
 
 fn apply_overrides(s: &mut RenderSettings, args: &RenderArgs) -> Result<(), Failure> {
@@ -223,17 +268,21 @@ fn run_to_target(session: &mut RenderSession) {
     bar.finish_and_clear();
 }
 
-fn write_stats(
-    path: &Path,
-    session: &RenderSession,
-    stats: &SessionStats,
+/// What `--stats-json` reports.
+struct Report<'a> {
+    scene: &'a scene::Scene,
+    film: &'a crate::film::Film,
+    stats: &'a SessionStats,
     threads: usize,
-) -> Result<(), String> {
-    let film = session.film();
+    estimate: &'a Estimate,
+}
+
+fn write_stats(path: &Path, r: &Report) -> Result<(), String> {
+    let stats = r.stats;
     let json = serde_json::json!({
-        "scene": session.scene().name,
-        "width": film.width(),
-        "height": film.height(),
+        "scene": r.scene.name,
+        "width": r.film.width(),
+        "height": r.film.height(),
         "passes": stats.passes,
         "rays": stats.rays.total(),
         "camera_rays": stats.rays.camera,
@@ -244,10 +293,12 @@ fn write_stats(
         "seconds": stats.time.as_secs_f64(),
         "rays_per_second": stats.rays_per_second(),
         "passes_per_second": stats.passes_per_second(),
-        "threads": threads,
-        "estimated_rmse": film.estimated_rmse(),
+        "threads": r.threads,
+        "estimated_rmse": r.film.estimated_rmse(),
+        "memory_estimate_bytes": r.estimate.peak,
+        "peak_resident_bytes": crate::memory::peak_resident(),
     });
-    write_atomically(path, |w| {
+    write_output(path, |w| {
         serde_json::to_writer_pretty(&mut *w, &json)?;
         writeln!(w)
     })

@@ -1,7 +1,9 @@
 //! Radiance along one ray, Cook-style: direct light from every sphere light by one shadow
 //! ray each, a constant ambient term on diffuse surfaces, one glossy reflection ray and one
 //! glossy transmission ray, each distributed over the material's cone, recursively to
-//! `max_depth`. Shadow rays treat every surface, glass included, as opaque.
+//! `max_depth`. Shadow rays treat every surface, glass included, as opaque. Below the
+//! camera ray's hit, a dielectric follows one of its two rays at random (see
+//! `one_branch`), so the rays of a sample grow linearly with depth.
 //!
 //! Sample dimensions are fixed by role, so that dimension `d` means the same thing in every
 //! pass (which is what keeps each dimension stratified): 0 is the pixel area, 1 the lens,
@@ -107,22 +109,74 @@ impl Integrator<'_> {
             (0.0, None)
         };
         let reflect_weight = m.specular() + Rgb::splat(m.transmit * fresnel);
+        let transmitted = refracted
+            .filter(|_| fresnel < 1.0)
+            .map(|axis| (axis, m.color * (m.transmit * (1.0 - fresnel))));
+        let lobe_u = sampler.get_2d(base + lights);
+        let both = depth > 0 && reflect_weight != Rgb::ZERO;
+        if let Some((axis, transmit_weight)) = transmitted.filter(|_| both) {
+            return l + self.one_branch(
+                (m, &hit, ray),
+                [reflect_weight, transmit_weight],
+                axis,
+                lobe_u,
+                depth,
+                sampler,
+                counts,
+            );
+        }
         if reflect_weight != Rgb::ZERO {
             let axis = mirror(ray.dir, hit.shading_normal);
-            let u = sampler.get_2d(base + lights);
-            if let Some(r) = self.lobe(m, &hit, axis, u, true, depth, sampler, counts) {
+            if let Some(r) = self.lobe(m, &hit, axis, lobe_u, true, depth, sampler, counts) {
                 counts.reflection += 1;
                 l += reflect_weight * r;
             }
         }
-        if let Some(axis) = refracted.filter(|_| fresnel < 1.0) {
+        if let Some((axis, weight)) = transmitted {
             let u = sampler.get_2d(base + lights + 1);
             if let Some(t) = self.lobe(m, &hit, axis, u, false, depth, sampler, counts) {
                 counts.transmission += 1;
-                l += m.color * (m.transmit * (1.0 - fresnel)) * t;
+                l += weight * t;
             }
         }
         l
+    }
+
+    /// Below the first hit a dielectric follows one branch, reflection or transmission,
+    /// chosen with probability proportional to its weight and divided by that
+    /// probability: unbiased, and rays grow linearly with depth instead of as `2^depth`.
+    /// The choice reuses the lobe sample's first coordinate, rescaled, so it costs no
+    /// dimension and keeps the sample stratified.
+    #[allow(clippy::too_many_arguments)]
+    fn one_branch(
+        &self,
+        (m, hit, ray): (&Material, &Hit, &Ray),
+        [reflect, transmit]: [Rgb; 2],
+        refracted: Dir3,
+        u: Point2,
+        depth: u32,
+        sampler: &PixelSampler,
+        counts: &mut RayCounts,
+    ) -> Rgb {
+        let total = |w: Rgb| w.x + w.y + w.z;
+        let p_reflect = total(reflect) / (total(reflect) + total(transmit));
+        let rescale = |x: f32| x.min(1.0f32.next_down());
+        if u.x < p_reflect {
+            let u = Point2::new(rescale(u.x / p_reflect), u.y);
+            let axis = mirror(ray.dir, hit.shading_normal);
+            self.lobe(m, hit, axis, u, true, depth, sampler, counts)
+                .map_or(Rgb::ZERO, |r| {
+                    counts.reflection += 1;
+                    reflect / p_reflect * r
+                })
+        } else {
+            let u = Point2::new(rescale((u.x - p_reflect) / (1.0 - p_reflect)), u.y);
+            self.lobe(m, hit, refracted, u, false, depth, sampler, counts)
+                .map_or(Rgb::ZERO, |t| {
+                    counts.transmission += 1;
+                    transmit / (1.0 - p_reflect) * t
+                })
+        }
     }
 
     /// Radiance from one direction spread uniformly over the material's cone around `axis`,

@@ -41,13 +41,21 @@ pub struct LightSample {
 }
 
 impl SphereLight {
-    /// Emitted radiance of the surface (zero for a point light, which has no surface).
+    /// Emitted radiance of the surface (zero for a point light, which has no surface). A
+    /// radius so small that the radiance overflows (the scene loader refuses one, a slider
+    /// can reach one) acts as the limit it tends to, a point light, which no ray sees.
     pub fn radiance(&self) -> Rgb {
-        if self.radius > 0.0 {
-            self.intensity / (std::f32::consts::PI * self.radius * self.radius)
+        let l = self.surface_radiance();
+        if l.is_finite() {
+            l
         } else {
             Rgb::ZERO
         }
+    }
+
+    /// `intensity / (pi r^2)`, unchecked: infinite or NaN for radius 0.
+    pub fn surface_radiance(&self) -> Rgb {
+        self.intensity / (std::f32::consts::PI * self.radius * self.radius)
     }
 
     /// Samples a direction uniformly within the cone the light subtends from `p`, using the

@@ -1,14 +1,13 @@
 //! Writing images and reports: 8-bit sRGB PNG with reproduction metadata in text chunks,
-//! linear float EXR and PFM, every file written atomically (a temporary file in the same
-//! directory, renamed over the target only once complete).
+//! linear float EXR and PFM, each written through [`crate::files::write_output`].
 
 use crate::color::{to_srgb8, Rgb};
+use crate::files::write_output;
 use crate::render::SessionStats;
 use crate::scene::Scene;
 use crate::settings::Settings;
-use std::fs::File;
-use std::io::{self, BufWriter, Seek, Write};
-use std::path::{Path, PathBuf};
+use std::io::{self, Seek, Write};
+use std::path::Path;
 
 /// The image formats written, chosen by file extension.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -89,63 +88,35 @@ pub fn render_metadata(
     .collect()
 }
 
-/// The [`Settings`] stored in a PNG written by penumbra.
+/// The largest snapshot file read for its settings.
+pub const MAX_SNAPSHOT_BYTES: u64 = 1 << 30;
+
+/// The [`Settings`] stored in a PNG written by penumbra; errors leave naming the file to
+/// the caller.
 pub fn read_settings(path: &Path) -> Result<Settings, String> {
-    let fail = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
-    let file = File::open(path).map_err(|e| fail(&e))?;
+    let (file, _) = crate::files::open_bounded(path, MAX_SNAPSHOT_BYTES, "snapshot")?;
     let reader = png::Decoder::new(io::BufReader::new(file))
         .read_info()
-        .map_err(|e| fail(&e))?;
+        .map_err(|e| format!("not a PNG snapshot: {e}"))?;
     let chunk = reader
         .info()
         .uncompressed_latin1_text
         .iter()
         .find(|t| t.keyword == SETTINGS_KEY)
-        .ok_or_else(|| {
-            fail(&format!(
-                "no `{SETTINGS_KEY}` text chunk: not a penumbra snapshot"
-            ))
-        })?;
-    serde_json::from_str(&chunk.text).map_err(|e| fail(&format!("bad `{SETTINGS_KEY}` chunk: {e}")))
+        .ok_or_else(|| format!("no `{SETTINGS_KEY}` text chunk: not a penumbra snapshot"))?;
+    serde_json::from_str(&chunk.text).map_err(|e| format!("bad `{SETTINGS_KEY}` chunk: {e}"))
 }
 
 /// Writes `image` to `path` in the format its extension names. `metadata` (key, value)
 /// pairs go into PNG text chunks; float formats have no place for them.
 pub fn write_image(path: &Path, image: Image, metadata: &[(String, String)]) -> Result<(), String> {
     let format = ImageFormat::from_path(path)?;
-    write_atomically(path, |w| match format {
+    write_output(path, |w| match format {
         ImageFormat::Png => write_png(w, image, metadata),
         ImageFormat::Exr => write_exr(w, image),
         ImageFormat::Pfm => write_pfm(w, image),
     })
     .map_err(|e| format!("{}: cannot write: {e}", path.display()))
-}
-
-/// Runs `write` on a temporary file beside `path`, then renames it to `path`. On any error
-/// the temporary file is removed and `path` is left as it was.
-pub fn write_atomically(
-    path: &Path,
-    write: impl FnOnce(&mut BufWriter<File>) -> io::Result<()>,
-) -> io::Result<()> {
-    let tmp = temporary_path(path);
-    let result = File::create(&tmp).and_then(|f| {
-        let mut w = BufWriter::new(f);
-        write(&mut w)?;
-        w.flush()?;
-        w.into_inner().map_err(|e| e.into_error())?.sync_all()
-    });
-    let result = result.and_then(|()| std::fs::rename(&tmp, path));
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
-}
-
-fn temporary_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map_or_else(|| "output".into(), |n| n.to_string_lossy().into_owned());
-    path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
 }
 
 fn write_png(w: &mut impl Write, image: Image, metadata: &[(String, String)]) -> io::Result<()> {
@@ -200,6 +171,8 @@ fn write_pfm(w: &mut impl Write, image: Image) -> io::Result<()> {
 mod tests {
     use super::*;
 
+    use std::path::PathBuf;
+
     fn tmp_dir(tag: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("penumbra-output-{tag}-{}", std::process::id()));
         std::fs::create_dir_all(&d).unwrap();
@@ -251,7 +224,7 @@ mod tests {
         let path = tmp_dir("png").join("a.png");
         let meta = vec![("penumbra.seed".to_string(), "7".to_string())];
         write_image(&path, image(), &meta).unwrap();
-        let decoder = png::Decoder::new(io::BufReader::new(File::open(&path).unwrap()));
+        let decoder = png::Decoder::new(io::BufReader::new(std::fs::File::open(&path).unwrap()));
         let mut reader = decoder.read_info().unwrap();
         let info = reader.info();
         assert_eq!(info.uncompressed_latin1_text[0].text, "7");
@@ -262,17 +235,10 @@ mod tests {
     }
 
     #[test]
-    fn failed_write_leaves_nothing_behind() {
-        let dir = tmp_dir("fail");
-        let path = dir.join("b.png");
-        std::fs::write(&path, b"old").unwrap();
-        let err = write_atomically(&path, |_| Err(io::Error::other("disk full")));
-        assert!(err.is_err());
-        assert_eq!(std::fs::read(&path).unwrap(), b"old", "target untouched");
-        let leftovers = std::fs::read_dir(&dir).unwrap().count();
-        assert_eq!(leftovers, 1, "no temporary file left");
-        assert!(write_image(&dir.join("c.bmp"), image(), &[])
-            .unwrap_err()
-            .contains("unknown image format"));
+    fn unknown_formats_are_refused() {
+        let path = tmp_dir("fail").join("c.bmp");
+        let e = write_image(&path, image(), &[]).unwrap_err();
+        assert!(e.contains("unknown image format"), "{e}");
+        assert!(!path.exists());
     }
 }

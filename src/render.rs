@@ -106,6 +106,12 @@ impl RenderSession {
         &self.film
     }
 
+    /// Ends the session, freeing the pass buffer and (unless shared) the hierarchy, and
+    /// returns the scene and the film.
+    pub fn finish(self) -> (Scene, Film) {
+        (self.scene, self.film)
+    }
+
     /// Totals so far.
     pub fn stats(&self) -> SessionStats {
         self.stats

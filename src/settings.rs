@@ -18,6 +18,54 @@ pub const MAX_MULTIPLIER: f32 = 4.0;
 /// Exposure range, in stops either side of 0.
 pub const MAX_EXPOSURE_STOPS: f32 = 8.0;
 
+/// The closed range of one parameter, shared by clamping (sliders) and checking (a
+/// snapshot's settings, which must obey exactly the scene file's bounds).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bound {
+    /// Smallest value.
+    pub min: f32,
+    /// Largest value.
+    pub max: f32,
+}
+
+impl Bound {
+    /// Reflection spread, radians: as in `materials.NAME.spread`.
+    pub const SPREAD: Bound = Bound::new(0.0, FRAC_PI_2);
+    /// Light radius, aperture, shutter length, scene units: as the scene file's lengths.
+    pub const LENGTH: Bound = Bound::new(0.0, MAX_COORDINATE);
+    /// Focus distance: in front of the lens.
+    pub const FOCUS: Bound = Bound::new(1e-4, MAX_COORDINATE);
+    /// The spread and radius multipliers.
+    pub const MULTIPLIER: Bound = Bound::new(0.0, MAX_MULTIPLIER);
+    /// Exposure, stops.
+    pub const EXPOSURE: Bound = Bound::new(-MAX_EXPOSURE_STOPS, MAX_EXPOSURE_STOPS);
+
+    const fn new(min: f32, max: f32) -> Self {
+        Self { min, max }
+    }
+
+    /// `v` forced into the range, NaN to `default`.
+    pub fn clamp(self, v: f32, default: f32) -> f32 {
+        if v.is_nan() {
+            default
+        } else {
+            v.clamp(self.min, self.max)
+        }
+    }
+
+    /// `v`, or an error naming `field` and the range.
+    pub fn check(self, v: f32, field: &str) -> Result<f32, String> {
+        if v >= self.min && v <= self.max {
+            Ok(v)
+        } else {
+            Err(format!(
+                "{field}: must be in [{:e}, {:e}], got {v:e}",
+                self.min, self.max
+            ))
+        }
+    }
+}
+
 /// Everything the previewer's controls set.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Settings {
@@ -75,17 +123,10 @@ impl Settings {
     /// render.
     pub fn clamped(&self, scene: &Scene) -> Self {
         let base = Self::from_scene(scene);
-        let fit = |v: f32, lo: f32, hi: f32, default: f32| {
-            if v.is_nan() {
-                default
-            } else {
-                v.clamp(lo, hi)
-            }
-        };
-        let fit_list = |user: &[f32], base: &[f32], hi: f32| -> Vec<f32> {
+        let fit_list = |user: &[f32], base: &[f32], bound: Bound| -> Vec<f32> {
             base.iter()
                 .enumerate()
-                .map(|(i, &b)| fit(user.get(i).copied().unwrap_or(b), 0.0, hi, b))
+                .map(|(i, &b)| bound.clamp(user.get(i).copied().unwrap_or(b), b))
                 .collect()
         };
         let scale = RESOLUTION_SCALES
@@ -108,31 +149,64 @@ impl Settings {
             } else {
                 scale
             },
-            exposure_stops: fit(
-                self.exposure_stops,
-                -MAX_EXPOSURE_STOPS,
-                MAX_EXPOSURE_STOPS,
-                0.0,
-            ),
-            spreads: fit_list(&self.spreads, &base.spreads, FRAC_PI_2),
-            spread_scale: fit(self.spread_scale, 0.0, MAX_MULTIPLIER, 1.0),
-            light_radii: fit_list(&self.light_radii, &base.light_radii, f32::MAX),
-            radius_scale: fit(self.radius_scale, 0.0, MAX_MULTIPLIER, 1.0),
-            aperture: fit(self.aperture, 0.0, MAX_COORDINATE, base.aperture),
-            // The focus plane must stay in front of the lens.
-            focus_distance: fit(
-                self.focus_distance,
-                1e-4,
-                MAX_COORDINATE,
-                base.focus_distance,
-            ),
-            shutter_length: fit(
-                self.shutter_length,
-                0.0,
-                MAX_COORDINATE,
-                base.shutter_length,
-            ),
+            exposure_stops: Bound::EXPOSURE.clamp(self.exposure_stops, 0.0),
+            spreads: fit_list(&self.spreads, &base.spreads, Bound::SPREAD),
+            spread_scale: Bound::MULTIPLIER.clamp(self.spread_scale, 1.0),
+            light_radii: fit_list(&self.light_radii, &base.light_radii, Bound::LENGTH),
+            radius_scale: Bound::MULTIPLIER.clamp(self.radius_scale, 1.0),
+            aperture: Bound::LENGTH.clamp(self.aperture, base.aperture),
+            focus_distance: Bound::FOCUS.clamp(self.focus_distance, base.focus_distance),
+            shutter_length: Bound::LENGTH.clamp(self.shutter_length, base.shutter_length),
         }
+    }
+
+    /// These settings if every value is within the bounds the scene file obeys and fits
+    /// `scene` (one spread per material, one radius per light), else the first value
+    /// that is not, by name. For settings read from a file, where clamping would render
+    /// something other than what the file says.
+    pub fn checked(&self, scene: &Scene) -> Result<Self, String> {
+        let (materials, lights) = (scene.materials.len(), scene.lights.len());
+        if self.spreads.len() != materials || self.light_radii.len() != lights {
+            return Err(format!(
+                "the settings are for {} material(s) and {} light(s); the scene has {materials} and {lights}",
+                self.spreads.len(),
+                self.light_radii.len()
+            ));
+        }
+        if !(1..=MAX_SAMPLES).contains(&self.samples) {
+            return Err(format!(
+                "samples: must be in [1, {MAX_SAMPLES}], got {}",
+                self.samples
+            ));
+        }
+        if self.max_depth > MAX_DEPTH {
+            return Err(format!(
+                "max_depth: must be in [0, {MAX_DEPTH}], got {}",
+                self.max_depth
+            ));
+        }
+        if SamplerKind::from_name(&self.sampler).is_none() {
+            return Err(format!("sampler: unknown sampler `{}`", self.sampler));
+        }
+        if !RESOLUTION_SCALES.contains(&self.resolution_scale) {
+            return Err(format!(
+                "resolution_scale: must be one of {RESOLUTION_SCALES:?}, got {}",
+                self.resolution_scale
+            ));
+        }
+        Bound::EXPOSURE.check(self.exposure_stops, "exposure_stops")?;
+        for (i, &v) in self.spreads.iter().enumerate() {
+            Bound::SPREAD.check(v, &format!("spreads[{i}]"))?;
+        }
+        for (i, &v) in self.light_radii.iter().enumerate() {
+            Bound::LENGTH.check(v, &format!("light_radii[{i}]"))?;
+        }
+        Bound::MULTIPLIER.check(self.spread_scale, "spread_scale")?;
+        Bound::MULTIPLIER.check(self.radius_scale, "radius_scale")?;
+        Bound::LENGTH.check(self.aperture, "aperture")?;
+        Bound::FOCUS.check(self.focus_distance, "focus_distance")?;
+        Bound::LENGTH.check(self.shutter_length, "shutter_length")?;
+        Ok(self.clone())
     }
 
     /// The exposure as a linear factor, `2^stops`.
@@ -298,6 +372,26 @@ material = "chrome"
             (c.spread_scale, c.light_radii[0], c.radius_scale),
             (0.0, 0.0, 1.0)
         );
+    }
+
+    #[test]
+    fn settings_from_a_file_obey_the_scene_files_bounds() {
+        let base = scene(SRC);
+        let good = Settings::from_scene(&base);
+        assert_eq!(good.checked(&base).unwrap(), good);
+        let bad = |f: fn(&mut Settings)| {
+            let mut s = good.clone();
+            f(&mut s);
+            s.checked(&base).unwrap_err()
+        };
+        // A radius of 3.4e38 makes the light's radiance 0; 2^32 - 1 samples never end.
+        assert!(bad(|s| s.light_radii[0] = f32::MAX)
+            .starts_with("light_radii[0]: must be in [0e0, 1e9]"));
+        assert!(bad(|s| s.samples = u32::MAX).starts_with("samples: must be in [1, 16777216]"));
+        assert!(bad(|s| s.spreads[0] = f32::NAN).starts_with("spreads[0]"));
+        assert!(bad(|s| s.spreads.push(0.1)).contains("are for 2 material(s)"));
+        assert!(bad(|s| s.focus_distance = 0.0).starts_with("focus_distance"));
+        assert!(bad(|s| s.resolution_scale = 0.3).starts_with("resolution_scale"));
     }
 
     #[test]

@@ -1,63 +1,149 @@
-//! Image textures: loaded once (PNG, or PPM/PGM in ASCII or binary, 8 or 16 bits), decoded
-//! from sRGB to linear, sampled bilinearly with repeat wrapping.
+//! Image textures: loaded once (PNG, OpenEXR, or PPM/PGM in ASCII or binary, 8 or 16 bits),
+//! stored as compactly as the file's information allows, sampled bilinearly with repeat
+//! wrapping.
 //!
 //! Convention: uv (0, 0) is the bottom-left corner of the image, u to the right, v up (as in
 //! OBJ). 16-bit PPM samples are big-endian (the format's rule, which the original program
 //! this project descends from got wrong); the image crate decodes them so.
+//!
+//! Storage follows the data: 8- and 16-bit images keep their sRGB-encoded integers (one
+//! channel for grey, three for colour; alpha is dropped) and are decoded to linear through
+//! a table at lookup, so a 16384 x 16384 1-bit grey PNG costs 256 MiB, not 3 GiB of floats.
+//! Float images (EXR) are linear and must hold finite albedos in [0, 1]. The decoded size
+//! is checked against [`MAX_TEXTURE_BYTES`] from the header, before anything is decoded.
 
 use crate::color::{srgb_decode, Rgb};
 use crate::math::Point2;
-use image::DynamicImage;
+use image::{ColorType, DynamicImage, ImageDecoder};
 use std::path::Path;
+use std::sync::OnceLock;
 
-/// The largest texture side accepted, to refuse absurd headers before allocating.
+/// The largest texture side accepted.
 pub const MAX_SIDE: u32 = 16384;
+/// The most memory one texture may take while it is decoded and stored: 1 GiB.
+pub const MAX_TEXTURE_BYTES: u64 = 1 << 30;
+/// The largest texture coordinate magnitude: beyond 2^24 an `f32` has no fraction left to
+/// address a texel, and sums of such values in interpolation can overflow.
+pub const MAX_UV: f32 = 16_777_216.0;
+/// The largest texture file read (compressed).
+pub const MAX_FILE_BYTES: u64 = 1 << 30;
 
-/// A linear-RGB image, row 0 at the top.
+/// Texels as the file had them, row 0 at the top.
+#[derive(Clone, Debug, PartialEq)]
+enum Texels {
+    /// sRGB-encoded 8-bit grey.
+    Grey8(Vec<u8>),
+    /// sRGB-encoded 8-bit RGB.
+    Rgb8(Vec<[u8; 3]>),
+    /// sRGB-encoded 16-bit grey.
+    Grey16(Vec<u16>),
+    /// sRGB-encoded 16-bit RGB.
+    Rgb16(Vec<[u16; 3]>),
+    /// Linear float RGB.
+    Linear(Vec<Rgb>),
+}
+
+/// An image texture.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Texture {
     width: u32,
     height: u32,
-    texels: Vec<Rgb>,
+    texels: Texels,
+}
+
+/// sRGB decoding of every 8-bit value.
+fn srgb8_table() -> &'static [f32; 256] {
+    static TABLE: OnceLock<[f32; 256]> = OnceLock::new();
+    TABLE.get_or_init(|| std::array::from_fn(|i| srgb_decode(i as f32 / 255.0)))
+}
+
+/// sRGB decoding of every 16-bit value (256 KiB, built when a 16-bit texture is loaded).
+fn srgb16_table() -> &'static [f32] {
+    static TABLE: OnceLock<Vec<f32>> = OnceLock::new();
+    TABLE.get_or_init(|| {
+        (0..=u16::MAX)
+            .map(|i| srgb_decode(i as f32 / 65535.0))
+            .collect()
+    })
+}
+
+/// Bytes per texel as stored, for a decoder's colour type.
+fn stored_bytes(color: ColorType) -> u64 {
+    match color {
+        ColorType::L8 | ColorType::La8 => 1,
+        ColorType::Rgb8 | ColorType::Rgba8 => 3,
+        ColorType::L16 | ColorType::La16 => 2,
+        ColorType::Rgb16 | ColorType::Rgba16 => 6,
+        _ => 12,
+    }
 }
 
 impl Texture {
-    /// Loads and decodes the image at `path`.
+    /// Loads and decodes the image at `path`, refusing before decoding an image whose
+    /// decoded and stored size together exceed [`MAX_TEXTURE_BYTES`].
     pub fn load(path: &Path) -> Result<Self, String> {
-        let reader = image::ImageReader::open(path)
-            .map_err(|e| format!("cannot open: {e}"))?
+        Self::decode(crate::files::read_bounded(path, MAX_FILE_BYTES, "texture")?)
+    }
+
+    /// Decodes an image file's bytes, as [`Texture::load`].
+    pub fn decode(bytes: Vec<u8>) -> Result<Self, String> {
+        let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
             .with_guessed_format()
             .map_err(|e| format!("cannot read: {e}"))?;
-        let (w, h) = reader
-            .into_dimensions()
-            .map_err(|e| format!("not an image we can read: {e}"))?;
+        let format = reader.format();
+        let decoder = reader.into_decoder().map_err(|e| {
+            if format.is_none() {
+                "not an image in a format penumbra reads (PNG, OpenEXR, PPM/PGM)".to_string()
+            } else {
+                format!("not an image we can read: {e}")
+            }
+        })?;
+        let (w, h) = decoder.dimensions();
         if w == 0 || h == 0 || w > MAX_SIDE || h > MAX_SIDE {
             return Err(format!(
                 "image size {w} x {h} is outside 1..={MAX_SIDE} per side"
             ));
         }
-        let img = image::open(path).map_err(|e| format!("cannot decode: {e}"))?;
-        Ok(Self::from_image(&img))
+        let decoded = decoder.total_bytes();
+        let stored = w as u64 * h as u64 * stored_bytes(decoder.color_type());
+        if decoded.saturating_add(stored) > MAX_TEXTURE_BYTES {
+            return Err(format!(
+                "image size {w} x {h} ({:?}) needs {} to decode and store, over the limit of {} for a texture",
+                decoder.color_type(),
+                crate::memory::Bytes(decoded + stored),
+                crate::memory::Bytes(MAX_TEXTURE_BYTES),
+            ));
+        }
+        let img = DynamicImage::from_decoder(decoder).map_err(|e| format!("cannot decode: {e}"))?;
+        Self::from_image(img)
     }
 
-    /// Decodes an image: 8- and 16-bit data are sRGB-encoded, float data linear.
-    pub fn from_image(img: &DynamicImage) -> Self {
+    /// Keeps an image's texels: 8- and 16-bit data as sRGB integers, float data as linear
+    /// values, which must be finite and in [0, 1] (an albedo above 1 would create energy).
+    pub fn from_image(img: DynamicImage) -> Result<Self, String> {
         let (width, height) = (img.width(), img.height());
         let texels = match img {
-            DynamicImage::ImageRgb32F(_) | DynamicImage::ImageRgba32F(_) => {
-                img.to_rgb32f().pixels().map(|p| Rgb::from(p.0)).collect()
+            DynamicImage::ImageLuma8(i) => Texels::Grey8(i.into_raw()),
+            DynamicImage::ImageLumaA8(_) => Texels::Grey8(img.to_luma8().into_raw()),
+            DynamicImage::ImageRgb8(i) => Texels::Rgb8(i.pixels().map(|p| p.0).collect()),
+            DynamicImage::ImageLuma16(i) => Texels::Grey16(i.into_raw()),
+            DynamicImage::ImageLumaA16(_) => Texels::Grey16(img.to_luma16().into_raw()),
+            DynamicImage::ImageRgb16(i) => Texels::Rgb16(i.pixels().map(|p| p.0).collect()),
+            DynamicImage::ImageRgba16(i) => {
+                Texels::Rgb16(i.pixels().map(|p| [p[0], p[1], p[2]]).collect())
             }
-            _ => img
-                .to_rgb16()
-                .pixels()
-                .map(|p| Rgb::from(p.0.map(|c| srgb_decode(c as f32 / 65535.0))))
-                .collect(),
+            DynamicImage::ImageRgb32F(_) | DynamicImage::ImageRgba32F(_) => {
+                let texels: Vec<Rgb> = img.to_rgb32f().pixels().map(|p| Rgb::from(p.0)).collect();
+                check_albedos(&texels, width)?;
+                Texels::Linear(texels)
+            }
+            _ => Texels::Rgb8(img.to_rgb8().pixels().map(|p| p.0).collect()),
         };
-        Self {
+        Ok(Self {
             width,
             height,
             texels,
-        }
+        })
     }
 
     /// Width in texels.
@@ -70,14 +156,36 @@ impl Texture {
         self.height
     }
 
-    /// The texel at column `x`, row `y` (row 0 at the top).
+    /// Bytes the texels take.
+    pub fn heap_bytes(&self) -> u64 {
+        let n = self.width as u64 * self.height as u64;
+        n * match &self.texels {
+            Texels::Grey8(_) => 1,
+            Texels::Rgb8(_) => 3,
+            Texels::Grey16(_) => 2,
+            Texels::Rgb16(_) => 6,
+            Texels::Linear(_) => 12,
+        }
+    }
+
+    /// The linear texel at column `x`, row `y` (row 0 at the top).
     pub fn texel(&self, x: u32, y: u32) -> Rgb {
-        self.texels[(y * self.width + x) as usize]
+        let i = (y * self.width + x) as usize;
+        match &self.texels {
+            Texels::Grey8(t) => Rgb::splat(srgb8_table()[t[i] as usize]),
+            Texels::Rgb8(t) => Rgb::from(t[i].map(|c| srgb8_table()[c as usize])),
+            Texels::Grey16(t) => Rgb::splat(srgb16_table()[t[i] as usize]),
+            Texels::Rgb16(t) => Rgb::from(t[i].map(|c| srgb16_table()[c as usize])),
+            Texels::Linear(t) => t[i],
+        }
     }
 
     /// Bilinear lookup at `uv`, repeating outside `[0, 1)`. Texel centres sit at half-integer
     /// positions, so the four texels around the seams wrap into each other without a line.
     pub fn sample(&self, uv: Point2) -> Rgb {
+        // Wrap first: far from [0, 1) the product with the size loses every fraction, and
+        // beyond 2^63 the integer conversion would saturate.
+        let uv = uv - uv.floor();
         let x = uv.x * self.width as f32 - 0.5;
         let y = (1.0 - uv.y) * self.height as f32 - 0.5;
         let (x0, y0) = (x.floor(), y.floor());
@@ -91,6 +199,22 @@ impl Texture {
     }
 }
 
+/// Refuses float texels outside the albedo range, naming the first one.
+fn check_albedos(texels: &[Rgb], width: u32) -> Result<(), String> {
+    match texels
+        .iter()
+        .position(|t| !t.is_finite() || t.min_element() < 0.0 || t.max_element() > 1.0)
+    {
+        None => Ok(()),
+        Some(i) => Err(format!(
+            "texel ({}, {}) is {:?}: a float texture holds linear albedos, finite and in [0, 1]",
+            i as u32 % width,
+            i as u32 / width,
+            texels[i].to_array()
+        )),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -100,7 +224,7 @@ mod tests {
         Texture {
             width: 2,
             height: 2,
-            texels: vec![Rgb::X, Rgb::Y, Rgb::Z, Rgb::ONE],
+            texels: Texels::Linear(vec![Rgb::X, Rgb::Y, Rgb::Z, Rgb::ONE]),
         }
     }
 

@@ -309,7 +309,7 @@ fn missing_file_and_bad_flags() {
     let d = dir("missing");
     let out = penumbra(&["render", "nope.toml"], &d);
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("nope.toml: cannot read the scene file"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nope.toml: cannot open the scene file"));
     refused("threads-0", SCENE, &["--threads", "0"], "--threads");
     refused(
         "sampler",
@@ -330,7 +330,10 @@ fn missing_file_and_bad_flags() {
 fn unwritable_output_fails_without_leaving_a_file() {
     let (out, d, err) = run("unwritable", SCENE, &["-o", "no/such/dir/out.png"]);
     assert_eq!(out.status.code(), Some(1), "{err}");
-    assert!(err.contains("cannot write"), "{err}");
+    assert!(
+        err.contains("its folder no/such/dir cannot be used"),
+        "{err}"
+    );
     assert_eq!(std::fs::read_dir(&d).unwrap().count(), 1);
 }
 
@@ -365,7 +368,7 @@ fn broken_meshes_and_textures_name_their_file_and_line() {
         "absent-obj",
         &(SCENE.to_string() + "[[meshes]]\nfile = \"absent.obj\"\nmaterial = \"floor\"\n"),
         &[],
-        "scene.toml:27:8: meshes[0].file: absent.obj: cannot read",
+        "scene.toml:27:8: meshes[0].file: absent.obj: cannot open the mesh",
     );
     refused(
         "texture",

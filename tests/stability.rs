@@ -113,3 +113,63 @@ fn zero_and_extreme_parameters_render_without_nan() {
         common::render(s);
     }
 }
+
+/// Rays of one 1-sample pass of the demo at `depth`.
+fn demo_rays(depth: u32) -> u64 {
+    let mut s = penumbra::scene::load(std::path::Path::new("scenes/demo.toml")).unwrap();
+    s.settings.width = 64;
+    s.settings.height = 48;
+    s.settings.samples = 1;
+    s.settings.max_depth = depth;
+    let mut session = penumbra::render::RenderSession::new(s).unwrap();
+    session.run_pass(&|| false).unwrap().rays.total()
+}
+
+#[test]
+fn glass_rays_grow_linearly_with_depth() {
+    // Splitting at every glass hit traced 2^depth rays: 20.9 M at depth 64 against 17.7 k
+    // at depth 8. One branch below the first hit bounds the growth by the depth ratio.
+    let (d8, d64) = (demo_rays(8), demo_rays(64));
+    assert!(d64 <= 8 * d8, "depth 8: {d8} rays, depth 64: {d64}");
+    assert!(d8 > 64 * 48, "camera rays at least: {d8}");
+}
+
+/// A glass sphere (ior 1.5, transmission colour `c`, mirror-sharp) filling a narrow view
+/// in a furnace of radiance 1. At normal incidence Fresnel reflects R = 0.04 on the way in
+/// and at every inner hit (a sphere's inner angle equals the refracted one), so
+/// L = R + c^2 (1 - R)^2 sum_k R^k = R + c^2 (1 - R).
+fn glass_furnace(c: f32) -> String {
+    format!(
+        "[render]\nwidth = 8\nheight = 8\nbackground = [1, 1, 1]\nmax_depth = 64\n\
+         [camera]\neye = [0, 0, 5]\nlook_at = [0, 0, 0]\nfov = 2\n\
+         [materials.glass]\ncolor = [{c}, {c}, {c}]\ntransmit = 1\nior = 1.5\n\
+         [[spheres]]\ncenter = [0, 0, 0]\nradius = 1\nmaterial = \"glass\"\n"
+    )
+}
+
+#[test]
+fn choosing_one_glass_branch_keeps_the_expected_radiance() {
+    let r = 0.04f64;
+    for (c, samples, tolerance) in [(1.0f32, 16, 1e-5), (0.5, 1024, 0.01)] {
+        let img = render_src(&glass_furnace(c), samples, 9);
+        let mean = img.iter().map(|p| p.x as f64).sum::<f64>() / img.len() as f64;
+        let want = r + (c as f64).powi(2) * (1.0 - r);
+        // White glass conserves energy on every path: each sample is 1, whatever branch.
+        // Grey glass: 65 536 samples of a two-valued branch weight, standard error ~0.001.
+        assert!(
+            (mean - want).abs() < tolerance,
+            "c = {c}: mean {mean}, expected {want}"
+        );
+    }
+}
+
+#[test]
+fn a_camera_looking_straight_down_sees_the_floor() {
+    // With the default up, the view basis used to degenerate to NaN: every ray missed.
+    let src = "[render]\nwidth = 8\nheight = 8\n[camera]\neye = [0, 5, 0]\nlook_at = [0, 0, 0]\n\
+               [materials.white]\n[[lights]]\ncenter = [0, 4, 0]\nintensity = 16\n\
+               [[triangles]]\nvertices = [[-10, 0, -10], [-10, 0, 10], [10, 0, 10]]\nmaterial = \"white\"\n\
+               [[triangles]]\nvertices = [[-10, 0, -10], [10, 0, 10], [10, 0, -10]]\nmaterial = \"white\"\n";
+    let img = render_src(src, 1, 0);
+    assert!(img.iter().all(|p| p.x > 0.1), "{:?}", img[0]);
+}

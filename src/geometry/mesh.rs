@@ -46,9 +46,14 @@ pub struct ObjMesh {
     pub triangles: Vec<[Corner; 3]>,
 }
 
+/// The largest OBJ file read: about 20 million triangles of typical text. Larger files are
+/// refused before they are read.
+pub const MAX_OBJ_BYTES: u64 = 1 << 30;
+
 /// Reads the OBJ file at `path`; errors read `path:line: message`.
 pub fn load_obj(path: &Path) -> Result<ObjMesh, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+    let bytes = crate::files::read_bounded(path, MAX_OBJ_BYTES, "mesh")
+        .map_err(|e| format!("{}: {e}", path.display()))?;
     let text = String::from_utf8_lossy(&bytes);
     parse_obj(&text).map_err(|(line, msg)| format!("{}:{line}: {msg}", path.display()))
 }
@@ -72,6 +77,12 @@ pub fn parse_obj(src: &str) -> Result<ObjMesh, (usize, String)> {
                 .push(numbers::<3>(&mut words, "vertex").map_err(fail)?.into()),
             "vt" => {
                 let [u, v] = numbers::<2>(&mut words, "texture coordinate").map_err(fail)?;
+                if u.abs().max(v.abs()) > crate::texture::MAX_UV {
+                    return Err(fail(format!(
+                        "texture coordinate ({u}, {v}) is beyond ±{:e}, where no texel can be told apart",
+                        crate::texture::MAX_UV
+                    )));
+                }
                 mesh.uvs.push(Point2::new(u, v));
             }
             "vn" => {
@@ -144,9 +155,14 @@ fn corner(word: &str, mesh: &ObjMesh) -> Result<Corner, String> {
         let Some(s) = part.filter(|s| !s.is_empty()) else {
             return Ok(None);
         };
-        let i: i64 = s
-            .parse()
-            .map_err(|_| format!("face index `{s}` in `{word}` is not an integer"))?;
+        let i: i64 = s.parse().map_err(|e: std::num::ParseIntError| {
+            use std::num::IntErrorKind::{NegOverflow, PosOverflow};
+            if matches!(e.kind(), PosOverflow | NegOverflow) {
+                format!("face index `{s}` in `{word}` is too large for any mesh")
+            } else {
+                format!("face index `{s}` in `{word}` is not an integer")
+            }
+        })?;
         let resolved = match i {
             0 => return Err(format!("face index 0 in `{word}`: OBJ indices start at 1")),
             i if i > 0 => i - 1,
@@ -190,38 +206,45 @@ mod tests {
         assert!(message("v 1e39 0 0\n").contains("finite"));
     }
 
+    /// The fixtures under `tests/data/obj`, one per failure class seen in OBJ files written
+    /// by other tools: each loads into the stated number of triangles or is refused with
+    /// an error naming its file and line.
     #[test]
-    fn every_file_of_the_corpus_loads_or_is_refused_cleanly() {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/obj-corpus");
-        let Ok(entries) = std::fs::read_dir(&dir) else {
-            panic!("the OBJ corpus is missing at {}", dir.display());
-        };
-        let mut results = std::collections::BTreeMap::new();
-        for e in entries {
-            let path = e.unwrap().path();
-            if path.extension().is_some_and(|x| x == "obj") {
-                let name = path.file_name().unwrap().to_string_lossy().into_owned();
-                results.insert(name, load_obj(&path).map(|m| m.triangles.len()));
-            }
+    fn every_fixture_loads_or_is_refused_at_its_line() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/obj");
+        let load = |name: &str| load_obj(&dir.join(name));
+        let loads = [
+            ("box_quads.obj", 12), // six quads, relative indices, a face commented out
+            ("bom_crlf.obj", 2),   // a byte order mark, CRLF, tabs and runs of spaces
+            ("far_quads.obj", 4),  // near (14678, 9605)
+            ("polygon.obj", 7),    // a hexagon and a pentagon, fan-triangulated
+        ];
+        for (name, triangles) in loads {
+            let mesh = load(name).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert_eq!(mesh.triangles.len(), triangles, "{name}");
         }
-        let ok = |n: &str| *results[n].as_ref().unwrap_or_else(|e| panic!("{n}: {e}"));
-        // The Cornell box: 18 quads (one more is commented out), fan-triangulated.
-        assert_eq!(ok("cornell_box.obj"), 36);
-        assert_eq!(ok("cube_w_BOM.obj"), 12, "6 quads behind a byte order mark");
-        assert!(ok("issue-295-triangulation-far.obj") > 0);
-        // Refused at its vertex near f64's limit, far outside f32 range; the other forms
-        // (.5, 1., exponents, subnormals, -0) parse.
-        let numeric = results["numeric-edge-cases.obj"].as_ref().unwrap_err();
-        assert!(numeric.contains("numeric-edge-cases.obj:32:"), "{numeric}");
-        for bad in [
-            "test-nan.obj",
-            "invalid-face-definition.obj",
-            "invalid-relative-face-index.obj",
-            "issue-140-zero-face-idx.obj",
-            "line-prim.obj",
-        ] {
-            let e = results[bad].as_ref().unwrap_err();
-            assert!(e.contains(&format!("{bad}:")), "{bad}: {e}");
+        let refusals = [
+            ("nan_vertex.obj", 3, "not a finite number"),
+            ("inf_vertex.obj", 4, "not a finite number"),
+            ("huge_vertex.obj", 8, "not a finite number in f32 range"),
+            ("one_corner.obj", 4, "has 1"),
+            ("two_corners.obj", 4, "has 2"),
+            ("index_zero.obj", 4, "start at 1"),
+            ("index_past_end.obj", 4, "does not exist (3 defined so far)"),
+            (
+                "negative_no_vertices.obj",
+                2,
+                "does not exist (0 defined so far)",
+            ),
+            ("index_too_large.obj", 4, "too large for any mesh"),
+            ("lines_only.obj", 5, "no faces (only lines or points)"),
+        ];
+        for (name, line, why) in refusals {
+            let e = load(name).unwrap_err();
+            assert!(e.contains(&format!("{name}:{line}: ")), "{name}: {e}");
+            assert!(e.contains(why), "{name}: {e}");
         }
+        let e = load("missing.obj").unwrap_err();
+        assert!(e.contains("missing.obj: cannot open the mesh"), "{e}");
     }
 }

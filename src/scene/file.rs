@@ -57,7 +57,7 @@ pub struct SceneError {
     /// The scene file.
     pub path: PathBuf,
     /// 1-based line and column, where the problem has a place in the file.
-    pub location: Option<(usize, usize)>,
+    pub location: Location,
     /// What is wrong.
     pub message: String,
 }
@@ -172,14 +172,54 @@ struct FileMesh {
     velocity: Option<Vec3>,
 }
 
+/// The largest scene file read. Geometry of any size belongs in meshes.
+pub const MAX_SCENE_BYTES: u64 = 64 << 20;
+
 /// Reads and validates the scene file at `path`.
 pub fn load(path: &Path) -> Result<Scene, SceneError> {
-    let src = std::fs::read_to_string(path).map_err(|e| SceneError {
+    let fail = |location, message| SceneError {
         path: path.to_path_buf(),
-        location: None,
-        message: format!("cannot read the scene file: {e}"),
-    })?;
-    parse(&src, path)
+        location,
+        message,
+    };
+    let bytes = crate::files::read_bounded(path, MAX_SCENE_BYTES, "scene file")
+        .map_err(|e| fail(None, e))?;
+    let src = decode_text(&bytes).map_err(|(at, e)| fail(at, e))?;
+    parse(src, path)
+}
+
+/// A 1-based (line, column), where a problem has one.
+type Location = Option<(usize, usize)>;
+
+/// The file's text, or where and why it is not UTF-8 (UTF-16 files are named as such).
+fn decode_text(bytes: &[u8]) -> Result<&str, (Location, String)> {
+    let utf16 = |order: &str| {
+        Err((
+            None,
+            format!("the scene file is UTF-16 ({order}); save it as UTF-8"),
+        ))
+    };
+    match bytes {
+        [0xFF, 0xFE, ..] => return utf16("little-endian"),
+        [0xFE, 0xFF, ..] => return utf16("big-endian"),
+        [a, 0, ..] if *a != 0 => return utf16("little-endian, no byte order mark"),
+        [0, b, ..] if *b != 0 => return utf16("big-endian, no byte order mark"),
+        _ => {}
+    }
+    std::str::from_utf8(bytes).map_err(|e| {
+        let good = &bytes[..e.valid_up_to()];
+        let line = good.iter().filter(|&&b| b == b'\n').count() + 1;
+        let line_start = good.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+        let col = String::from_utf8_lossy(&good[line_start..]).chars().count() + 1;
+        (
+            Some((line, col)),
+            format!(
+                "invalid UTF-8 (byte 0x{:02X} at offset {}); save the scene file as UTF-8",
+                bytes[e.valid_up_to()],
+                e.valid_up_to()
+            ),
+        )
+    })
 }
 
 /// Validates scene source `src`; `path` names it in errors and gives the scene its name.
@@ -209,7 +249,20 @@ impl Ctx<'_> {
     }
 
     fn toml_error(&self, e: &toml::de::Error) -> SceneError {
-        let message = with_suggestion(e.message().trim());
+        let raw = e.message().trim();
+        let message = match e.span() {
+            Some(span) if raw == "duplicate key" => {
+                let key = self.src.get(span.clone()).unwrap_or("?").trim();
+                format!(
+                    "duplicate key `{key}`: {}.{key} is set twice",
+                    self.field_at(span.start)
+                )
+            }
+            Some(span) if !raw.starts_with("unknown field") => {
+                format!("{}: {}", self.field_at(span.start), plain_words(raw))
+            }
+            _ => with_suggestion(raw),
+        };
         match e.span() {
             Some(span) => self.error(span, message),
             None => SceneError {
@@ -217,6 +270,59 @@ impl Ctx<'_> {
                 location: None,
                 message,
             },
+        }
+    }
+
+    /// The source text at `span`, noting a number too large for single precision (which
+    /// the parser turns into infinity, so the value alone cannot say what was written).
+    fn shown(&self, span: Range<usize>) -> String {
+        let text = self.src.get(span).unwrap_or("?").trim();
+        let overflows = text
+            .split(|c: char| c == ',' || c == '[' || c == ']' || c.is_whitespace())
+            .filter_map(|t| t.replace('_', "").parse::<f64>().ok())
+            .any(|v| v.is_finite() && v.abs() > f32::MAX as f64);
+        if overflows {
+            format!("{text}, beyond single precision (±{})", fmt_limit(f32::MAX))
+        } else {
+            text.to_string()
+        }
+    }
+
+    /// The dotted name of the key whose value is at byte `offset`, in the user's words:
+    /// `camera.fov`, `spheres[2].radius`; the table's name for a table itself.
+    fn field_at(&self, offset: usize) -> String {
+        let before = &self.src[..offset.min(self.src.len())];
+        let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+        let key = before[line_start..]
+            .split_once('=')
+            .map(|(k, _)| k.trim().trim_matches('"').to_string());
+        let line_end = self.src[line_start..]
+            .find('\n')
+            .map_or(self.src.len(), |i| line_start + i);
+        let header = self.src[..line_end]
+            .lines()
+            .rev()
+            .map(str::trim)
+            .find(|l| l.starts_with('['));
+        let table = header.map(|h| {
+            let name = h
+                .trim_start_matches('[')
+                .split(']')
+                .next()
+                .unwrap_or("")
+                .trim();
+            if h.starts_with("[[") {
+                let count = self.src[..line_end].matches(&format!("[[{name}]]")).count();
+                format!("{name}[{}]", count.saturating_sub(1))
+            } else {
+                name.to_string()
+            }
+        });
+        match (table, key) {
+            (Some(t), Some(k)) => format!("{t}.{k}"),
+            (Some(t), None) => t,
+            (None, Some(k)) => k,
+            (None, None) => "the scene".to_string(),
         }
     }
 
@@ -262,6 +368,10 @@ impl Ctx<'_> {
             )?;
         }
         let warnings = geometry.warnings();
+        let sources = std::iter::once(self.path.to_path_buf())
+            .chain(textures.paths)
+            .chain(geometry.meshes)
+            .collect();
         Ok(Scene {
             name: self
                 .path
@@ -276,6 +386,7 @@ impl Ctx<'_> {
             primitives: Arc::new(geometry.primitives),
             attributes: Arc::new(geometry.attributes),
             warnings,
+            sources,
         })
     }
 
@@ -318,11 +429,23 @@ impl Ctx<'_> {
         let material = self.material_id(names, &t.material, field)?;
         let velocity = self.velocity(t.velocity.as_ref(), field)?;
         let uvs = match &t.uvs {
-            Some(uv) if uv.get_ref().iter().flatten().all(|x| x.is_finite()) => {
+            Some(uv)
+                if uv
+                    .get_ref()
+                    .iter()
+                    .flatten()
+                    .all(|x| x.abs() <= crate::texture::MAX_UV) =>
+            {
                 Some(uv.get_ref().map(Point2::from))
             }
             Some(uv) => {
-                return Err(self.error(uv.span(), format!("{field}.uvs: must be finite numbers")))
+                return Err(self.error(
+                    uv.span(),
+                    format!(
+                        "{field}.uvs: must be finite numbers within ±{:e}",
+                        crate::texture::MAX_UV
+                    ),
+                ))
             }
             None => None,
         };
@@ -364,7 +487,7 @@ impl Ctx<'_> {
                     s.span(),
                     format!(
                         "{field}.scale: must be a positive number, got {}",
-                        s.get_ref()
+                        self.shown(s.span())
                     ),
                 ))
             }
@@ -381,6 +504,7 @@ impl Ctx<'_> {
         let path = self.resolve(m.file.get_ref());
         let obj = mesh::load_obj(&path)
             .map_err(|e| self.error(m.file.span(), format!("{field}.file: {e}")))?;
+        g.meshes.push(path);
         // Scale, then rotate about x, y, z in turn, then translate.
         let r = glam::Mat3::from_euler(
             glam::EulerRot::ZYX,
@@ -525,7 +649,10 @@ impl Ctx<'_> {
                 if !(v > 0.0 && v < 180.0) {
                     return Err(self.error(
                         f.span(),
-                        format!("camera.fov: must be in (0, 180) degrees, got {v}"),
+                        format!(
+                            "camera.fov: must be in (0, 180) degrees, got {}",
+                            self.shown(f.span())
+                        ),
                     ));
                 }
                 v
@@ -633,11 +760,25 @@ impl Ctx<'_> {
         let color = self.color(l.color.as_ref(), 1.0, f32::MAX, &format!("{field}.color"))?;
         let intensity =
             self.at_least(&l.intensity, 0.0, f32::MAX, &format!("{field}.intensity"))?;
-        Ok(SphereLight {
+        let light = SphereLight {
             center: self.point(&l.center, &format!("{field}.center"))?,
             radius,
             intensity: color * intensity,
-        })
+        };
+        // The inputs can each be in range while what the renderer derives from them is not.
+        if !light.intensity.is_finite() {
+            return Err(self.error(
+                l.intensity.span(),
+                format!("{field}: color x intensity overflows single precision (beyond {}); lower one of them", fmt_limit(f32::MAX)),
+            ));
+        }
+        if radius > 0.0 && !light.surface_radiance().is_finite() {
+            return Err(self.error(
+                l.radius.as_ref().map_or(0..0, Spanned::span),
+                format!("{field}.radius: the emitted radiance color x intensity / (pi radius^2) overflows single precision at radius {radius}; raise the radius or use 0 for a point light"),
+            ));
+        }
+        Ok(light)
     }
 
     fn material_id(
@@ -690,7 +831,12 @@ impl Ctx<'_> {
         if !(x >= min && x <= max) {
             return Err(self.error(
                 v.span(),
-                format!("{field}: must be a number in [{min}, {max}], got {x}"),
+                format!(
+                    "{field}: must be a number in [{}, {}], got {}",
+                    fmt_limit(min),
+                    fmt_limit(max),
+                    self.shown(v.span())
+                ),
             ));
         }
         Ok(x)
@@ -710,7 +856,11 @@ impl Ctx<'_> {
         if !c.iter().all(|&x| x >= 0.0 && x <= max) {
             return Err(self.error(
                 v.span(),
-                format!("{field}: every channel must be in [0, {max}], got {c:?}"),
+                format!(
+                    "{field}: every channel must be in [0, {}], got {}",
+                    fmt_limit(max),
+                    self.shown(v.span())
+                ),
             ));
         }
         Ok(Rgb::from(*c))
@@ -728,7 +878,8 @@ impl Ctx<'_> {
         Err(self.error(
             at.span(),
             format!(
-                "{field}: coordinates must be finite and within ±{MAX_COORDINATE:e}, got {p:?}"
+                "{field}: coordinates must be finite and within ±{MAX_COORDINATE:e}, got {}",
+                self.shown(at.span())
             ),
         ))
     }
@@ -757,6 +908,8 @@ impl Textures {
 struct Geometry {
     primitives: Vec<Primitive>,
     attributes: Vec<TriangleAttributes>,
+    /// The mesh files read, in order.
+    meshes: Vec<PathBuf>,
     empty_spheres: usize,
     degenerate: usize,
 }
@@ -804,6 +957,48 @@ impl Geometry {
         }
         w
     }
+}
+
+/// A limit as a person writes it: `3.4e38` for `f32::MAX`, `1e9`, `1.5707964`.
+fn fmt_limit(x: f32) -> String {
+    if x == f32::MAX {
+        "3.4e38".into()
+    } else if x.abs() >= 1e6 {
+        format!("{x:e}")
+    } else {
+        x.to_string()
+    }
+}
+
+/// serde's type errors in the scene file's words: "expected a number, got a string".
+fn plain_words(message: &str) -> String {
+    let Some(rest) = message.strip_prefix("invalid type: ") else {
+        return message.to_string();
+    };
+    let Some((got, expected)) = rest.split_once(", expected ") else {
+        return message.to_string();
+    };
+    let expected = match expected {
+        "f32" | "f64" => "a number".to_string(),
+        "i64" | "i32" | "u32" | "u64" => "an integer".to_string(),
+        e if e.starts_with("struct ") || e.starts_with("a map") => "a table".to_string(),
+        e if e.starts_with("a sequence") => "an array".to_string(),
+        e => e.to_string(),
+    };
+    let (kind, value) = got.split_once(' ').unwrap_or((got, ""));
+    let got = match kind {
+        "string" => format!("a string {value}"),
+        "integer" => format!("an integer {}", value.trim_matches('`')),
+        "floating" => format!(
+            "a number {}",
+            value.trim_start_matches("point ").trim_matches('`')
+        ),
+        "boolean" => format!("a boolean {}", value.trim_matches('`')),
+        "sequence" => "an array".to_string(),
+        "map" => "a table".to_string(),
+        _ => got.to_string(),
+    };
+    format!("expected {expected}, got {}", got.trim_end())
 }
 
 /// Adds "did you mean" to serde's unknown-field message, which lists the known fields in
@@ -907,7 +1102,7 @@ material = "floor"
         let bad = GOOD.replace("radius = 1\n", "radius = -1\n");
         assert_eq!(
             err(&bad),
-            "s.toml:19:10: spheres[0].radius: must be a number in [0, 1000000000], got -1"
+            "s.toml:19:10: spheres[0].radius: must be a number in [0, 1e9], got -1"
         );
     }
 
@@ -977,6 +1172,69 @@ material = "floor"
             err(&GOOD.replace("width = 8\nheight = 6", "width = 100000\nheight = 100000"))
                 .contains("over the limit")
         );
+    }
+
+    #[test]
+    fn messages_use_the_users_words() {
+        let e = err(&GOOD
+            .replace("fov = 40", "")
+            .replace("look_at = [0, 1, 0]", "look_at = [0, 1, 0]\nfov = \"wide\""));
+        assert!(
+            e.ends_with("camera.fov: expected a number, got a string \"wide\""),
+            "{e}"
+        );
+        let e = err(&GOOD.replace("radius = 1\n", "radius = 1\nradius = 2\n"));
+        assert!(
+            e.contains("duplicate key `radius`: spheres[0].radius is set twice"),
+            "{e}"
+        );
+        let e = err(&GOOD.replace("radius = 0.5", "radius = 1e39"));
+        assert!(
+            e.contains("lights[0].radius: must be a number in [0, 1e9], got 1e39, beyond single precision (±3.4e38)"),
+            "{e}"
+        );
+        let e = err(&GOOD.replace("intensity = 60", "intensity = -1"));
+        assert!(e.contains("in [0, 3.4e38], got -1"), "{e}");
+        let second = GOOD.replace("material = \"chrome\"\n[[triangles]]", "material = \"chrome\"\n[[spheres]]\ncenter = [0, 0, 0]\nradius = true\nmaterial = \"chrome\"\n[[triangles]]");
+        let e = err(&second);
+        assert!(
+            e.contains("spheres[1].radius: expected a number, got a boolean true"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn text_that_is_not_utf8_is_named() {
+        let e = decode_text(b"\xFF\xFE[\0r\0").unwrap_err();
+        assert_eq!(
+            e.1,
+            "the scene file is UTF-16 (little-endian); save it as UTF-8"
+        );
+        assert!(decode_text(b"[\0r\0")
+            .unwrap_err()
+            .1
+            .contains("no byte order mark"));
+        let e = decode_text(b"[render]\nwidth = \xE9\n").unwrap_err();
+        assert_eq!(e.0, Some((2, 9)));
+        assert!(
+            e.1.contains("invalid UTF-8 (byte 0xE9 at offset 17)"),
+            "{}",
+            e.1
+        );
+    }
+
+    #[test]
+    fn derived_light_radiance_must_be_finite() {
+        let e = err(&GOOD.replace("intensity = 60", "intensity = 3e38\ncolor = [3e38, 1, 1]"));
+        assert!(e.contains("lights[0]: color x intensity overflows"), "{e}");
+        let e = err(&GOOD.replace("radius = 0.5", "radius = 1e-20"));
+        assert!(e.contains("lights[0].radius: the emitted radiance"), "{e}");
+        // Radius 0 is a point light: no surface, nothing to overflow.
+        assert!(parse(
+            &GOOD.replace("radius = 0.5", "radius = 0"),
+            Path::new("s.toml")
+        )
+        .is_ok());
     }
 
     #[test]

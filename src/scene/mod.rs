@@ -11,6 +11,7 @@ use crate::light::SphereLight;
 use crate::material::Material;
 use crate::sampling::SamplerKind;
 use crate::texture::Texture;
+use std::path::PathBuf;
 use std::sync::Arc;
 
 pub use file::{load, parse, SceneError};
@@ -107,4 +108,7 @@ pub struct Scene {
     pub attributes: Arc<Vec<TriangleAttributes>>,
     /// Things the loader skipped or changed, for the user to read.
     pub warnings: Vec<String>,
+    /// Every file the scene was made from: the scene file, then its textures and meshes.
+    /// No output may be written over one of them.
+    pub sources: Vec<PathBuf>,
 }
