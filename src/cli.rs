@@ -8,7 +8,7 @@
 
 use crate::files::write_output;
 use crate::memory::{Estimate, Limit};
-use crate::output::{read_settings, render_metadata, write_image, Image, ImageFormat};
+use crate::output::{read_snapshot, render_metadata, write_image, Image, ImageFormat};
 use crate::render::{RenderSession, SessionStats};
 use crate::sampling::SamplerKind;
 use crate::scene::{self, RenderSettings, MAX_SAMPLES};
@@ -156,14 +156,27 @@ fn view(args: ViewArgs) -> ExitCode {
 
 fn render(args: RenderArgs) -> Result<(), Failure> {
     let file_scene = scene::load(&args.scene).map_err(|e| Failure::Input(e.to_string()))?;
-    let settings = match &args.settings_from {
-        Some(png) => read_settings(png)
-            .and_then(|s| s.checked(&file_scene))
-            .map_err(|e| Failure::Input(format!("--settings-from {}: {e}", png.display())))?,
-        None => Settings::from_scene(&file_scene),
+    let snapshot = match &args.settings_from {
+        Some(png) => Some(
+            read_snapshot(png)
+                .and_then(|s| Ok((s.settings.checked(&file_scene)?, s)))
+                .map_err(|e| Failure::Input(format!("--settings-from {}: {e}", png.display())))?,
+        ),
+        None => None,
     };
+    let settings = snapshot
+        .as_ref()
+        .map_or_else(|| Settings::from_scene(&file_scene), |s| s.0.clone());
     let mut scene = settings.apply(&file_scene);
+    if let Some((w, h)) = snapshot.as_ref().and_then(|s| s.1.size) {
+        (scene.settings.width, scene.settings.height) = (w, h);
+    }
     apply_overrides(&mut scene.settings, &args)?;
+    // A snapshot taken before its target holds fewer passes of the target's pattern.
+    let passes = match (args.samples, snapshot.as_ref().and_then(|s| s.1.passes)) {
+        (None, Some(p)) => p.clamp(1, scene.settings.samples),
+        _ => scene.settings.samples,
+    };
     let output = match &args.output {
         Some(p) => p.clone(),
         None => PathBuf::from(format!("{}.png", scene.name)),
@@ -183,7 +196,7 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
         estimate.check(&limit, threads).map_err(Failure::Input)?;
     }
     let mut session = RenderSession::new(scene).map_err(Failure::Input)?;
-    pool.install(|| run_to_target(&mut session));
+    pool.install(|| run_passes(&mut session, passes));
     let stats = session.stats();
     if stats.rays.invalid > 0 {
         eprintln!(
@@ -201,7 +214,7 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
         exposure: settings.exposure(),
     };
     let settings = Settings {
-        samples: stats.passes,
+        samples: scene.settings.samples,
         sampler: scene.settings.sampler.name().to_string(),
         seed: scene.settings.seed,
         ..settings
@@ -244,11 +257,10 @@ fn apply_overrides(s: &mut RenderSettings, args: &RenderArgs) -> Result<(), Fail
         .map_err(|e| Failure::Input(format!("--width/--height: {e}")))
 }
 
-/// Runs passes to the target with a progress bar on a terminal's stderr.
-fn run_to_target(session: &mut RenderSession) {
-    let target = session.scene().settings.samples;
+/// Runs `passes` passes (at most the target) with a progress bar on a terminal's stderr.
+fn run_passes(session: &mut RenderSession, passes: u32) {
     let bar = ProgressBar::with_draw_target(
-        Some(target as u64),
+        Some(passes as u64),
         if std::io::stderr().is_terminal() {
             ProgressDrawTarget::stderr()
         } else {
@@ -259,7 +271,7 @@ fn run_to_target(session: &mut RenderSession) {
         ProgressStyle::with_template("{bar:30} pass {pos}/{len} {msg} ETA {eta}")
             .expect("the template is valid"),
     );
-    while !session.is_done() {
+    while session.film().passes() < passes {
         session.run_pass(&|| false);
         let stats = session.stats();
         bar.set_position(stats.passes as u64);

@@ -91,20 +91,63 @@ pub fn render_metadata(
 /// The largest snapshot file read for its settings.
 pub const MAX_SNAPSHOT_BYTES: u64 = 1 << 30;
 
+/// What a penumbra PNG says about how it was made.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Snapshot {
+    /// The settings, with `samples` the target whose pattern the passes followed.
+    pub settings: Settings,
+    /// Passes in the image, where recorded (a previewer snapshot may stop short of the
+    /// target, and the jittered pattern depends on the target, not on the passes).
+    pub passes: Option<u32>,
+    /// Image size, where recorded (a CLI render may override the scene's).
+    pub size: Option<(u32, u32)>,
+}
+
 /// The [`Settings`] stored in a PNG written by penumbra; errors leave naming the file to
 /// the caller.
 pub fn read_settings(path: &Path) -> Result<Settings, String> {
+    read_snapshot(path).map(|s| s.settings)
+}
+
+/// Everything a PNG written by penumbra records for reproducing it; errors as
+/// [`read_settings`].
+pub fn read_snapshot(path: &Path) -> Result<Snapshot, String> {
     let (file, _) = crate::files::open_bounded(path, MAX_SNAPSHOT_BYTES, "snapshot")?;
     let reader = png::Decoder::new(io::BufReader::new(file))
         .read_info()
         .map_err(|e| format!("not a PNG snapshot: {e}"))?;
-    let chunk = reader
-        .info()
-        .uncompressed_latin1_text
-        .iter()
-        .find(|t| t.keyword == SETTINGS_KEY)
+    let text = |key: &str| {
+        reader
+            .info()
+            .uncompressed_latin1_text
+            .iter()
+            .find(|t| t.keyword == key)
+            .map(|t| t.text.clone())
+    };
+    let json = text(SETTINGS_KEY)
         .ok_or_else(|| format!("no `{SETTINGS_KEY}` text chunk: not a penumbra snapshot"))?;
-    serde_json::from_str(&chunk.text).map_err(|e| format!("bad `{SETTINGS_KEY}` chunk: {e}"))
+    let settings =
+        serde_json::from_str(&json).map_err(|e| format!("bad `{SETTINGS_KEY}` chunk: {e}"))?;
+    let passes = match text("penumbra.samples") {
+        None => None,
+        Some(t) => Some(
+            t.parse()
+                .map_err(|_| format!("bad `penumbra.samples` chunk `{t}`"))?,
+        ),
+    };
+    let size = match text("penumbra.size") {
+        None => None,
+        Some(t) => Some(
+            t.split_once('x')
+                .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
+                .ok_or_else(|| format!("bad `penumbra.size` chunk `{t}`"))?,
+        ),
+    };
+    Ok(Snapshot {
+        settings,
+        passes,
+        size,
+    })
 }
 
 /// Writes `image` to `path` in the format its extension names. `metadata` (key, value)

@@ -281,4 +281,39 @@ mod tests {
         std::fs::write(dir.join("bad.png"), b"not a png").unwrap();
         assert!(Texture::load(&dir.join("bad.png")).is_err());
     }
+
+    #[test]
+    fn storage_follows_the_files_information_and_limits_come_first() {
+        // An 8192 x 8192 1-bit PNG: 8 MiB of zeros, compressed to almost nothing. Stored as
+        // 8-bit grey it takes 1 byte per texel; as linear floats it took 12.
+        let side = 8192u32;
+        let mut png_bytes = Vec::new();
+        {
+            let mut enc = png::Encoder::new(&mut png_bytes, side, side);
+            enc.set_color(png::ColorType::Grayscale);
+            enc.set_depth(png::BitDepth::One);
+            let mut w = enc.write_header().unwrap();
+            w.write_image_data(&vec![0xF0; (side / 8 * side) as usize])
+                .unwrap();
+        }
+        let t = Texture::decode(png_bytes).unwrap();
+        assert_eq!(t.heap_bytes(), side as u64 * side as u64);
+        assert_eq!(t.texel(0, 0), Rgb::ONE, "bits 1111 0000: white first");
+        assert_eq!(t.texel(4, 0), Rgb::ZERO);
+        // A header promising 16384 x 16384 16-bit RGB (1.5 GiB decoded, as much stored) is
+        // refused from the header alone: the file holds six bytes of image data.
+        let header_only = b"P6\n16384 16384\n65535\n\x01\x02\x03\x04\x05\x06".to_vec();
+        let e = Texture::decode(header_only).unwrap_err();
+        assert!(e.contains("over the limit of 1.0 GiB for a texture"), "{e}");
+    }
+
+    #[test]
+    fn float_textures_must_hold_albedos() {
+        let mut img = image::Rgb32FImage::new(2, 1);
+        img.put_pixel(1, 0, image::Rgb([0.5, -5.0, 0.2]));
+        let e = Texture::from_image(DynamicImage::ImageRgb32F(img)).unwrap_err();
+        assert!(e.contains("texel (1, 0) is [0.5, -5.0, 0.2]"), "{e}");
+        let far = checker().sample(Point2::new(3e38, -3e38));
+        assert!(far.is_finite(), "uv far out still wraps: {far}");
+    }
 }

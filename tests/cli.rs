@@ -412,3 +412,99 @@ fn one_and_two_threads_write_identical_float_images() {
     assert_eq!(a.len(), "PF\n16 12\n-1\n".len() + 16 * 12 * 12);
     assert!(a == b, "the thread count changed the image");
 }
+
+/// The 8-bit pixels of a PNG.
+fn pixels(path: &Path) -> (u32, u32, Vec<u8>) {
+    let img = image::open(path).unwrap().into_rgb8();
+    (img.width(), img.height(), img.into_raw())
+}
+
+#[test]
+fn settings_from_reproduces_sizes_and_partial_snapshots() {
+    // A CLI render at a size of its own: the size travels with the image.
+    let (out, d, err) = run(
+        "repro",
+        SCENE,
+        &[
+            "-o",
+            "a.png",
+            "--width",
+            "20",
+            "--height",
+            "10",
+            "--samples",
+            "9",
+        ],
+    );
+    assert!(out.status.success(), "{err}");
+    let out = penumbra(
+        &[
+            "render",
+            "scene.toml",
+            "--settings-from",
+            "a.png",
+            "-o",
+            "b.png",
+        ],
+        &d,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(pixels(&d.join("a.png")), pixels(&d.join("b.png")));
+    // A previewer-style snapshot: 4 passes of a 9-sample target (the jittered strata are
+    // those of 9 samples, not of 4), written through the library as the previewer does.
+    let base = penumbra::scene::load(&d.join("scene.toml")).unwrap();
+    let mut settings = penumbra::settings::Settings::from_scene(&base);
+    settings.samples = 9;
+    let scene = settings.apply(&base);
+    let mut session = penumbra::render::RenderSession::new(scene).unwrap();
+    for _ in 0..4 {
+        session.run_pass(&|| false).unwrap();
+    }
+    let stats = session.stats();
+    let (scene, film) = session.finish();
+    let linear = film.resolve();
+    let image = penumbra::output::Image {
+        width: film.width(),
+        height: film.height(),
+        pixels: &linear,
+        exposure: 1.0,
+    };
+    let meta = penumbra::output::render_metadata(&scene, &d.join("scene.toml"), &stats, &settings);
+    penumbra::output::write_image(&d.join("snap.png"), image, &meta).unwrap();
+    let out = penumbra(
+        &[
+            "render",
+            "scene.toml",
+            "--settings-from",
+            "snap.png",
+            "-o",
+            "c.png",
+        ],
+        &d,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(pixels(&d.join("snap.png")), pixels(&d.join("c.png")));
+    // Bad values in a snapshot are errors naming the field, not clamped renders.
+    let bad = serde_json::to_string(&penumbra::settings::Settings {
+        light_radii: vec![f32::MAX],
+        ..settings
+    })
+    .unwrap();
+    let meta = vec![(penumbra::output::SETTINGS_KEY.to_string(), bad)];
+    penumbra::output::write_image(&d.join("bad.png"), image, &meta).unwrap();
+    let out = penumbra(&["render", "scene.toml", "--settings-from", "bad.png"], &d);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--settings-from bad.png: light_radii[0]: must be in"),
+        "{err}"
+    );
+}

@@ -138,7 +138,8 @@ fn scale_label(s: f32) -> String {
     }
 }
 
-/// The status line: pass k / N, elapsed time, rays/s, passes/s and time to the target.
+/// The status line: pass k / N, elapsed time, rays/s, passes/s, time to the target, and
+/// the count of dropped (NaN or infinite) samples when there are any.
 pub fn status_text(frame: &Frame, paused: bool) -> String {
     let s = &frame.stats;
     let state = if paused {
@@ -157,8 +158,13 @@ pub fn status_text(frame: &Frame, paused: bool) -> String {
     } else {
         String::new()
     };
+    // A sample left out of the image is a bias the user must be able to see.
+    let dropped = match s.rays.invalid {
+        0 => String::new(),
+        n => format!(" · {n} NaN/infinite samples dropped"),
+    };
     format!(
-        "pass {} / {} ({state}) · {} · {:.2} Mrays/s · {:.1} passes/s{eta}",
+        "pass {} / {} ({state}) · {} · {:.2} Mrays/s · {:.1} passes/s{eta}{dropped}",
         s.passes,
         frame.target,
         fmt_duration(s.time),
