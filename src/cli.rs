@@ -156,24 +156,28 @@ fn view(args: ViewArgs) -> ExitCode {
 
 fn render(args: RenderArgs) -> Result<(), Failure> {
     let file_scene = scene::load(&args.scene).map_err(|e| Failure::Input(e.to_string()))?;
-    let snapshot = match &args.settings_from {
-        Some(png) => Some(
+    let snapshot = args
+        .settings_from
+        .as_deref()
+        .map(|png| {
             read_snapshot(png)
-                .and_then(|s| Ok((s.settings.checked(&file_scene)?, s)))
-                .map_err(|e| Failure::Input(format!("--settings-from {}: {e}", png.display())))?,
-        ),
-        None => None,
-    };
+                .and_then(|mut s| {
+                    s.settings = s.settings.checked(&file_scene)?;
+                    Ok(s)
+                })
+                .map_err(|e| Failure::Input(format!("--settings-from {}: {e}", png.display())))
+        })
+        .transpose()?;
     let settings = snapshot
         .as_ref()
-        .map_or_else(|| Settings::from_scene(&file_scene), |s| s.0.clone());
+        .map_or_else(|| Settings::from_scene(&file_scene), |s| s.settings.clone());
     let mut scene = settings.apply(&file_scene);
-    if let Some((w, h)) = snapshot.as_ref().and_then(|s| s.1.size) {
+    if let Some((w, h)) = snapshot.as_ref().and_then(|s| s.size) {
         (scene.settings.width, scene.settings.height) = (w, h);
     }
     apply_overrides(&mut scene.settings, &args)?;
     // A snapshot taken before its target holds fewer passes of the target's pattern.
-    let passes = match (args.samples, snapshot.as_ref().and_then(|s| s.1.passes)) {
+    let passes = match (args.samples, snapshot.as_ref().and_then(|s| s.passes)) {
         (None, Some(p)) => p.clamp(1, scene.settings.samples),
         _ => scene.settings.samples,
     };
@@ -221,7 +225,6 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     };
     let meta = render_metadata(&scene, &args.scene, &stats, &settings);
     write_image(&output, image, &meta).map_err(Failure::Output)?;
-    drop(pixels);
     if let Some(path) = &args.stats_json {
         let report = Report {
             scene: &scene,

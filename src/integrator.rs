@@ -159,24 +159,23 @@ impl Integrator<'_> {
         counts: &mut RayCounts,
     ) -> Rgb {
         let total = |w: Rgb| w.x + w.y + w.z;
-        let p_reflect = total(reflect) / (total(reflect) + total(transmit));
-        let rescale = |x: f32| x.min(1.0f32.next_down());
-        if u.x < p_reflect {
-            let u = Point2::new(rescale(u.x / p_reflect), u.y);
-            let axis = mirror(ray.dir, hit.shading_normal);
-            self.lobe(m, hit, axis, u, true, depth, sampler, counts)
-                .map_or(Rgb::ZERO, |r| {
-                    counts.reflection += 1;
-                    reflect / p_reflect * r
-                })
+        let p = total(reflect) / (total(reflect) + total(transmit));
+        let reflected = u.x < p;
+        let (axis, weight, x) = if reflected {
+            (mirror(ray.dir, hit.shading_normal), reflect / p, u.x / p)
         } else {
-            let u = Point2::new(rescale((u.x - p_reflect) / (1.0 - p_reflect)), u.y);
-            self.lobe(m, hit, refracted, u, false, depth, sampler, counts)
-                .map_or(Rgb::ZERO, |t| {
-                    counts.transmission += 1;
-                    transmit / (1.0 - p_reflect) * t
-                })
+            (refracted, transmit / (1.0 - p), (u.x - p) / (1.0 - p))
+        };
+        let u = Point2::new(x.min(1.0f32.next_down()), u.y);
+        let Some(l) = self.lobe(m, hit, axis, u, reflected, depth, sampler, counts) else {
+            return Rgb::ZERO;
+        };
+        if reflected {
+            counts.reflection += 1;
+        } else {
+            counts.transmission += 1;
         }
+        weight * l
     }
 
     /// Radiance from one direction spread uniformly over the material's cone around `axis`,

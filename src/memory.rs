@@ -67,18 +67,19 @@ impl Estimate {
             ImageFormat::Exr => 24,
             ImageFormat::Pfm => 0,
         };
+        let (scene_data, film) = (scene_bytes(scene), pixels * FILM_BYTES_PER_PIXEL);
+        let hierarchy = Bvh::build_bytes_bound(scene.primitives.len());
+        let (pass, resolved) = (pixels * PASS_BYTES_PER_PIXEL, pixels * PASS_BYTES_PER_PIXEL);
+        let encoder = pixels * encode;
+        let peak = BASELINE + scene_data + film + (hierarchy + pass).max(resolved + encoder);
         let parts = vec![
-            ("scene", scene_bytes(scene)),
-            ("hierarchy", Bvh::build_bytes_bound(scene.primitives.len())),
-            ("film", pixels * FILM_BYTES_PER_PIXEL),
-            ("pass buffer", pixels * PASS_BYTES_PER_PIXEL),
-            ("resolved image", pixels * PASS_BYTES_PER_PIXEL),
-            ("encoder", pixels * encode),
+            ("scene", scene_data),
+            ("hierarchy", hierarchy),
+            ("film", film),
+            ("pass buffer", pass),
+            ("resolved image", resolved),
+            ("encoder", encoder),
         ];
-        let get = |k: &str| parts.iter().find(|p| p.0 == k).map_or(0, |p| p.1);
-        let rendering = get("hierarchy") + get("pass buffer");
-        let writing = get("resolved image") + get("encoder");
-        let peak = BASELINE + get("scene") + get("film") + rendering.max(writing);
         Self { parts, peak }
     }
 

@@ -128,21 +128,19 @@ pub fn read_snapshot(path: &Path) -> Result<Snapshot, String> {
         .ok_or_else(|| format!("no `{SETTINGS_KEY}` text chunk: not a penumbra snapshot"))?;
     let settings =
         serde_json::from_str(&json).map_err(|e| format!("bad `{SETTINGS_KEY}` chunk: {e}"))?;
-    let passes = match text("penumbra.samples") {
-        None => None,
-        Some(t) => Some(
+    let passes = text("penumbra.samples")
+        .map(|t| {
             t.parse()
-                .map_err(|_| format!("bad `penumbra.samples` chunk `{t}`"))?,
-        ),
-    };
-    let size = match text("penumbra.size") {
-        None => None,
-        Some(t) => Some(
+                .map_err(|_| format!("bad `penumbra.samples` chunk `{t}`"))
+        })
+        .transpose()?;
+    let size = text("penumbra.size")
+        .map(|t| {
             t.split_once('x')
                 .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
-                .ok_or_else(|| format!("bad `penumbra.size` chunk `{t}`"))?,
-        ),
-    };
+                .ok_or_else(|| format!("bad `penumbra.size` chunk `{t}`"))
+        })
+        .transpose()?;
     Ok(Snapshot {
         settings,
         passes,

@@ -158,14 +158,14 @@ impl Texture {
 
     /// Bytes the texels take.
     pub fn heap_bytes(&self) -> u64 {
-        let n = self.width as u64 * self.height as u64;
-        n * match &self.texels {
-            Texels::Grey8(_) => 1,
-            Texels::Rgb8(_) => 3,
-            Texels::Grey16(_) => 2,
-            Texels::Rgb16(_) => 6,
-            Texels::Linear(_) => 12,
-        }
+        use std::mem::size_of_val;
+        (match &self.texels {
+            Texels::Grey8(t) => size_of_val(t.as_slice()),
+            Texels::Rgb8(t) => size_of_val(t.as_slice()),
+            Texels::Grey16(t) => size_of_val(t.as_slice()),
+            Texels::Rgb16(t) => size_of_val(t.as_slice()),
+            Texels::Linear(t) => size_of_val(t.as_slice()),
+        }) as u64
     }
 
     /// The linear texel at column `x`, row `y` (row 0 at the top).

@@ -1,6 +1,7 @@
 //! The `penumbra render` command end to end: outputs, statistics, and every class of bad
 //! input answered with exit status 2, a `file:line:col` message, and no output file.
 
+mod common;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -32,10 +33,7 @@ material = "floor"
 "#;
 
 fn dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("penumbra-cli-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::fresh_dir("cli", tag)
 }
 
 fn penumbra(args: &[&str], cwd: &Path) -> Output {

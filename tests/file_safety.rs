@@ -3,6 +3,7 @@
 //! that take no file, non-regular inputs, renders over the memory limit.
 #![cfg(unix)]
 
+mod common;
 use std::os::unix::fs::FileTypeExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -27,10 +28,7 @@ material = "floor"
 "#;
 
 fn dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("penumbra-safety-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::fresh_dir("safety", tag)
 }
 
 fn penumbra(args: &[&str], cwd: &Path) -> (Output, String) {

@@ -4,6 +4,7 @@
 //! This test has its own `main` (no harness): to be signalled in the middle of a write, it
 //! runs itself as a child that starts writing and then signals itself.
 
+mod common;
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 use std::time::{Duration, Instant};
@@ -43,10 +44,7 @@ fn main() -> ExitCode {
 }
 
 fn dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("penumbra-signals-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::fresh_dir("signals", tag)
 }
 
 /// The child: starts replacing `PATH` and, half-way through, sends itself `SIGNAL`.

@@ -5,7 +5,7 @@
 use penumbra::color::Rgb;
 use penumbra::render::RenderSession;
 use penumbra::scene::{self, Scene};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// A scene from TOML source; panics with the loader's message if it is invalid.
 pub fn scene(src: &str) -> Scene {
@@ -53,4 +53,13 @@ pub fn log_log_slope(xs: &[f64], ys: &[f64]) -> f64 {
     let cov: f64 = lx.iter().zip(&ly).map(|(x, y)| (x - mx) * (y - my)).sum();
     let var: f64 = lx.iter().map(|x| (x - mx) * (x - mx)).sum();
     cov / var
+}
+
+/// An empty folder `penumbra-GROUP-TAG-PID` in the system's temporary folder, emptied if a
+/// previous run left it.
+pub fn fresh_dir(group: &str, tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("penumbra-{group}-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
 }
