@@ -170,13 +170,31 @@ impl Texture {
 
     /// The linear texel at column `x`, row `y` (row 0 at the top).
     pub fn texel(&self, x: u32, y: u32) -> Rgb {
-        let i = (y * self.width + x) as usize;
+        let [t] = self.fetch([(y * self.width + x) as usize]);
+        t
+    }
+
+    /// The linear texels at row-major indices `at`: one match on the storage and one table
+    /// look-up per channel, for all `N` at once (bilinear filtering reads four).
+    fn fetch<const N: usize>(&self, at: [usize; N]) -> [Rgb; N] {
         match &self.texels {
-            Texels::Grey8(t) => Rgb::splat(srgb8_table()[t[i] as usize]),
-            Texels::Rgb8(t) => Rgb::from(t[i].map(|c| srgb8_table()[c as usize])),
-            Texels::Grey16(t) => Rgb::splat(srgb16_table()[t[i] as usize]),
-            Texels::Rgb16(t) => Rgb::from(t[i].map(|c| srgb16_table()[c as usize])),
-            Texels::Linear(t) => t[i],
+            Texels::Grey8(t) => {
+                let table = srgb8_table();
+                at.map(|i| Rgb::splat(table[t[i] as usize]))
+            }
+            Texels::Rgb8(t) => {
+                let table = srgb8_table();
+                at.map(|i| Rgb::from(t[i].map(|c| table[c as usize])))
+            }
+            Texels::Grey16(t) => {
+                let table = srgb16_table();
+                at.map(|i| Rgb::splat(table[t[i] as usize]))
+            }
+            Texels::Rgb16(t) => {
+                let table = srgb16_table();
+                at.map(|i| Rgb::from(t[i].map(|c| table[c as usize])))
+            }
+            Texels::Linear(t) => at.map(|i| t[i]),
         }
     }
 
@@ -190,11 +208,13 @@ impl Texture {
         let y = (1.0 - uv.y) * self.height as f32 - 0.5;
         let (x0, y0) = (x.floor(), y.floor());
         let (fx, fy) = (x - x0, y - y0);
-        let wrap = |i: f32, n: u32| (i as i64).rem_euclid(n as i64) as u32;
+        let wrap = |i: f32, n: u32| (i as i64).rem_euclid(n as i64) as usize;
         let (xa, xb) = (wrap(x0, self.width), wrap(x0 + 1.0, self.width));
         let (ya, yb) = (wrap(y0, self.height), wrap(y0 + 1.0, self.height));
-        let top = self.texel(xa, ya) * (1.0 - fx) + self.texel(xb, ya) * fx;
-        let bottom = self.texel(xa, yb) * (1.0 - fx) + self.texel(xb, yb) * fx;
+        let w = self.width as usize;
+        let [ta, tb, ba, bb] = self.fetch([ya * w + xa, ya * w + xb, yb * w + xa, yb * w + xb]);
+        let top = ta * (1.0 - fx) + tb * fx;
+        let bottom = ba * (1.0 - fx) + bb * fx;
         top * (1.0 - fy) + bottom * fy
     }
 }
