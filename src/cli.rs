@@ -8,7 +8,7 @@
 
 use crate::files::write_output;
 use crate::memory::{Estimate, Limit};
-use crate::output::{read_snapshot, render_metadata, write_image, Image, ImageFormat};
+use crate::output::{read_snapshot, render_metadata, write_image, Image, ImageFormat, Snapshot};
 use crate::render::{RenderSession, SessionStats};
 use crate::sampling::SamplerKind;
 use crate::scene::{self, RenderSettings, MAX_SAMPLES};
@@ -168,6 +168,9 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
                 .map_err(|e| Failure::Input(format!("--settings-from {}: {e}", png.display())))
         })
         .transpose()?;
+    if let (Some(s), Some(png)) = (&snapshot, &args.settings_from) {
+        warn_of_other_scene(png, s, &file_scene);
+    }
     let settings = snapshot
         .as_ref()
         .map_or_else(|| Settings::from_scene(&file_scene), |s| s.settings.clone());
@@ -238,6 +241,21 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+/// Says on stderr how the scene differs from the one a `--settings-from` image was made from:
+/// its settings then describe another scene, and the image will not be reproduced.
+fn warn_of_other_scene(png: &Path, snapshot: &Snapshot, scene: &scene::Scene) {
+    let now = scene::source::listing(&scene.sources);
+    let recorded = snapshot.sources.as_deref().unwrap_or("");
+    let differences = scene::source::differences(recorded, &now);
+    if !differences.is_empty() {
+        eprintln!(
+            "warning: --settings-from {}: {}; the image will not be reproduced",
+            png.display(),
+            differences.join("; ")
+        );
+    }
+}
+
 /// Refuses, before any work, outputs that would destroy an input or each other, or whose
 /// folder takes no new file.
 fn check_outputs(args: &RenderArgs, output: &Path, scene: &scene::Scene) -> Result<(), Failure> {
@@ -245,7 +263,7 @@ fn check_outputs(args: &RenderArgs, output: &Path, scene: &scene::Scene) -> Resu
     if let Some(stats) = &args.stats_json {
         outputs.push(("--stats-json", stats.as_path()));
     }
-    let mut inputs = scene.sources.clone();
+    let mut inputs: Vec<PathBuf> = scene.sources.iter().map(|s| s.path.clone()).collect();
     inputs.extend(args.settings_from.iter().cloned());
     crate::files::check_outputs(&outputs, &inputs).map_err(Failure::Output)
 }

@@ -56,8 +56,12 @@ pub struct Image<'a> {
 /// `penumbra render --settings-from IMAGE.png` reads back to reproduce it.
 pub const SETTINGS_KEY: &str = "penumbra.settings";
 
-/// What it takes to reproduce an image: scene, sampler, samples, seed, size, time, and the
-/// full settings as JSON under [`SETTINGS_KEY`].
+/// The PNG text-chunk key holding the `sha256sum` listing of the files the scene was made
+/// from ([`crate::scene::source::listing`]).
+pub const SOURCES_KEY: &str = "penumbra.sources";
+
+/// What it takes to reproduce an image: scene, its files' digests and one hash of them all,
+/// sampler, samples, seed, size, time, and the full settings as JSON under [`SETTINGS_KEY`].
 pub fn render_metadata(
     scene: &Scene,
     scene_file: &Path,
@@ -73,6 +77,11 @@ pub fn render_metadata(
         ),
         ("penumbra.scene", scene.name.clone()),
         ("penumbra.scene_file", scene_file.display().to_string()),
+        (
+            "penumbra.scene_hash",
+            crate::scene::source::content_hash(&scene.sources),
+        ),
+        (SOURCES_KEY, crate::scene::source::listing(&scene.sources)),
         ("penumbra.sampler", s.sampler.name().to_string()),
         ("penumbra.samples", stats.passes.to_string()),
         ("penumbra.seed", s.seed.to_string()),
@@ -101,6 +110,8 @@ pub struct Snapshot {
     pub passes: Option<u32>,
     /// Image size, where recorded (a CLI render may override the scene's).
     pub size: Option<(u32, u32)>,
+    /// The `sha256sum` listing of the scene's files, where recorded.
+    pub sources: Option<String>,
 }
 
 /// The [`Settings`] stored in a PNG written by penumbra; errors leave naming the file to
@@ -116,13 +127,16 @@ pub fn read_snapshot(path: &Path) -> Result<Snapshot, String> {
     let reader = png::Decoder::new(io::BufReader::new(file))
         .read_info()
         .map_err(|e| format!("not a PNG snapshot: {e}"))?;
+    let info = reader.info();
     let text = |key: &str| {
-        reader
-            .info()
+        let latin1 = info
             .uncompressed_latin1_text
             .iter()
-            .find(|t| t.keyword == key)
+            .find(|t| t.keyword == key);
+        let utf8 = || info.utf8_text.iter().find(|t| t.keyword == key);
+        latin1
             .map(|t| t.text.clone())
+            .or_else(|| utf8().and_then(|t| t.get_text().ok()))
     };
     let json = text(SETTINGS_KEY)
         .ok_or_else(|| format!("no `{SETTINGS_KEY}` text chunk: not a penumbra snapshot"))?;
@@ -145,6 +159,7 @@ pub fn read_snapshot(path: &Path) -> Result<Snapshot, String> {
         settings,
         passes,
         size,
+        sources: text(SOURCES_KEY),
     })
 }
 
@@ -170,9 +185,14 @@ fn write_png(w: &mut impl Write, image: Image, metadata: &[(String, String)]) ->
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
     enc.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
+    // tEXt holds Latin-1 only; a scene file named in another script goes in UTF-8 iTXt.
     for (k, v) in metadata {
-        enc.add_text_chunk(k.clone(), v.clone())
-            .map_err(io::Error::other)?;
+        if v.chars().all(|c| u32::from(c) < 256) {
+            enc.add_text_chunk(k.clone(), v.clone())
+        } else {
+            enc.add_itxt_chunk(k.clone(), v.clone())
+        }
+        .map_err(io::Error::other)?;
     }
     let mut writer = enc.write_header().map_err(io::Error::other)?;
     writer.write_image_data(&data).map_err(io::Error::other)?;
@@ -194,7 +214,20 @@ fn write_exr(w: &mut (impl Write + Seek), image: Image) -> io::Result<()> {
             image.height,
             image::ExtendedColorType::Rgb32F,
         )
-        .map_err(io::Error::other)
+        .map_err(encoding_error)
+}
+
+/// The encoder's error as what it is: the image crate reports any failure of its EXR
+/// encoder, a full disk included, as "Format error decoding OpenExr".
+fn encoding_error(e: image::ImageError) -> io::Error {
+    match e {
+        image::ImageError::IoError(e) => e,
+        image::ImageError::Decoding(d) => match std::error::Error::source(&d) {
+            Some(cause) => io::Error::other(cause.to_string()),
+            None => io::Error::other(d.to_string()),
+        },
+        other => io::Error::other(other),
+    }
 }
 
 /// PFM as pbrt writes it: `PF`, size, a negative scale for little-endian, rows bottom-up.

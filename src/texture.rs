@@ -14,6 +14,7 @@
 
 use crate::color::{srgb_decode, Rgb};
 use crate::math::Point2;
+use crate::scene::Source;
 use image::{ColorType, DynamicImage, ImageDecoder};
 use std::path::Path;
 use std::sync::OnceLock;
@@ -80,9 +81,12 @@ fn stored_bytes(color: ColorType) -> u64 {
 
 impl Texture {
     /// Loads and decodes the image at `path`, refusing before decoding an image whose
-    /// decoded and stored size together exceed [`MAX_TEXTURE_BYTES`].
-    pub fn load(path: &Path) -> Result<Self, String> {
-        Self::decode(crate::files::read_bounded(path, MAX_FILE_BYTES, "texture")?)
+    /// decoded and stored size together exceed [`MAX_TEXTURE_BYTES`]. The [`Source`]
+    /// records the bytes read.
+    pub fn load(path: &Path) -> Result<(Self, Source), String> {
+        let bytes = crate::files::read_bounded(path, MAX_FILE_BYTES, "texture")?;
+        let source = Source::new(path, &bytes);
+        Ok((Self::decode(bytes)?, source))
     }
 
     /// Decodes an image file's bytes, as [`Texture::load`].
@@ -281,7 +285,7 @@ mod tests {
         let mut bytes = b"P6\n1 1\n65535\n".to_vec();
         bytes.extend_from_slice(&[0x12, 0x34, 0x80, 0x00, 0xFF, 0xFF]);
         std::fs::write(&path, bytes).unwrap();
-        let t = Texture::load(&path).unwrap();
+        let (t, _) = Texture::load(&path).unwrap();
         let want = [0x1234, 0x8000, 0xFFFF].map(|v: u32| srgb_decode(v as f32 / 65535.0));
         assert_eq!(t.texel(0, 0).to_array(), want);
         // Little-endian reading would give 0x3412 for red: 0.0342 linear, not 0.0061.
@@ -292,7 +296,7 @@ mod tests {
         );
         let ascii = dir.join("ascii.ppm");
         std::fs::write(&ascii, "P3\n1 1\n255\n255 128 0\n").unwrap();
-        let t = Texture::load(&ascii).unwrap();
+        let (t, _) = Texture::load(&ascii).unwrap();
         assert!(
             (t.texel(0, 0).y - srgb_decode(128.0 / 255.0)).abs() < 1e-6,
             "sRGB 128 is linear 0.2158"

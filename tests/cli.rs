@@ -506,3 +506,48 @@ fn settings_from_reproduces_sizes_and_partial_snapshots() {
         "{err}"
     );
 }
+
+#[test]
+fn settings_from_names_what_changed_in_the_scene() {
+    // A textured scene under a name outside Latin-1: its metadata goes in UTF-8 chunks.
+    let d = dir("changed");
+    let texture = |value: u8| {
+        let mut ppm = b"P6\n2 2\n255\n".to_vec();
+        ppm.extend([value; 12]);
+        std::fs::write(d.join("tex.ppm"), ppm).unwrap();
+    };
+    texture(200);
+    let src = SCENE.replace(
+        "[materials.floor]\ncolor = [0.5, 0.5, 0.5]",
+        "[materials.floor]\ntexture = \"tex.ppm\"",
+    );
+    let scene = "场景.toml";
+    std::fs::write(d.join(scene), &src).unwrap();
+    let render = |out: &str| {
+        let o = penumbra(
+            &["render", scene, "--settings-from", "a.png", "-o", out],
+            &d,
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let o = penumbra(&["render", scene, "-o", "a.png"], &d);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(render("b.png"), "", "the same scene: no warning");
+    texture(100);
+    let err = render("c.png");
+    assert!(
+        err.contains("warning: --settings-from a.png: tex.ppm has changed (sha256"),
+        "{err}"
+    );
+    assert!(
+        !err.contains("scene file"),
+        "only the texture changed: {err}"
+    );
+    std::fs::write(d.join(scene), src.replace("fov = 40", "fov = 41")).unwrap();
+    let err = render("d.png");
+    assert!(
+        err.contains(&format!("the scene file {scene} has changed")) && err.contains("tex.ppm"),
+        "{err}"
+    );
+}

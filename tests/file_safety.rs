@@ -283,3 +283,19 @@ fn thread_counts_are_capped() {
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("--threads"), "{err}");
 }
+
+#[test]
+fn a_failed_write_says_writing_in_every_format() {
+    // A full disk, as /dev/full behind a link with the format's extension.
+    let d = with_scene("full", SCENE);
+    for name in ["full.png", "full.exr", "full.pfm"] {
+        std::os::unix::fs::symlink("/dev/full", d.join(name)).unwrap();
+        let (out, err) = penumbra(&["render", "scene.toml", "-o", name], &d);
+        assert_eq!(out.status.code(), Some(1), "{err}");
+        assert!(
+            err.contains(&format!("{name}: cannot write: No space left on device")),
+            "{err}"
+        );
+        assert!(!err.contains("decoding"), "{err}");
+    }
+}

@@ -20,6 +20,7 @@
 //! ```
 
 use crate::math::{Dir3, Point2, Point3};
+use crate::scene::Source;
 use std::path::Path;
 
 /// One corner of a face: indices into the mesh's position, uv and normal lists.
@@ -50,12 +51,15 @@ pub struct ObjMesh {
 /// refused before they are read.
 pub const MAX_OBJ_BYTES: u64 = 1 << 30;
 
-/// Reads the OBJ file at `path`; errors read `path:line: message`.
-pub fn load_obj(path: &Path) -> Result<ObjMesh, String> {
+/// Reads the OBJ file at `path`, with the record of the bytes read; errors read
+/// `path:line: message`.
+pub fn load_obj(path: &Path) -> Result<(ObjMesh, Source), String> {
     let bytes = crate::files::read_bounded(path, MAX_OBJ_BYTES, "mesh")
         .map_err(|e| format!("{}: {e}", path.display()))?;
     let text = String::from_utf8_lossy(&bytes);
-    parse_obj(&text).map_err(|(line, msg)| format!("{}:{line}: {msg}", path.display()))
+    let mesh =
+        parse_obj(&text).map_err(|(line, msg)| format!("{}:{line}: {msg}", path.display()))?;
+    Ok((mesh, Source::new(path, &bytes)))
 }
 
 /// Parses OBJ source; an error carries its 1-based line number.
@@ -212,7 +216,7 @@ mod tests {
     #[test]
     fn every_fixture_loads_or_is_refused_at_its_line() {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/obj");
-        let load = |name: &str| load_obj(&dir.join(name));
+        let load = |name: &str| load_obj(&dir.join(name)).map(|(m, _)| m);
         let loads = [
             ("box_quads.obj", 12), // six quads, relative indices, a face commented out
             ("bom_crlf.obj", 2),   // a byte order mark, CRLF, tabs and runs of spaces

@@ -30,7 +30,7 @@
 //! [[triangles]]            # vertices = [[x,y,z] x 3], counter-clockwise front; material
 //! ```
 
-use super::{MaterialId, RenderSettings, Scene, MAX_DEPTH, MAX_SAMPLES};
+use super::{MaterialId, RenderSettings, Scene, Source, MAX_DEPTH, MAX_SAMPLES};
 use crate::camera::Camera;
 use crate::color::Rgb;
 use crate::geometry::{mesh, Primitive, Shape, Sphere, Triangle, TriangleAttributes};
@@ -185,7 +185,7 @@ pub fn load(path: &Path) -> Result<Scene, SceneError> {
     let bytes = crate::files::read_bounded(path, MAX_SCENE_BYTES, "scene file")
         .map_err(|e| fail(None, e))?;
     let src = decode_text(&bytes).map_err(|(at, e)| fail(at, e))?;
-    parse(src, path)
+    parse_source(src, Source::new(path, &bytes))
 }
 
 /// A 1-based (line, column), where a problem has one.
@@ -224,10 +224,18 @@ fn decode_text(bytes: &[u8]) -> Result<&str, (Location, String)> {
 
 /// Validates scene source `src`; `path` names it in errors and gives the scene its name.
 pub fn parse(src: &str, path: &Path) -> Result<Scene, SceneError> {
+    parse_source(src, Source::new(path, src.as_bytes()))
+}
+
+/// Validates `src`, the text of the scene file `file` records.
+fn parse_source(src: &str, file: Source) -> Result<Scene, SceneError> {
     let src = src.strip_prefix('\u{feff}').unwrap_or(src);
-    let ctx = Ctx { path, src };
-    let file: FileScene = toml::from_str(src).map_err(|e| ctx.toml_error(&e))?;
-    ctx.build(file)
+    let ctx = Ctx {
+        path: &file.path,
+        src,
+    };
+    let parsed: FileScene = toml::from_str(src).map_err(|e| ctx.toml_error(&e))?;
+    ctx.build(parsed, file.clone())
 }
 
 /// The file being validated, for turning byte spans into `line:col` errors.
@@ -326,7 +334,7 @@ impl Ctx<'_> {
         }
     }
 
-    fn build(&self, file: FileScene) -> Result<Scene, SceneError> {
+    fn build(&self, file: FileScene, scene_file: Source) -> Result<Scene, SceneError> {
         let settings = self.settings(file.render.map(Spanned::into_inner).unwrap_or_default())?;
         let camera = self.camera(&file.camera)?;
         let material_names: Vec<String> = file.materials.keys().cloned().collect();
@@ -368,8 +376,8 @@ impl Ctx<'_> {
             )?;
         }
         let warnings = geometry.warnings();
-        let sources = std::iter::once(self.path.to_path_buf())
-            .chain(textures.paths)
+        let sources = std::iter::once(scene_file)
+            .chain(textures.sources)
             .chain(geometry.meshes)
             .collect();
         Ok(Scene {
@@ -502,9 +510,9 @@ impl Ctx<'_> {
             None => Point3::ZERO,
         };
         let path = self.resolve(m.file.get_ref());
-        let obj = mesh::load_obj(&path)
+        let (obj, source) = mesh::load_obj(&path)
             .map_err(|e| self.error(m.file.span(), format!("{field}.file: {e}")))?;
-        g.meshes.push(path);
+        g.meshes.push(source);
         // Scale, then rotate about x, y, z in turn, then translate.
         let r = glam::Mat3::from_euler(
             glam::EulerRot::ZYX,
@@ -888,17 +896,18 @@ impl Ctx<'_> {
 /// Textures loaded so far, each file once.
 #[derive(Default)]
 struct Textures {
-    paths: Vec<PathBuf>,
+    sources: Vec<Source>,
     list: Vec<Texture>,
 }
 
 impl Textures {
     fn load(&mut self, path: &Path) -> Result<TextureId, String> {
-        if let Some(i) = self.paths.iter().position(|p| p == path) {
+        if let Some(i) = self.sources.iter().position(|s| s.path == path) {
             return Ok(i as TextureId);
         }
-        self.list.push(Texture::load(path)?);
-        self.paths.push(path.to_path_buf());
+        let (texture, source) = Texture::load(path)?;
+        self.list.push(texture);
+        self.sources.push(source);
         Ok((self.list.len() - 1) as TextureId)
     }
 }
@@ -909,7 +918,7 @@ struct Geometry {
     primitives: Vec<Primitive>,
     attributes: Vec<TriangleAttributes>,
     /// The mesh files read, in order.
-    meshes: Vec<PathBuf>,
+    meshes: Vec<Source>,
     empty_spheres: usize,
     degenerate: usize,
 }

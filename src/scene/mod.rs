@@ -3,6 +3,7 @@
 //! never meets a NaN coordinate, an unknown material or an energy-creating surface.
 
 pub mod file;
+pub mod source;
 
 use crate::camera::Camera;
 use crate::color::Rgb;
@@ -11,10 +12,10 @@ use crate::light::SphereLight;
 use crate::material::Material;
 use crate::sampling::SamplerKind;
 use crate::texture::Texture;
-use std::path::PathBuf;
 use std::sync::Arc;
 
 pub use file::{load, parse, SceneError};
+pub use source::Source;
 
 /// Index into [`Scene::materials`].
 pub type MaterialId = u32;
@@ -108,7 +109,7 @@ pub struct Scene {
     pub attributes: Arc<Vec<TriangleAttributes>>,
     /// Things the loader skipped or changed, for the user to read.
     pub warnings: Vec<String>,
-    /// Every file the scene was made from: the scene file, then its textures and meshes.
-    /// No output may be written over one of them.
-    pub sources: Vec<PathBuf>,
+    /// Every file the scene was made from: the scene file, then its textures and meshes,
+    /// with digests of their contents. No output may be written over one of them.
+    pub sources: Vec<Source>,
 }
