@@ -1,4 +1,5 @@
-//! Sphere lights: uniform emitters sampled over the cone of directions they subtend.
+//! Sphere lights: uniform emitters sampled over the cone of directions they subtend (the
+//! whole sphere of directions from inside).
 //!
 //! Scene block:
 //! ```toml
@@ -59,32 +60,43 @@ impl SphereLight {
     }
 
     /// Samples a direction uniformly within the cone the light subtends from `p`, using the
-    /// 2D sample `u`. Points on or inside the light get no light from it (`None`).
+    /// 2D sample `u`.
     ///
     /// Uniform in the cone, not on the sphere's surface: every direction hits the visible
-    /// cap, and stratified `u` stays stratified in solid angle.
+    /// cap, and stratified `u` stays stratified in solid angle. From inside the light the
+    /// cone construction breaks (`r / d > 1`); there every direction meets the surface,
+    /// which rays see from inside as from outside, so the whole sphere of directions is
+    /// sampled and the irradiance is `pi L_e`, the limit of `pi L_e (r / d)^2` at `d = r`.
+    /// A point light gives nothing at its own centre (`None`).
     pub fn sample(&self, p: Point3, u: Point2) -> Option<LightSample> {
         let to_center = self.center - p;
         let d = to_center.length();
-        if d <= self.radius {
-            return None;
-        }
-        let axis = to_center / d;
-        let cone = Cone::subtended_by_sphere(self.radius, d);
+        let r = self.radius;
+        let (axis, cone, weight) = if d >= r && d > 0.0 {
+            let cone = Cone::subtended_by_sphere(r, d);
+            // L_e * solid angle = I / (pi r^2) * 2 pi (1 - cos) = 2 I / (d^2 (1 + cos)),
+            // written without dividing by r so that r = 0 is the point light exactly.
+            let weight = self.intensity * (2.0 / (d * d * (1.0 + cone.cos_max())));
+            (to_center / d, cone, weight)
+        } else {
+            // L_e * 4 pi; not finite only for a radius whose radiance overflows.
+            let weight = self.intensity * (4.0 / (r * r));
+            if !weight.is_finite() {
+                return None;
+            }
+            (Dir3::Z, Cone::from_half_angle(std::f32::consts::PI), weight)
+        };
         let dir = Frame::from_z(axis).to_world(cone.sample(u)).normalize();
-        // L_e * solid angle = I / (pi r^2) * 2 pi (1 - cos) = 2 I / (d^2 (1 + cos)),
-        // written without dividing by r so that r = 0 is the point light exactly.
-        let weight = self.intensity * (2.0 / (d * d * (1.0 + cone.cos_max())));
         let sphere = Sphere {
             center: self.center,
-            radius: self.radius,
+            radius: r,
         };
         let ray = Ray::new(p, dir);
         // At the cone's rim the ray is tangent and may miss by rounding: use the point of
         // closest approach then.
         let distance = sphere
             .intersect(&ray, Interval::new(0.0, f32::INFINITY))
-            .unwrap_or_else(|| to_center.dot(dir));
+            .unwrap_or_else(|| to_center.dot(dir).max(0.0));
         Some(LightSample {
             dir,
             distance,
@@ -148,9 +160,26 @@ mod tests {
     }
 
     #[test]
-    fn inside_the_light_there_is_no_sample() {
-        assert!(light(3.0)
-            .sample(Point3::ZERO, Point2::splat(0.5))
+    fn inside_the_light_every_direction_sees_it() {
+        // Radius 3 around a point 2 from the centre: E on any plane is pi L = I / r^2 =
+        // 10 / 9, on the surface (d = r = 2) it is I / d^2 = 2.5, the cone's limit.
+        let irradiance = |l: SphereLight, p: Point3| {
+            let n = 64;
+            let mut e = 0.0f64;
+            for i in 0..n * n {
+                let u = Point2::new((i % n) as f32 + 0.5, (i / n) as f32 + 0.5) / n as f32;
+                let s = l.sample(p, u).unwrap();
+                assert!(s.distance > 0.0 && s.weight.is_finite());
+                e += (s.weight.x * s.dir.y.max(0.0)) as f64;
+            }
+            e / (n * n) as f64
+        };
+        let inside = irradiance(light(3.0), Point3::ZERO);
+        assert!((inside - 10.0 / 9.0).abs() < 2e-3, "inside: E = {inside}");
+        let on = irradiance(light(2.0), Point3::ZERO);
+        assert!((on - 2.5).abs() < 2.5e-3, "on the surface: E = {on}");
+        assert!(light(0.0)
+            .sample(light(0.0).center, Point2::splat(0.5))
             .is_none());
         assert_eq!(light(0.0).radiance(), Rgb::ZERO);
     }

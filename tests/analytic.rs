@@ -51,13 +51,21 @@ const EXPECTED: f64 = 0.5 * 10.0 / (PI * 4.0);
 #[test]
 fn lambertian_plane_under_sphere_light_matches_albedo_intensity_over_pi_d2() {
     // Every radius below d = 2 gives the same radiance; 4096 jittered light samples leave
-    // well under 1% noise.
-    for radius in [0.0f32, 0.05, 1.5] {
+    // well under 1% noise. A light of radius 4 holds the floor point (and the eye): every
+    // direction sees its radiance L = I / (pi r^2), so the floor shows albedo * L, where
+    // the cone construction of the light's samples has no cone (and gave black before).
+    let inside = 0.5 * 10.0 / (PI * 16.0);
+    for (radius, expected) in [
+        (0.0f32, EXPECTED),
+        (0.05, EXPECTED),
+        (1.5, EXPECTED),
+        (4.0, inside),
+    ] {
         let img = render_src(&plane_under_light(radius, 1.0, [0.0; 3]), 4096, 1);
         let got = img[0].x as f64;
         assert!(
-            (got / EXPECTED - 1.0).abs() < 0.01,
-            "radius {radius}: {got} vs {EXPECTED}"
+            (got / expected - 1.0).abs() < 0.01,
+            "radius {radius}: {got} vs {expected}"
         );
     }
 }
