@@ -5,7 +5,8 @@ mod common;
 #[test]
 fn every_bundled_scene_renders() {
     let mut count = 0;
-    for entry in std::fs::read_dir("scenes").unwrap() {
+    let bundled = ["scenes", "scenes/stability"].map(|d| std::fs::read_dir(d).unwrap());
+    for entry in bundled.into_iter().flatten() {
         let path = entry.unwrap().path();
         if path.extension().is_none_or(|e| e != "toml") {
             continue;
@@ -25,7 +26,10 @@ fn every_bundled_scene_renders() {
         assert!(mean > 0.01, "{}: the image is black", path.display());
         count += 1;
     }
-    assert!(count >= 3, "demo, soft_shadows, glossy");
+    assert!(
+        count >= 14,
+        "8 scenes and the 6 of the stability suite: {count}"
+    );
 }
 
 #[test]

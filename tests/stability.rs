@@ -173,3 +173,23 @@ fn a_camera_looking_straight_down_sees_the_floor() {
     let img = render_src(src, 1, 0);
     assert!(img.iter().all(|p| p.x > 0.1), "{:?}", img[0]);
 }
+
+/// The brightest channel of `scenes/stability/NAME` rendered at 48 x 32, 16 samples.
+fn brightest(name: &str) -> f32 {
+    let path = std::path::Path::new("scenes/stability").join(name);
+    let mut s = penumbra::scene::load(&path).unwrap_or_else(|e| panic!("{e}"));
+    (s.settings.width, s.settings.height, s.settings.samples) = (48, 32, 16);
+    let img = common::render(s);
+    img.iter().map(|c| c.max_element()).fold(0.0, f32::max)
+}
+
+#[test]
+fn nothing_in_a_white_furnace_outshines_the_sky() {
+    // A glossy floor with a light under it (tracing the cone below the surface showed the
+    // floor 22x brighter than the sky), and a camera inside nested glass (no absorption, no
+    // emission): radiance 1 at most, to rounding.
+    for name in ["horizon.toml", "inside_glass.toml"] {
+        let max = brightest(name);
+        assert!(max <= 1.0 + 1e-5, "{name}: {max}");
+    }
+}
