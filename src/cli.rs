@@ -205,6 +205,7 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     let mut session = RenderSession::new(scene).map_err(Failure::Input)?;
     pool.install(|| run_passes(&mut session, passes));
     let stats = session.stats();
+    let history = session.history().records();
     if stats.rays.invalid > 0 {
         eprintln!(
             "warning: {} sample(s) came out NaN or infinite and were left out of the image",
@@ -235,6 +236,7 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
             stats: &stats,
             threads,
             estimate: &estimate,
+            history: &history,
         };
         write_stats(path, &report).map_err(Failure::Output)?;
     }
@@ -296,7 +298,15 @@ fn run_passes(session: &mut RenderSession, passes: u32) {
         session.run_pass(&|| false);
         let stats = session.stats();
         bar.set_position(stats.passes as u64);
-        bar.set_message(format!("{:.2} Mrays/s", stats.rays_per_second() / 1e6));
+        let error = session
+            .history()
+            .last()
+            .and_then(|p| p.estimated_rmse)
+            .map_or(String::new(), |e| format!(", estimated RMSE {e:.2e}"));
+        bar.set_message(format!(
+            "{:.2} Mrays/s{error}",
+            stats.rays_per_second() / 1e6
+        ));
     }
     bar.finish_and_clear();
 }
@@ -308,6 +318,7 @@ struct Report<'a> {
     stats: &'a SessionStats,
     threads: usize,
     estimate: &'a Estimate,
+    history: &'a [crate::render::PassStats],
 }
 
 fn write_stats(path: &Path, r: &Report) -> Result<(), String> {
@@ -330,6 +341,17 @@ fn write_stats(path: &Path, r: &Report) -> Result<(), String> {
         "estimated_rmse": r.film.estimated_rmse(),
         "memory_estimate_bytes": r.estimate.peak,
         "peak_resident_bytes": crate::memory::peak_resident(),
+        "history": r.history.iter().map(|p| serde_json::json!({
+            "pass": p.pass,
+            "seconds": p.time.as_secs_f64(),
+            "elapsed_seconds": p.elapsed.as_secs_f64(),
+            "camera_rays": p.rays.camera,
+            "shadow_rays": p.rays.shadow,
+            "reflection_rays": p.rays.reflection,
+            "transmission_rays": p.rays.transmission,
+            "invalid_samples": p.rays.invalid,
+            "estimated_rmse": p.estimated_rmse,
+        })).collect::<Vec<_>>(),
     });
     write_output(path, |w| {
         serde_json::to_writer_pretty(&mut *w, &json)?;

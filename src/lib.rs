@@ -17,6 +17,7 @@ pub mod bvh;
 pub mod camera;
 pub mod cli;
 pub mod color;
+pub mod driver;
 pub mod files;
 pub mod film;
 pub mod geometry;

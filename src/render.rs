@@ -5,6 +5,10 @@
 //! Each pass is computed into a buffer of its own and added to the film only when every row
 //! is done, so a cancelled pass leaves no trace, and every pixel's value depends only on
 //! (seed, pixel, pass): any thread count gives the same film bit for bit.
+//!
+//! Every finished pass is recorded in the session's [`History`] (its time, rays by kind,
+//! and the error estimate after it), which the CLI's report, `penumbra chart` and the
+//! previewer all read.
 
 use crate::bvh::Bvh;
 use crate::color::Rgb;
@@ -14,10 +18,10 @@ use crate::math::Point2;
 use crate::sampling::SamplerSetup;
 use crate::scene::{RenderSettings, Scene};
 use rayon::prelude::*;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-/// What one finished pass cost.
+/// What one finished pass cost, and where the image stood after it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PassStats {
     /// Index of the pass (0-based).
@@ -26,6 +30,70 @@ pub struct PassStats {
     pub rays: RayCounts,
     /// Wall time it took.
     pub time: Duration,
+    /// Wall time of the session's passes up to and including this one.
+    pub elapsed: Duration,
+    /// The film's estimated RMSE after it ([`Film::estimated_rmse`]; none after the first).
+    pub estimated_rmse: Option<f64>,
+}
+
+/// The record of a session's passes, shared between the session that appends to it and the
+/// readers that chart or report it (the previewer reads it on its own thread).
+///
+/// Every pass is kept up to [`History::CAP`] records; past that, every other record is
+/// dropped and only every second pass recorded from then on (then every fourth, ...), so a
+/// render of millions of passes holds at most `CAP` records, still spread over all of it.
+#[derive(Clone, Debug, Default)]
+pub struct History(Arc<Mutex<Records>>);
+
+#[derive(Debug, Default)]
+struct Records {
+    list: Vec<PassStats>,
+    /// Only passes that are multiples of this are recorded; a power of two, 0 = 1.
+    stride: u32,
+}
+
+impl History {
+    /// The most records kept.
+    pub const CAP: usize = 1 << 16;
+
+    fn lock(&self) -> MutexGuard<'_, Records> {
+        // Records are plain values: one left by a panicking thread is still whole.
+        self.0.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn push(&self, stats: PassStats) {
+        let mut r = self.lock();
+        let stride = r.stride.max(1);
+        if !stats.pass.is_multiple_of(stride) {
+            return;
+        }
+        r.list.push(stats);
+        if r.list.len() > Self::CAP {
+            let wider = stride * 2;
+            r.list.retain(|s| s.pass.is_multiple_of(wider));
+            r.stride = wider;
+        }
+    }
+
+    /// A copy of the records, oldest first.
+    pub fn records(&self) -> Vec<PassStats> {
+        self.lock().list.clone()
+    }
+
+    /// The newest record.
+    pub fn last(&self) -> Option<PassStats> {
+        self.lock().list.last().copied()
+    }
+
+    /// How many records there are.
+    pub fn len(&self) -> usize {
+        self.lock().list.len()
+    }
+
+    /// Whether nothing is recorded yet.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
 }
 
 /// Totals over the passes of a session.
@@ -61,6 +129,7 @@ pub struct RenderSession {
     /// Whether rays need a time sample: the shutter is open and something moves.
     sample_time: bool,
     stats: SessionStats,
+    history: History,
 }
 
 impl RenderSession {
@@ -88,6 +157,7 @@ impl RenderSession {
             film,
             pass_buffer,
             stats: SessionStats::default(),
+            history: History::default(),
         })
     }
 
@@ -115,6 +185,11 @@ impl RenderSession {
     /// Totals so far.
     pub fn stats(&self) -> SessionStats {
         self.stats
+    }
+
+    /// The record of every finished pass (shared: it stays current as passes finish).
+    pub fn history(&self) -> &History {
+        &self.history
     }
 
     /// Whether the target sample count is reached.
@@ -165,14 +240,18 @@ impl RenderSession {
             return None;
         }
         self.film.add_pass(&self.pass_buffer);
+        let time = start.elapsed();
+        self.stats.passes += 1;
+        self.stats.rays += rays;
+        self.stats.time += time;
         let stats = PassStats {
             pass,
             rays,
-            time: start.elapsed(),
+            time,
+            elapsed: self.stats.time,
+            estimated_rmse: self.film.estimated_rmse(),
         };
-        self.stats.passes += 1;
-        self.stats.rays += rays;
-        self.stats.time += stats.time;
+        self.history.push(stats);
         Some(stats)
     }
 }
@@ -217,4 +296,38 @@ fn render_row(
         };
     }
     counts
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(pass: u32) -> PassStats {
+        PassStats {
+            pass,
+            rays: RayCounts::default(),
+            time: Duration::from_millis(1),
+            elapsed: Duration::from_millis(pass as u64 + 1),
+            estimated_rmse: None,
+        }
+    }
+
+    #[test]
+    fn the_history_keeps_every_pass_then_thins_evenly() {
+        let h = History::default();
+        let n = History::CAP as u32;
+        for pass in 0..n {
+            h.push(record(pass));
+        }
+        assert_eq!(h.len(), History::CAP, "every pass up to the cap");
+        // One more: every other record goes, and odd passes are no longer recorded.
+        for pass in n..n + 10 {
+            h.push(record(pass));
+        }
+        let r = h.records();
+        assert_eq!(r.len(), History::CAP / 2 + 5);
+        assert!(r.iter().all(|s| s.pass % 2 == 0));
+        assert_eq!((r[0].pass, r.last().unwrap().pass), (0, n + 8));
+        assert!(r.windows(2).all(|w| w[1].pass == w[0].pass + 2));
+    }
 }

@@ -128,6 +128,14 @@ fn renders_png_with_reproduction_metadata_and_stats() {
     assert!(rays > 768, "{rays}");
     assert!(stats["rays_per_second"].as_f64().unwrap() > 0.0);
     assert!(stats["seconds"].as_f64().unwrap() > 0.0);
+    // The per-pass record: 192 camera rays each, the estimate from the second pass on, the
+    // last one's the same as the report's.
+    let history = stats["history"].as_array().unwrap();
+    assert_eq!(history.len(), 4);
+    assert!(history.iter().all(|p| p["camera_rays"] == 192));
+    assert!(history[0]["estimated_rmse"].is_null());
+    assert_eq!(history[3]["estimated_rmse"], stats["estimated_rmse"]);
+    assert_eq!(history[3]["elapsed_seconds"], stats["seconds"]);
 }
 
 #[test]

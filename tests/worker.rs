@@ -1,10 +1,9 @@
-//! The previewer's render worker without a window: cancellation, restart, pause, and a
-//! storm of parameter changes.
-#![cfg(feature = "gui")]
+//! The progressive driver without a window: cancellation, restart, pause, a storm of
+//! parameter changes, and the per-pass history.
 
 mod common;
-use penumbra::app::worker::{Frame, Job, Worker};
 use penumbra::bvh::Bvh;
+use penumbra::driver::{Frame, Job, Worker};
 use penumbra::render::RenderSession;
 use penumbra::scene::Scene;
 use std::sync::Arc;
@@ -139,4 +138,29 @@ fn raising_the_target_continues_instead_of_restarting() {
     worker.set_target(6);
     let f = wait_for(&worker, |f| f.stats.passes == 6);
     assert_eq!((f.generation, f.target), (1, 6));
+}
+
+#[test]
+fn frames_carry_the_record_of_every_pass() {
+    let mut scene = slow_scene(0.8, 6);
+    (scene.settings.width, scene.settings.height) = (64, 48);
+    let bvh = Arc::new(Bvh::build(&scene.primitives, scene.camera.shutter));
+    let worker = Worker::spawn(2, || {});
+    worker.start(job(1, scene, &bvh));
+    let f = wait_for(&worker, |f| f.stats.passes == 6);
+    let records = f.history.records();
+    assert_eq!(records.len(), 6);
+    for (i, r) in records.iter().enumerate() {
+        assert_eq!(r.pass, i as u32);
+        assert!(r.rays.camera == 64 * 48 && r.rays.total() > r.rays.camera);
+        // No estimate from one pass; from two on, a positive one.
+        assert_eq!(r.estimated_rmse.is_some(), i >= 1, "pass {i}");
+        assert!(r.estimated_rmse.is_none_or(|e| e > 0.0));
+    }
+    assert!(records.windows(2).all(|w| w[1].elapsed > w[0].elapsed));
+    assert_eq!(
+        records[5].elapsed, f.stats.time,
+        "the last record's elapsed is the total"
+    );
+    assert_eq!(records[5].estimated_rmse, f.estimated_rmse);
 }

@@ -1,16 +1,14 @@
-//! The interactive previewer: an eframe window showing the image converge while a
-//! background [`worker`] renders pass after pass.
+//! The interactive previewer: an eframe window showing the image converge while the core's
+//! progressive [`crate::driver`] renders pass after pass.
 //!
 //! - [`state`]: the previewer's state and what it does with it (open, reload, restart,
 //!   save), independent of how it is drawn;
 //! - [`panels`]: the side panel of controls and the status line;
-//! - [`view`]: the image view (fit, 1:1, zoom, pan);
-//! - [`worker`]: the render thread, with no UI code at all.
+//! - [`view`]: the image view (fit, 1:1, zoom, pan).
 
 pub mod panels;
 pub mod state;
 pub mod view;
-pub mod worker;
 
 pub use state::{Previewer, SnapshotPlan};
 

@@ -4,7 +4,7 @@
 //! Every control writes straight into the `Settings` value it is given; the caller compares
 //! before and after and decides whether the change restarts the render.
 
-use super::worker::Frame;
+use crate::driver::Frame;
 use crate::sampling::SamplerKind;
 use crate::scene::{Scene, MAX_DEPTH};
 use crate::settings::{Settings, MAX_EXPOSURE_STOPS, MAX_MULTIPLIER, RESOLUTION_SCALES};

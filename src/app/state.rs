@@ -4,8 +4,8 @@
 
 use super::panels::{self, Actions};
 use super::view::ImageView;
-use super::worker::{Frame, Job, Worker};
 use crate::bvh::Bvh;
+use crate::driver::{Frame, Job, Worker};
 use crate::math::Point2;
 use crate::output::{render_metadata, write_image, Image};
 use crate::scene::{self, Scene, SceneError};

@@ -1,5 +1,6 @@
-//! The render worker: a thread of its own that runs passes on a private rayon pool and hands
-//! finished passes to whoever drives it (the previewer's UI thread), which never waits.
+//! The progressive driver: a worker thread of its own that runs passes on a private rayon
+//! pool and hands finished passes to whoever drives it (the previewer's UI thread, a
+//! headless caller), which never waits. It knows nothing of any UI.
 //!
 //! The driver sends [`Job`]s (a scene with its hierarchy) tagged with a generation number.
 //! Starting a job bumps the shared generation, which the running pass checks before every
@@ -8,7 +9,7 @@
 
 use crate::bvh::Bvh;
 use crate::color::{to_srgb8, Rgb};
-use crate::render::{RenderSession, SessionStats};
+use crate::render::{History, RenderSession, SessionStats};
 use crate::scene::Scene;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
@@ -48,6 +49,8 @@ pub struct Frame {
     pub target: u32,
     /// Estimated RMSE of the image (from the even/odd pass split).
     pub estimated_rmse: Option<f64>,
+    /// The session's record of every pass so far (shared, so it keeps growing).
+    pub history: History,
     /// The hierarchy the frame was rendered with, for reuse and for picking.
     pub bvh: Arc<Bvh>,
 }
@@ -264,6 +267,7 @@ fn publish(shared: &Shared, generation: u64, s: &RenderSession, exposure: f32) {
         stats: s.stats(),
         target: s.scene().settings.samples,
         estimated_rmse: film.estimated_rmse(),
+        history: s.history().clone(),
         bvh: Arc::clone(s.bvh()),
     };
     *lock(&shared.latest) = Some(frame);
