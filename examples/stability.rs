@@ -17,6 +17,7 @@ use penumbra::film::Film;
 use penumbra::geometry::{Shape, Sphere};
 use penumbra::material::{dielectric, mirror};
 use penumbra::math::{Frame, Interval, Point2, Point3, Ray};
+use penumbra::metric::{luminance_rmse, rmse};
 use penumbra::output::{write_image, Image};
 use penumbra::render::RenderSession;
 use penumbra::sampling::poisson::{Pattern, MAX_POINTS};
@@ -588,15 +589,6 @@ fn limits(out: &Path) -> Result<Row, String> {
     })
 }
 
-fn rmse(a: &[Rgb], b: &[Rgb]) -> f64 {
-    let sq: f64 = a
-        .iter()
-        .zip(b)
-        .map(|(x, y)| (*x - *y).as_dvec3().length_squared() / 3.0)
-        .sum();
-    (sq / a.len() as f64).sqrt()
-}
-
 /// The camera inside glass holding glass, in a white furnace.
 fn glass(out: &Path) -> Result<Row, String> {
     let scene = variant("inside_glass.toml", |_| {})?;
@@ -790,19 +782,11 @@ fn two_buffer_estimate(_: &Path) -> Result<Row, String> {
             .into(),
         naive: "none: a reference image is needed".into(),
         ours: format!(
-            "{} (honest where passes are independent; stratified passes share one pattern)",
+            "{}: each half of the passes follows a pattern of its own, so the halves are \
+             independent (with one jittered pattern for both: 1.09 / 1.32 / 1.67)",
             cells.join("; ")
         ),
     })
-}
-
-fn luminance_rmse(a: &[Rgb], b: &[Rgb]) -> f64 {
-    let sq: f64 = a
-        .iter()
-        .zip(b)
-        .map(|(x, y)| ((luminance(*x) - luminance(*y)) as f64).powi(2))
-        .sum();
-    (sq / a.len() as f64).sqrt()
 }
 
 /// The mean of 2^26 samples in [0, 20): a running f32 sum against the film's f64 sums.

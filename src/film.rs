@@ -4,8 +4,8 @@
 //! `f64` sums matter: after 2^26 samples of magnitude ~10 an `f32` running sum can no
 //! longer absorb a new sample (its ulp exceeds the sample) and the mean drifts by tens of
 //! percent. The even/odd split gives an error estimate without a reference image: the
-//! halves are independent estimates, so half their RMS difference estimates the RMSE of
-//! their mean.
+//! halves are independent estimates (the samplers give each half a pattern of its own), so
+//! half their RMS difference estimates the RMSE of their mean.
 
 use crate::color::{luminance, Rgb};
 use glam::DVec3;

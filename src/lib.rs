@@ -26,6 +26,7 @@ pub mod light;
 pub mod material;
 pub mod math;
 pub mod memory;
+pub mod metric;
 pub mod output;
 pub mod render;
 pub mod sampling;

@@ -3,42 +3,12 @@
 //! (jittered) samples than with independent random ones.
 
 mod common;
-use common::{log_log_slope, render_src, rmse};
-
-/// A diffuse sphere on a floor under a large sphere light: the sphere's outline against the
-/// background is an edge in the pixel dimension, its shadow a penumbra in the light's.
-const SCENE: &str = r#"
-[render]
-width = 32
-height = 32
-sampler = "jittered"
-background = [0.9, 0.9, 0.9]
-[camera]
-eye = [0, 2.5, 4]
-look_at = [0, 0.3, 0]
-fov = 40
-[materials.white]
-color = [0.8, 0.8, 0.8]
-[[lights]]
-center = [1.5, 3, 0]
-radius = 1.0
-intensity = 25
-[[spheres]]
-center = [0, 0.6, 0]
-radius = 0.6
-material = "white"
-[[triangles]]
-vertices = [[-3, 0, -3], [-3, 0, 3], [3, 0, 3]]
-material = "white"
-[[triangles]]
-vertices = [[-3, 0, -3], [3, 0, 3], [3, 0, -3]]
-material = "white"
-"#;
+use common::{log_log_slope, render_src, rmse, EDGE_SCENE};
 
 /// RMSE against the reference at each count, pooled over a few seeds to tame the noise of
 /// the error itself.
 fn errors(sampler: &str, counts: &[u32], reference: &[penumbra::color::Rgb]) -> Vec<f64> {
-    let src = SCENE.replace("\"jittered\"", &format!("\"{sampler}\""));
+    let src = EDGE_SCENE.replace("\"jittered\"", &format!("\"{sampler}\""));
     counts
         .iter()
         .map(|&n| {
@@ -54,7 +24,7 @@ fn errors(sampler: &str, counts: &[u32], reference: &[penumbra::color::Rgb]) -> 
 #[test]
 fn stratified_samplers_converge_faster_than_random() {
     // Reference: 4096 jittered samples (64 x 64 strata), a seed no estimate uses.
-    let reference = render_src(SCENE, 4096, 1000);
+    let reference = render_src(EDGE_SCENE, 4096, 1000);
     let counts = [4u32, 16, 64, 256];
     let xs: Vec<f64> = counts.iter().map(|&n| n as f64).collect();
     let slope = |sampler: &str| log_log_slope(&xs, &errors(sampler, &counts, &reference));
@@ -63,9 +33,10 @@ fn stratified_samplers_converge_faster_than_random() {
     let poisson = slope("poisson");
     let sobol = slope("sobol");
     eprintln!("slopes: random {random:.3}, jittered {jittered:.3}, poisson {poisson:.3}, sobol {sobol:.3}");
-    // Independent samples converge as N^-1/2 (measured: -0.51); stratifying edges and
-    // penumbrae gives up to N^-3/4 in the limit (measured: jittered -0.65, Sobol -0.64).
-    // Poisson-disk points are evenly spread but not stratified: in between (-0.59).
+    // Independent samples converge as N^-1/2 (measured: -0.505); stratifying edges and
+    // penumbrae gives up to N^-3/4 in the limit (measured, each half of the passes
+    // stratified on its own: jittered -0.63, Sobol -0.71). Poisson-disk points are evenly
+    // spread but not stratified (measured -0.64).
     assert!((-0.6..=-0.4).contains(&random), "random slope {random}");
     assert!(
         jittered < random - 0.1,

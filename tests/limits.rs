@@ -73,23 +73,25 @@ fn assert_converges(distances: &[f64], ratio: f64, what: &str) {
 #[test]
 fn spread_to_zero_converges_to_the_mirror_image() {
     // Same seed and passes: only the reflection cone changes, and it shrinks continuously.
-    let mirror = render_src(&scene(0.0, 0.3), 16, 7);
+    // 32 passes: two halves of 16, each stratified 4 x 4 (at 16 passes, 4 x 2 grids, the
+    // distances still fall at every step, but only 18x from first to last).
+    let mirror = render_src(&scene(0.0, 0.3), 32, 7);
     let d: Vec<f64> = [0.2f32, 0.05, 0.0125, 0.003]
         .iter()
-        .map(|&s| rmse(&render_src(&scene(s, 0.3), 16, 7), &mirror))
+        .map(|&s| rmse(&render_src(&scene(s, 0.3), 32, 7), &mirror))
         .collect();
     assert_converges(&d, 20.0, "spread");
 }
 
 #[test]
 fn radius_to_zero_converges_to_the_point_light_image() {
-    let point = render_src(&scene(0.05, 0.0), 16, 7);
+    let point = render_src(&scene(0.05, 0.0), 32, 7);
     // The shadow edge moves by sub-pixel amounts at small radii, so the distance falls like
     // sqrt(radius) (a count of flipped shadow rays) with some noise: steps of 5x keep each
     // step clearly below the last.
     let d: Vec<f64> = [0.8f32, 0.16, 0.032, 0.0064, 0.00128]
         .iter()
-        .map(|&r| rmse(&render_src(&scene(0.05, r), 16, 7), &point))
+        .map(|&r| rmse(&render_src(&scene(0.05, r), 32, 7), &point))
         .collect();
     assert_converges(&d, 20.0, "radius");
 }

@@ -6,6 +6,13 @@
 //! dimension, so pass `k` of pixel `p` always sees the same numbers, and dimension `d` means
 //! the same thing (say, the first light at the first bounce) in every pass. Every sampler
 //! serves every dimension.
+//!
+//! The passes alternate between two halves, even and odd, and each half follows a pattern
+//! of its own, seeded independently, for half the target: the two halves' images are then
+//! independent estimates, which the film's error estimate needs (with one pattern for
+//! all passes the halves are correlated, and the estimate came out 1.7 to 6 times the
+//! true error for jittered, Poisson and Sobol samples; `tests/estimate.rs`). A target of
+//! 16 jittered samples is two interleaved sets of 8 (3 x 3 strata, 8 of them used).
 
 pub mod poisson;
 pub mod rng;
@@ -60,53 +67,94 @@ impl SamplerKind {
     }
 }
 
-/// What every pixel's sampler shares: the pattern, the target sample count and the seed.
+/// What every pixel's sampler shares: the kind and each half's pattern.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SamplerSetup {
     kind: SamplerKind,
-    /// Side of the stratification grid, `ceil(sqrt(samples))`; a set is `side^2` passes.
-    side: u32,
+    /// The even passes' pattern, then the odd passes'.
+    halves: [Half; 2],
+}
+
+/// The pattern one half of the passes follows.
+#[derive(Clone, Debug, PartialEq)]
+struct Half {
+    /// The stratification grid, `[long, short]` cells: see [`grid`]. A set is
+    /// `long * short` of the half's passes.
+    grid: [u32; 2],
     /// The Poisson-disk pattern, for [`SamplerKind::Poisson`] only.
     pattern: Option<Arc<Pattern>>,
     seed: u64,
 }
 
-impl SamplerSetup {
-    /// A setup for `samples` samples per pixel (at least 1).
-    pub fn new(kind: SamplerKind, samples: u32, seed: u64) -> Self {
-        let samples = samples.max(1) as u64;
-        let mut side = (samples as f64).sqrt().ceil() as u64;
-        while side * side < samples {
-            side += 1;
-        }
+impl Half {
+    fn new(kind: SamplerKind, samples: u64, seed: u64) -> Self {
         let pattern = (kind == SamplerKind::Poisson).then(|| {
             let n = samples.min(poisson::MAX_POINTS as u64) as usize;
             Arc::new(Pattern::new(n, hash_with(seed, 0x9015)))
         });
         Self {
-            kind,
-            side: side as u32,
+            grid: grid(samples.min(u32::MAX as u64) as u32),
             pattern,
             seed,
         }
     }
 
+    /// Passes of the half in one set of its pattern.
+    fn set_size(&self) -> u32 {
+        match &self.pattern {
+            Some(p) => p.points.len() as u32,
+            None => self.grid[0] * self.grid[1],
+        }
+    }
+}
+
+/// The jittered grid for `n` samples: `n = long x short` cells when `n` has such a
+/// factorisation with `long <= 2 short` (every square and every twice a square, so the
+/// halves of the square targets 16, 64, 256 fill 4 x 2, 8 x 4, 16 x 8 grids), else the
+/// smallest square of at least `n` cells, partly used.
+fn grid(n: u32) -> [u32; 2] {
+    let n = n.max(1);
+    let root = n.isqrt();
+    let fits = (root.div_ceil(2).max(1)..=root)
+        .rev()
+        .find(|&short| n.is_multiple_of(short) && n / short <= 2 * short);
+    match fits {
+        Some(short) => [n / short, short],
+        None => {
+            let side = if root * root == n { root } else { root + 1 };
+            [side, side]
+        }
+    }
+}
+
+impl SamplerSetup {
+    /// A setup for `samples` samples per pixel (at least 1): `ceil(samples / 2)` for the
+    /// even passes, the rest (at least 1) for the odd ones.
+    pub fn new(kind: SamplerKind, samples: u32, seed: u64) -> Self {
+        let samples = samples.max(1) as u64;
+        let half = |h: u64| Half::new(kind, ((samples + 1 - h) / 2).max(1), hash_with(seed, h));
+        Self {
+            kind,
+            halves: [half(0), half(1)],
+        }
+    }
+
     /// The sampler of one pixel (row-major index) in one pass.
     pub fn pixel(&self, pixel: u64, pass: u32) -> PixelSampler<'_> {
-        let pixel_key = hash_with(self.seed, pixel);
+        let half = &self.halves[(pass % 2) as usize];
+        let index = pass / 2;
+        let pixel_key = hash_with(half.seed, pixel);
         // Which set of passes this one belongs to, and its place in it, once per pixel
         // rather than per dimension (integer division is slow).
-        let set_size = match (self.kind, &self.pattern) {
-            (SamplerKind::Poisson, Some(p)) => p.points.len() as u32,
-            _ => self.side * self.side,
-        };
+        let set_size = half.set_size();
         PixelSampler {
-            setup: self,
+            kind: self.kind,
+            half,
             pixel_key,
-            sample_key: hash_with(pixel_key, pass as u64),
-            pass,
-            set: pass / set_size,
-            in_set: pass % set_size,
+            sample_key: hash_with(pixel_key, index as u64),
+            index,
+            set: index / set_size,
+            in_set: index % set_size,
         }
     }
 }
@@ -114,10 +162,12 @@ impl SamplerSetup {
 /// The 2D sample points of one pixel in one pass, one point per numbered dimension.
 #[derive(Clone, Debug)]
 pub struct PixelSampler<'a> {
-    setup: &'a SamplerSetup,
+    kind: SamplerKind,
+    half: &'a Half,
     pixel_key: u64,
     sample_key: u64,
-    pass: u32,
+    /// The pass's place among its half's passes.
+    index: u32,
     set: u32,
     in_set: u32,
 }
@@ -125,11 +175,11 @@ pub struct PixelSampler<'a> {
 impl PixelSampler<'_> {
     /// The point of dimension `dim`, in `[0, 1)^2`.
     pub fn get_2d(&self, dim: u32) -> Point2 {
-        match (self.setup.kind, &self.setup.pattern) {
+        match (self.kind, &self.half.pattern) {
             (SamplerKind::Jittered, _) => self.jittered(dim),
             (SamplerKind::Poisson, Some(pattern)) => self.poisson(dim, pattern),
             (SamplerKind::Sobol, _) => {
-                let [a, b] = sobol::scrambled_2d(self.pass, hash_with(self.pixel_key, dim as u64));
+                let [a, b] = sobol::scrambled_2d(self.index, hash_with(self.pixel_key, dim as u64));
                 Point2::new(unit_f32((a as u64) << 32), unit_f32((b as u64) << 32))
             }
             (SamplerKind::Random | SamplerKind::Poisson, _) => {
@@ -138,27 +188,36 @@ impl PixelSampler<'_> {
         }
     }
 
-    /// Pass `k` lands in stratum `perm(k mod side^2)` of this dimension's own permutation;
-    /// each further run of `side^2` passes draws a fresh permutation, so a sample target
-    /// raised past one set keeps adding stratified sets.
+    /// The half's pass `k` lands in stratum `perm(k mod cells)` of this dimension's own
+    /// permutation; each further run of `cells` passes draws a fresh permutation, so a
+    /// sample target raised past one set keeps adding stratified sets. An oblong grid lies
+    /// along x or y as the same key says, so neither axis is favoured.
     fn jittered(&self, dim: u32) -> Point2 {
         let jitter = unit_pair(hash_with(self.sample_key, dim as u64));
-        let side = self.setup.side;
-        let cells = side * side;
         let perm_key = hash_with(
             self.pixel_key,
             ((self.set as u64) << 32) | dim as u64 | 1 << 63,
         );
-        let stratum = permute(self.in_set, cells, perm_key as u32);
-        let (cx, cy) = (stratum % side, stratum / side);
-        let inv = 1.0 / side as f32;
+        let [long, short] = self.half.grid;
+        let [cols, rows] = if perm_key >> 63 == 0 {
+            [long, short]
+        } else {
+            [short, long]
+        };
+        let stratum = permute(self.in_set, cols * rows, perm_key as u32);
         // min() keeps the point inside its cell (and below 1) when the sum rounds up.
-        let below = |c: u32, j: f32| ((c as f32 + j) * inv).min(((c + 1) as f32 * inv).next_down());
-        Point2::new(below(cx, jitter[0]), below(cy, jitter[1]))
+        let below = |c: u32, n: u32, j: f32| {
+            let inv = 1.0 / n as f32;
+            ((c as f32 + j) * inv).min(((c + 1) as f32 * inv).next_down())
+        };
+        Point2::new(
+            below(stratum % cols, cols, jitter[0]),
+            below(stratum / cols, rows, jitter[1]),
+        )
     }
 
-    /// Pass `k` takes point `perm(k mod n)` of the pattern, shifted on the torus; each
-    /// further run of `n` passes draws a fresh order and shift.
+    /// The half's pass `k` takes point `perm(k mod n)` of its pattern, shifted on the torus;
+    /// each further run of `n` passes draws a fresh order and shift.
     fn poisson(&self, dim: u32, pattern: &Pattern) -> Point2 {
         let n = pattern.points.len() as u32;
         let key = hash_with(
@@ -179,37 +238,75 @@ mod tests {
     use super::*;
 
     fn points(kind: SamplerKind, samples: u32, pixel: u64, dim: u32) -> Vec<Point2> {
-        let setup = SamplerSetup::new(kind, samples, 3);
-        (0..samples)
-            .map(|pass| setup.pixel(pixel, pass).get_2d(dim))
-            .collect()
+        points_seeded(kind, samples, 3, pixel, dim)
+    }
+
+    /// The points of one half (0: even passes, 1: odd) of a `samples`-pass render.
+    fn half(points: &[Point2], h: usize) -> Vec<Point2> {
+        points.iter().skip(h).step_by(2).copied().collect()
     }
 
     #[test]
-    fn jittered_puts_one_point_in_each_stratum_of_every_dimension() {
-        for (samples, side) in [(16u32, 4u32), (9, 3), (10, 4)] {
+    fn grids_fill_exactly_where_they_can() {
+        assert_eq!(grid(1), [1, 1]);
+        assert_eq!(grid(8), [4, 2]);
+        assert_eq!(grid(9), [3, 3]);
+        assert_eq!(grid(32), [8, 4]);
+        assert_eq!(grid(128), [16, 8]);
+        assert_eq!(grid(12), [4, 3]);
+        assert_eq!(grid(5), [3, 3], "no factorisation: a square, partly used");
+        assert_eq!(grid(7), [3, 3]);
+        for n in 1..2000 {
+            let [a, b] = grid(n);
+            assert!(a * b >= n && a <= 2 * b, "{n}: {a} x {b}");
+        }
+    }
+
+    #[test]
+    fn jittered_puts_one_point_in_each_stratum_of_every_dimension_in_each_half() {
+        for samples in [32u32, 18, 20, 9, 256, 7] {
             for dim in 0..4 {
-                let mut cells = vec![0; (side * side) as usize];
-                for p in points(SamplerKind::Jittered, samples, 11, dim) {
-                    assert!(p.x >= 0.0 && p.x < 1.0 && p.y >= 0.0 && p.y < 1.0);
-                    let c = (p.y * side as f32) as u32 * side + (p.x * side as f32) as u32;
-                    cells[c as usize] += 1;
+                let all = points(SamplerKind::Jittered, samples, 11, dim);
+                let setup = SamplerSetup::new(SamplerKind::Jittered, samples, 3);
+                for h in 0..2 {
+                    let [long, short] = setup.halves[h].grid;
+                    let pts = half(&all, h);
+                    // Whichever way the grid lies, it lies so for every point of the set.
+                    let count = |cols: u32, rows: u32| {
+                        let mut cells = vec![0; (cols * rows) as usize];
+                        for p in &pts {
+                            assert!(p.x >= 0.0 && p.x < 1.0 && p.y >= 0.0 && p.y < 1.0);
+                            let c = (p.y * rows as f32) as u32 * cols + (p.x * cols as f32) as u32;
+                            cells[c as usize] += 1;
+                        }
+                        cells.iter().all(|&c| c <= 1)
+                    };
+                    assert!(
+                        count(long, short) || count(short, long),
+                        "{samples} spp dim {dim} half {h}"
+                    );
                 }
-                assert!(
-                    cells.iter().all(|&c| c <= 1),
-                    "{samples} spp dim {dim}: {cells:?}"
-                );
-                assert_eq!(cells.iter().sum::<i32>(), samples as i32);
             }
         }
+    }
+
+    #[test]
+    fn the_halves_are_independent() {
+        // The two halves follow patterns of their own: the odd passes are not the even
+        // passes' pattern again (with one seed for both, they would be the same points).
+        let all = points(SamplerKind::Sobol, 64, 7, 0);
+        let (even, odd) = (half(&all, 0), half(&all, 1));
+        assert!(even.iter().all(|p| !odd.contains(p)));
+        let setup = SamplerSetup::new(SamplerKind::Jittered, 64, 7);
+        assert_ne!(setup.halves[0], setup.halves[1]);
     }
 
     #[test]
     fn dimensions_are_shuffled_independently() {
         // With the same permutation in two dimensions, pass k would sit in the same stratum
         // in both; independent shuffles make that rare (expected 16 * 1/16 = 1 coincidence).
-        let a = points(SamplerKind::Jittered, 256, 5, 0);
-        let b = points(SamplerKind::Jittered, 256, 5, 1);
+        let a = half(&points(SamplerKind::Jittered, 512, 5, 0), 0);
+        let b = half(&points(SamplerKind::Jittered, 512, 5, 1), 0);
         let same = a
             .iter()
             .zip(&b)
@@ -265,12 +362,15 @@ mod tests {
             samples in 2u32..64, seed: u64, pixel in 0u64..1_000_000, dim in 0u32..12,
         ) {
             let setup = SamplerSetup::new(SamplerKind::Poisson, samples, seed);
-            let r = setup.pattern.as_ref().unwrap().min_distance;
-            let pts = points_seeded(SamplerKind::Poisson, samples, seed, pixel, dim);
-            for (i, a) in pts.iter().enumerate() {
-                for b in &pts[i + 1..] {
-                    // The toroidal shift keeps distances up to rounding of the wrap.
-                    proptest::prop_assert!(poisson::torus_distance(*a, *b) >= r * (1.0 - 1e-5));
+            let all = points_seeded(SamplerKind::Poisson, samples, seed, pixel, dim);
+            for (h, half_setup) in setup.halves.iter().enumerate() {
+                let r = half_setup.pattern.as_ref().unwrap().min_distance;
+                let pts = half(&all, h);
+                for (i, a) in pts.iter().enumerate() {
+                    for b in &pts[i + 1..] {
+                        // The toroidal shift keeps distances up to rounding of the wrap.
+                        proptest::prop_assert!(poisson::torus_distance(*a, *b) >= r * (1.0 - 1e-5));
+                    }
                 }
             }
         }
@@ -279,10 +379,11 @@ mod tests {
         fn sobol_prefixes_are_elementary_nets(
             m in 1u32..7, seed: u64, pixel in 0u64..1_000_000, dim in 0u32..12,
         ) {
-            // 2^m points: every elementary interval of area 2^-m (2^a x 2^(m-a) cells)
-            // holds exactly one point.
+            // 2^m points of each half: every elementary interval of area 2^-m (2^a x
+            // 2^(m-a) cells) holds exactly one point.
             let n = 1u32 << m;
-            let pts = points_seeded(SamplerKind::Sobol, n, seed, pixel, dim);
+            let all = points_seeded(SamplerKind::Sobol, 2 * n, seed, pixel, dim);
+            for pts in [half(&all, 0), half(&all, 1)] {
             for a in 0..=m {
                 let (cols, rows) = (1u32 << a, 1u32 << (m - a));
                 let mut cells = vec![0u8; n as usize];
@@ -291,6 +392,7 @@ mod tests {
                     cells[c as usize] += 1;
                 }
                 proptest::prop_assert!(cells.iter().all(|&c| c == 1), "{}x{}: {:?}", cols, rows, cells);
+            }
             }
         }
     }

@@ -30,19 +30,38 @@ pub fn render_src(src: &str, samples: u32, seed: u64) -> Vec<Rgb> {
     render(s)
 }
 
-/// RMS difference of the per-pixel luminance-free channel mean.
-pub fn rmse(a: &[Rgb], b: &[Rgb]) -> f64 {
-    assert_eq!(a.len(), b.len());
-    let sq: f64 = a
-        .iter()
-        .zip(b)
-        .map(|(x, y)| {
-            let d = (*x - *y).as_dvec3();
-            d.length_squared() / 3.0
-        })
-        .sum();
-    (sq / a.len() as f64).sqrt()
-}
+#[allow(unused_imports)]
+pub use penumbra::metric::rmse;
+
+/// A diffuse sphere on a floor under a large sphere light: the sphere's outline against the
+/// background is an edge in the pixel dimension, its shadow a penumbra in the light's.
+pub const EDGE_SCENE: &str = r#"
+[render]
+width = 32
+height = 32
+sampler = "jittered"
+background = [0.9, 0.9, 0.9]
+[camera]
+eye = [0, 2.5, 4]
+look_at = [0, 0.3, 0]
+fov = 40
+[materials.white]
+color = [0.8, 0.8, 0.8]
+[[lights]]
+center = [1.5, 3, 0]
+radius = 1.0
+intensity = 25
+[[spheres]]
+center = [0, 0.6, 0]
+radius = 0.6
+material = "white"
+[[triangles]]
+vertices = [[-3, 0, -3], [-3, 0, 3], [3, 0, 3]]
+material = "white"
+[[triangles]]
+vertices = [[-3, 0, -3], [3, 0, 3], [3, 0, -3]]
+material = "white"
+"#;
 
 /// Least-squares slope of `ln y` against `ln x`.
 pub fn log_log_slope(xs: &[f64], ys: &[f64]) -> f64 {
