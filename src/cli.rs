@@ -1,11 +1,13 @@
 //! The command line: `penumbra render SCENE` renders headless to PNG, EXR or PFM with a
-//! progress bar and optional JSON statistics; `penumbra view [SCENE]` (the default, with the
+//! progress bar and optional JSON statistics; `penumbra chart SCENE` charts error against
+//! time for each sampler ([`crate::chart`]); `penumbra view [SCENE]` (the default, with the
 //! `gui` feature) opens the previewer on the bundled demo or the given scene.
 //!
 //! Exit status: 0 on success, 2 for bad input (scene file, flags, image size, a render over
 //! the memory limit), 1 when an output cannot be written (checked before rendering where
 //! it can be), 130 / 143 after SIGINT / SIGTERM (no temporary file left, old outputs kept).
 
+use crate::chart;
 use crate::files::write_output;
 use crate::memory::{Estimate, Limit};
 use crate::output::{read_snapshot, render_metadata, write_image, Image, ImageFormat, Snapshot};
@@ -38,6 +40,8 @@ pub const DEMO_SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/demo.t
 enum Command {
     /// Render a scene file headless to an image.
     Render(RenderArgs),
+    /// Chart error against time and samples for each sampler, against a reference image.
+    Chart(ChartArgs),
     /// Open the interactive previewer (the default command).
     #[cfg(feature = "gui")]
     View(ViewArgs),
@@ -99,6 +103,51 @@ struct RenderArgs {
     settings_from: Option<PathBuf>,
 }
 
+#[derive(clap::Args, Debug)]
+struct ChartArgs {
+    /// The scene file (TOML).
+    scene: PathBuf,
+    /// The chart (PNG). Default: the scene's name with -chart.png, in the current directory.
+    /// The reference image is cached beside it.
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Also write every run here, as CSV.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// The samplers to chart, comma-separated (default: all four).
+    #[arg(long, value_delimiter = ',', value_parser = sampler_name)]
+    samplers: Vec<SamplerKind>,
+    /// The largest sample count; counts run 1, 2, 4, ... up to it.
+    #[arg(long, default_value_t = 256, value_parser = clap::value_parser!(u32).range(1..=65536))]
+    max_samples: u32,
+    /// Renders (seeds 1 to K) at each count.
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..=64))]
+    seeds: u64,
+    /// A reference image (linear EXR at the chart's size) instead of rendering one at 16
+    /// times --max-samples.
+    #[arg(long)]
+    reference: Option<PathBuf>,
+    /// What the curves compare: every sampler, at equal time.
+    #[arg(long, value_enum, default_value_t = Compare::Samplers)]
+    compare: Compare,
+    /// Worker threads (default: one per core), at most 256.
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=MAX_THREADS))]
+    threads: Option<u16>,
+    /// Image width in pixels (overrides [render] width).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    width: Option<u32>,
+    /// Image height in pixels (overrides [render] height).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    height: Option<u32>,
+}
+
+/// The choices `penumbra chart --compare` charts, one curve per setting.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum Compare {
+    /// One curve per sampler (--samplers).
+    Samplers,
+}
+
 fn sampler_name(s: &str) -> Result<SamplerKind, String> {
     SamplerKind::from_name(s).ok_or_else(|| {
         let names: Vec<&str> = SamplerKind::ALL.iter().map(|(_, n)| *n).collect();
@@ -120,6 +169,7 @@ pub fn main() -> ExitCode {
     }
     let result = match cli.command {
         Some(Command::Render(args)) => render(args),
+        Some(Command::Chart(args)) => chart(args),
         #[cfg(feature = "gui")]
         Some(Command::View(args)) => return view(args),
         #[cfg(feature = "gui")]
@@ -193,10 +243,7 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
         eprintln!("warning: {}: {w}", args.scene.display());
     }
     check_outputs(&args, &output, &scene)?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads.map_or(0, usize::from))
-        .build()
-        .map_err(|e| Failure::Input(format!("--threads: {e}")))?;
+    let pool = thread_pool(args.threads)?;
     let threads = pool.current_num_threads();
     let estimate = Estimate::render(&scene, format);
     if let Some(limit) = Limit::current(args.max_memory) {
@@ -243,6 +290,179 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+fn chart(args: ChartArgs) -> Result<(), Failure> {
+    let mut scene = scene::load(&args.scene).map_err(|e| Failure::Input(e.to_string()))?;
+    let s = &mut scene.settings;
+    (s.width, s.height) = (
+        args.width.unwrap_or(s.width),
+        args.height.unwrap_or(s.height),
+    );
+    RenderSettings::check_size(s.width, s.height)
+        .map_err(|e| Failure::Input(format!("--width/--height: {e}")))?;
+    let size = (s.width, s.height);
+    let mut samplers = args.samplers.clone();
+    if samplers.is_empty() {
+        samplers = SamplerKind::ALL.iter().map(|(k, _)| *k).collect();
+    }
+    samplers.dedup();
+    let curves: Vec<chart::Curve> = samplers
+        .iter()
+        .map(|&k| chart::Curve {
+            setting: k.name().to_string(),
+            sampler: k,
+        })
+        .collect();
+    let output = args
+        .output
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("{}-chart.png", scene.name)));
+    if ImageFormat::from_path(&output) != Ok(ImageFormat::Png) {
+        return Err(Failure::Input(format!(
+            "{}: a chart is written as PNG; name it .png",
+            output.display()
+        )));
+    }
+    let ref_samples = chart::reference_samples(args.max_samples);
+    let cache = chart::reference_cache(&output, &chart::reference_key(&scene, ref_samples));
+    let render_reference = args.reference.is_none() && !cache.is_file();
+    let mut outputs = vec![("-o", output.as_path())];
+    outputs.extend(args.csv.as_deref().map(|c| ("--csv", c)));
+    if render_reference {
+        outputs.push(("the reference cache", cache.as_path()));
+    }
+    let mut inputs: Vec<PathBuf> = scene.sources.iter().map(|s| s.path.clone()).collect();
+    inputs.extend(args.reference.iter().cloned());
+    crate::files::check_outputs(&outputs, &inputs).map_err(Failure::Output)?;
+    let pool = thread_pool(args.threads)?;
+    let threads = pool.current_num_threads();
+    if let Some(limit) = Limit::current(None) {
+        let estimate = Estimate::render(&scene, ImageFormat::Exr);
+        estimate.check(&limit, threads).map_err(Failure::Input)?;
+    }
+    let bvh = std::sync::Arc::new(crate::bvh::Bvh::build(
+        &scene.primitives,
+        scene.camera.shutter,
+    ));
+    let runs_passes = chart::total_passes(curves.len(), args.max_samples, args.seeds);
+    let bar = progress_bar(
+        runs_passes
+            + if render_reference {
+                ref_samples as u64
+            } else {
+                0
+            },
+    );
+    let tick = || bar.inc(1);
+    let reference = match (&args.reference, render_reference) {
+        (Some(path), _) => chart::read_reference(path, size)
+            .map_err(|e| Failure::Input(format!("--reference {}: {e}", path.display())))?,
+        (None, false) => {
+            bar.suspend(|| eprintln!("reference: reusing {}", cache.display()));
+            chart::read_reference(&cache, size)
+                .map_err(|e| Failure::Input(format!("{}: {e}", cache.display())))?
+        }
+        (None, true) => {
+            bar.suspend(|| {
+                eprintln!(
+                    "reference: rendering {ref_samples} samples into {}",
+                    cache.display()
+                )
+            });
+            bar.set_message("reference");
+            let pixels = pool
+                .install(|| chart::render_reference(&scene, &bvh, ref_samples, &tick))
+                .map_err(Failure::Input)?;
+            let image = Image {
+                width: size.0,
+                height: size.1,
+                pixels: &pixels,
+                exposure: 1.0,
+            };
+            write_image(&cache, image, &[]).map_err(Failure::Output)?;
+            for stale in chart::stale_references(&output, &cache) {
+                let _ = std::fs::remove_file(stale);
+            }
+            pixels
+        }
+    };
+    bar.set_message("runs");
+    let runs = pool
+        .install(|| {
+            chart::measure(
+                &scene,
+                &bvh,
+                &reference,
+                (&curves, args.max_samples, args.seeds),
+                &tick,
+            )
+        })
+        .map_err(Failure::Input)?;
+    bar.finish_and_clear();
+    if let Some(csv) = &args.csv {
+        write_output(csv, |w| w.write_all(chart::csv(&runs).as_bytes()))
+            .map_err(|e| Failure::Output(format!("{}: cannot write: {e}", csv.display())))?;
+    }
+    let lines: Vec<(String, Vec<chart::Point>)> = curves
+        .iter()
+        .map(|c| (c.setting.clone(), chart::points(&runs, &c.setting)))
+        .collect();
+    let title = format!(
+        "{}: {} x {}, {threads} thread(s), {} seed(s), reference {ref_samples} spp",
+        scene.name, size.0, size.1, args.seeds
+    );
+    const CHART: (u32, u32) = (1280, 560);
+    let rgb = crate::plot::draw(&lines, &title, CHART).map_err(Failure::Output)?;
+    crate::output::write_rgb8_png(&output, CHART, &rgb, &[]).map_err(Failure::Output)?;
+    print_summary(&lines);
+    Ok(())
+}
+
+/// One line per curve on stdout: the fitted slopes and where the largest count ended.
+fn print_summary(lines: &[(String, Vec<chart::Point>)]) {
+    for (name, points) in lines {
+        let slope = |x: &dyn Fn(&chart::Point) -> f64| {
+            let pairs: Vec<(f64, f64)> = points.iter().map(|p| (x(p), p.rmse)).collect();
+            chart::log_log_slope(&pairs).map_or("-".into(), |s| format!("{s:.3}"))
+        };
+        let Some(last) = points.last() else { continue };
+        let estimate = last.estimated_rmse.map_or(String::new(), |e| {
+            format!(", estimate / truth {:.2}", e / last.rmse)
+        });
+        println!(
+            "{name}: slope {} against samples, {} against seconds; {} spp: RMSE {:.3e} in {:.3} s{estimate}",
+            slope(&|p| p.samples as f64),
+            slope(&|p| p.seconds),
+            last.samples,
+            last.rmse,
+            last.seconds
+        );
+    }
+}
+
+fn thread_pool(threads: Option<u16>) -> Result<rayon::ThreadPool, Failure> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.map_or(0, usize::from))
+        .build()
+        .map_err(|e| Failure::Input(format!("--threads: {e}")))
+}
+
+/// A progress bar on stderr when it is a terminal, hidden otherwise.
+fn progress_bar(len: u64) -> ProgressBar {
+    let bar = ProgressBar::with_draw_target(
+        Some(len),
+        if std::io::stderr().is_terminal() {
+            ProgressDrawTarget::stderr()
+        } else {
+            ProgressDrawTarget::hidden()
+        },
+    );
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} pass {pos}/{len} {msg} ETA {eta}")
+            .expect("the template is valid"),
+    );
+    bar
+}
+
 /// Says on stderr how the scene differs from the one a `--settings-from` image was made from:
 /// its settings then describe another scene, and the image will not be reproduced.
 fn warn_of_other_scene(png: &Path, snapshot: &Snapshot, scene: &scene::Scene) {
@@ -282,18 +502,7 @@ fn apply_overrides(s: &mut RenderSettings, args: &RenderArgs) -> Result<(), Fail
 
 /// Runs `passes` passes (at most the target) with a progress bar on a terminal's stderr.
 fn run_passes(session: &mut RenderSession, passes: u32) {
-    let bar = ProgressBar::with_draw_target(
-        Some(passes as u64),
-        if std::io::stderr().is_terminal() {
-            ProgressDrawTarget::stderr()
-        } else {
-            ProgressDrawTarget::hidden()
-        },
-    );
-    bar.set_style(
-        ProgressStyle::with_template("{bar:30} pass {pos}/{len} {msg} ETA {eta}")
-            .expect("the template is valid"),
-    );
+    let bar = progress_bar(passes as u64);
     while session.film().passes() < passes {
         session.run_pass(&|| false);
         let stats = session.stats();

@@ -15,6 +15,7 @@
 pub mod app;
 pub mod bvh;
 pub mod camera;
+pub mod chart;
 pub mod cli;
 pub mod color;
 pub mod driver;
@@ -28,6 +29,7 @@ pub mod math;
 pub mod memory;
 pub mod metric;
 pub mod output;
+pub mod plot;
 pub mod render;
 pub mod sampling;
 pub mod scene;

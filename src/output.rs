@@ -175,13 +175,34 @@ pub fn write_image(path: &Path, image: Image, metadata: &[(String, String)]) -> 
     .map_err(|e| format!("{}: cannot write: {e}", path.display()))
 }
 
+/// Writes 8-bit sRGB `rgb` rows (`width x height`, three bytes a pixel) to `path` as PNG,
+/// with `metadata` in text chunks: for images made elsewhere than the film (charts).
+pub fn write_rgb8_png(
+    path: &Path,
+    (width, height): (u32, u32),
+    rgb: &[u8],
+    metadata: &[(String, String)],
+) -> Result<(), String> {
+    write_output(path, |w| encode_png(w, (width, height), rgb, metadata))
+        .map_err(|e| format!("{}: cannot write: {e}", path.display()))
+}
+
 fn write_png(w: &mut impl Write, image: Image, metadata: &[(String, String)]) -> io::Result<()> {
     let data: Vec<u8> = image
         .pixels
         .iter()
         .flat_map(|&c| to_srgb8(c, image.exposure))
         .collect();
-    let mut enc = png::Encoder::new(w, image.width, image.height);
+    encode_png(w, (image.width, image.height), &data, metadata)
+}
+
+fn encode_png(
+    w: &mut impl Write,
+    (width, height): (u32, u32),
+    data: &[u8],
+    metadata: &[(String, String)],
+) -> io::Result<()> {
+    let mut enc = png::Encoder::new(w, width, height);
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
     enc.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
@@ -195,7 +216,7 @@ fn write_png(w: &mut impl Write, image: Image, metadata: &[(String, String)]) ->
         .map_err(io::Error::other)?;
     }
     let mut writer = enc.write_header().map_err(io::Error::other)?;
-    writer.write_image_data(&data).map_err(io::Error::other)?;
+    writer.write_image_data(data).map_err(io::Error::other)?;
     writer.finish().map_err(io::Error::other)
 }
 

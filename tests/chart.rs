@@ -1,0 +1,209 @@
+//! `penumbra chart` end to end: the CSV's rows and columns, the convergence slopes its data
+//! shows, the chart image, the reference cache and its invalidation, and bad flags.
+
+mod common;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn chart(args: &[&str], cwd: &Path) -> (Output, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_penumbra"))
+        .arg("chart")
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    (out, err)
+}
+
+fn setup(tag: &str) -> PathBuf {
+    let d = common::fresh_dir("chart", tag);
+    std::fs::write(d.join("edges.toml"), common::EDGE_SCENE).unwrap();
+    d
+}
+
+fn files(d: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+/// Least-squares log-log slope of the root mean square RMSE over seeds against samples,
+/// for one sampler, from the CSV's own columns.
+fn slope(csv: &str, sampler: &str) -> f64 {
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (s, n, e) = (col("sampler"), col("samples"), col("rmse"));
+    let mut by_count: std::collections::BTreeMap<u32, Vec<f64>> = Default::default();
+    for line in csv.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        if f[s] == sampler {
+            let rmse: f64 = f[e].parse().unwrap();
+            by_count
+                .entry(f[n].parse().unwrap())
+                .or_default()
+                .push(rmse * rmse);
+        }
+    }
+    let (xs, ys): (Vec<f64>, Vec<f64>) = by_count
+        .iter()
+        .filter(|(&n, _)| n >= 4)
+        .map(|(&n, sq)| (n as f64, (sq.iter().sum::<f64>() / sq.len() as f64).sqrt()))
+        .unzip();
+    common::log_log_slope(&xs, &ys)
+}
+
+#[test]
+fn a_chart_of_every_sampler_with_its_data_and_a_cached_reference() {
+    let d = setup("full");
+    let args = [
+        "edges.toml",
+        "-o",
+        "c.png",
+        "--csv",
+        "c.csv",
+        "--max-samples",
+        "256",
+        "--seeds",
+        "4",
+    ];
+    let (out, err) = chart(&args, &d);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("reference: rendering 4096 samples"), "{err}");
+    let csv = std::fs::read_to_string(d.join("c.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "setting,sampler,samples,seed,seconds,rays,rmse,rel_rmse,estimated_rmse"
+    );
+    // 4 samplers x 9 counts (1 .. 256) x 4 seeds.
+    assert_eq!(lines.count(), 4 * 9 * 4);
+    // Independent samples converge as N^-1/2; stratified ones faster at the edge and in the
+    // penumbra.
+    let random = slope(&csv, "random");
+    assert!((random + 0.5).abs() < 0.1, "random slope {random}");
+    for sampler in ["jittered", "sobol"] {
+        let s = slope(&csv, sampler);
+        assert!(s < random - 0.08, "{sampler} slope {s} vs random {random}");
+    }
+    let png = image::open(d.join("c.png")).unwrap().into_rgb8();
+    assert_eq!(png.dimensions(), (1280, 560));
+    let colours: std::collections::HashSet<[u8; 3]> = png.pixels().map(|p| p.0).collect();
+    assert!(
+        colours.len() > 50,
+        "a blank chart: {} colours",
+        colours.len()
+    );
+    let cached: Vec<String> = files(&d)
+        .into_iter()
+        .filter(|f| f.ends_with(".exr"))
+        .collect();
+    assert_eq!(cached.len(), 1, "{cached:?}");
+    assert_eq!(
+        files(&d).len(),
+        4,
+        "scene, chart, CSV, reference; no temporaries"
+    );
+
+    // Nothing changed: the reference is reused.
+    let (out, err) = chart(&args, &d);
+    assert!(
+        out.status.success() && err.contains("reference: reusing"),
+        "{err}"
+    );
+    // The scene file changed (a comment is a change of content): a new reference, and the
+    // old one is gone.
+    let mut src = common::EDGE_SCENE.to_string();
+    src.push_str("# edited\n");
+    std::fs::write(d.join("edges.toml"), src).unwrap();
+    let (out, err) = chart(&args, &d);
+    assert!(
+        out.status.success() && err.contains("reference: rendering"),
+        "{err}"
+    );
+    let now: Vec<String> = files(&d)
+        .into_iter()
+        .filter(|f| f.ends_with(".exr"))
+        .collect();
+    assert_eq!(now.len(), 1, "{now:?}");
+    assert_ne!(now, cached);
+}
+
+#[test]
+fn a_change_in_a_file_the_scene_reads_renders_a_new_reference() {
+    let d = setup("texture");
+    let texture = |v: u8| {
+        let mut ppm = b"P6\n2 2\n255\n".to_vec();
+        ppm.extend([v; 12]);
+        std::fs::write(d.join("t.ppm"), ppm).unwrap();
+    };
+    texture(200);
+    let src = common::EDGE_SCENE.replace(
+        "[materials.white]\ncolor = [0.8, 0.8, 0.8]",
+        "[materials.white]\ntexture = \"t.ppm\"",
+    );
+    std::fs::write(d.join("edges.toml"), src).unwrap();
+    let args = ["edges.toml", "--max-samples", "4", "--seeds", "1"];
+    let (out, err) = chart(&args, &d);
+    assert!(
+        out.status.success() && err.contains("rendering 64 samples"),
+        "{err}"
+    );
+    assert!(d.join("edges-chart.png").is_file(), "the default name");
+    // A reference given by hand is read, never rendered; one of another size is refused.
+    let given = files(&d).into_iter().find(|f| f.ends_with(".exr")).unwrap();
+    let mut with = args.to_vec();
+    with.extend(["-o", "given.png", "--reference", &given]);
+    let (out, err) = chart(&with, &d);
+    assert!(out.status.success() && !err.contains("reference:"), "{err}");
+    with.extend(["--width", "16"]);
+    let (out, err) = chart(&with, &d);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("the reference is 32 x 32, the chart renders 16 x 32"),
+        "{err}"
+    );
+    let (_, err) = chart(&args, &d);
+    assert!(err.contains("reusing"), "{err}");
+    texture(100);
+    let (_, err) = chart(&args, &d);
+    assert!(err.contains("rendering"), "{err}");
+}
+
+#[test]
+fn bad_flags_and_outputs_are_refused_before_any_work() {
+    let d = setup("bad");
+    let cases: [(&[&str], i32, &str); 6] = [
+        (
+            &["edges.toml", "--samplers", "jittered,halton"],
+            2,
+            "unknown sampler `halton`",
+        ),
+        (&["edges.toml", "--max-samples", "0"], 2, "--max-samples"),
+        (&["edges.toml", "--seeds", "100"], 2, "--seeds"),
+        (
+            &["edges.toml", "-o", "c.jpg"],
+            2,
+            "a chart is written as PNG",
+        ),
+        (&["edges.toml", "--csv", "edges.toml"], 1, "edges.toml"),
+        (
+            &["edges.toml", "--reference", "missing.exr"],
+            2,
+            "--reference missing.exr",
+        ),
+    ];
+    for (args, code, text) in cases {
+        let (out, err) = chart(args, &d);
+        assert_eq!(out.status.code(), Some(code), "{args:?}: {err}");
+        assert!(err.contains(text), "{args:?}: {err}");
+    }
+    assert_eq!(files(&d), ["edges.toml"], "nothing written");
+    assert_eq!(
+        std::fs::read_to_string(d.join("edges.toml")).unwrap(),
+        common::EDGE_SCENE
+    );
+}
