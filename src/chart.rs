@@ -31,6 +31,32 @@ pub struct Curve {
     pub setting: String,
     /// The sampler its runs use.
     pub sampler: SamplerKind,
+    /// Reflection rays at the first hit, where the curve sets them (else the scene's).
+    pub reflection_rays: Option<u32>,
+    /// Shadow rays per light at the first hit, where the curve sets them.
+    pub shadow_rays: Option<u32>,
+}
+
+impl Curve {
+    /// The curve of `sampler` with the scene's other settings.
+    pub fn sampler(sampler: SamplerKind) -> Self {
+        Self {
+            setting: sampler.name().to_string(),
+            sampler,
+            reflection_rays: None,
+            shadow_rays: None,
+        }
+    }
+
+    /// The scene with this curve's settings, `samples` and `seed`.
+    fn apply(&self, scene: &Scene, samples: u32, seed: u64) -> Scene {
+        let mut scene = scene.clone();
+        let s = &mut scene.settings;
+        (s.sampler, s.samples, s.seed) = (self.sampler, samples, seed);
+        s.reflection_rays = self.reflection_rays.unwrap_or(s.reflection_rays);
+        s.shadow_rays = self.shadow_rays.unwrap_or(s.shadow_rays);
+        scene
+    }
 }
 
 /// One render of the chart's data.
@@ -91,17 +117,15 @@ pub fn reference_key(scene: &Scene, samples: u32) -> String {
         })
 }
 
-/// Renders `scene` with `sampler`, `samples` and `seed` on the current rayon pool over the
-/// shared hierarchy; `pass_done` is told after every pass.
+/// Renders `scene` as `curve` sets it, with `samples` and `seed`, on the current rayon pool
+/// over the shared hierarchy; `pass_done` is told after every pass.
 fn render(
     scene: &Scene,
     bvh: &Arc<Bvh>,
-    (sampler, samples, seed): (SamplerKind, u32, u64),
+    (curve, samples, seed): (&Curve, u32, u64),
     pass_done: &dyn Fn(),
 ) -> Result<RenderSession, String> {
-    let mut scene = scene.clone();
-    let s = &mut scene.settings;
-    (s.sampler, s.samples, s.seed) = (sampler, samples, seed);
+    let scene = curve.apply(scene, samples, seed);
     let mut session = RenderSession::with_bvh(scene, Arc::clone(bvh))?;
     while !session.is_done() {
         session.run_pass(&|| false);
@@ -110,19 +134,16 @@ fn render(
     Ok(session)
 }
 
-/// The reference image: `samples` jittered samples at a seed no run uses.
+/// The reference image: `samples` jittered samples of the scene as it is, at a seed no run
+/// uses.
 pub fn render_reference(
     scene: &Scene,
     bvh: &Arc<Bvh>,
     samples: u32,
     pass_done: &dyn Fn(),
 ) -> Result<Vec<Rgb>, String> {
-    let session = render(
-        scene,
-        bvh,
-        (SamplerKind::Jittered, samples, REFERENCE_SEED),
-        pass_done,
-    )?;
+    let curve = Curve::sampler(SamplerKind::Jittered);
+    let session = render(scene, bvh, (&curve, samples, REFERENCE_SEED), pass_done)?;
     Ok(session.film().resolve())
 }
 
@@ -204,13 +225,13 @@ pub fn measure(
     // One untimed pass first: the pool's threads and the caches warm up on it, not on the
     // first curve's first run.
     if let Some(first) = curves.first() {
-        render(scene, bvh, (first.sampler, 1, 0), &|| {})?;
+        render(scene, bvh, (first, 1, 0), &|| {})?;
     }
     let mut runs = Vec::new();
     for curve in curves {
         for samples in counts(max_samples) {
             for seed in 1..=seeds {
-                let session = render(scene, bvh, (curve.sampler, samples, seed), pass_done)?;
+                let session = render(scene, bvh, (curve, samples, seed), pass_done)?;
                 let film = session.film();
                 let rmse = luminance_rmse(&film.resolve(), reference);
                 let stats = session.stats();

@@ -127,7 +127,8 @@ struct ChartArgs {
     /// times --max-samples.
     #[arg(long)]
     reference: Option<PathBuf>,
-    /// What the curves compare: every sampler, at equal time.
+    /// What the curves compare, everything else fixed: every sampler, or 1, 4 and 20
+    /// reflection or shadow rays at the first hit.
     #[arg(long, value_enum, default_value_t = Compare::Samplers)]
     compare: Compare,
     /// Worker threads (default: one per core), at most 256.
@@ -146,6 +147,48 @@ struct ChartArgs {
 enum Compare {
     /// One curve per sampler (--samplers).
     Samplers,
+    /// reflection_rays = 1, 4, 20 at the first hit, with the first of --samplers (or the
+    /// scene's sampler).
+    ReflectionRays,
+    /// shadow_rays = 1, 4, 20 per light at the first hit, likewise.
+    ShadowRays,
+}
+
+/// The budgets `--compare reflection-rays` and `shadow-rays` chart: Cook's one ray a
+/// sample, and the paper's 20 a hit.
+const RAY_BUDGETS: [u32; 3] = [1, 4, 20];
+
+/// The curves of `compare`.
+fn curves(compare: Compare, samplers: &[SamplerKind], scene: &scene::Scene) -> Vec<chart::Curve> {
+    if compare == Compare::Samplers {
+        let mut samplers = samplers.to_vec();
+        if samplers.is_empty() {
+            samplers = SamplerKind::ALL.iter().map(|(k, _)| *k).collect();
+        }
+        samplers.dedup();
+        return samplers.into_iter().map(chart::Curve::sampler).collect();
+    }
+    let sampler = samplers.first().copied().unwrap_or(scene.settings.sampler);
+    RAY_BUDGETS
+        .iter()
+        .map(|&k| {
+            let (reflection, shadow) = match compare {
+                Compare::ReflectionRays => (Some(k), None),
+                _ => (None, Some(k)),
+            };
+            let name = if reflection.is_some() {
+                "reflection_rays"
+            } else {
+                "shadow_rays"
+            };
+            chart::Curve {
+                setting: format!("{name}={k}"),
+                reflection_rays: reflection,
+                shadow_rays: shadow,
+                ..chart::Curve::sampler(sampler)
+            }
+        })
+        .collect()
 }
 
 fn sampler_name(s: &str) -> Result<SamplerKind, String> {
@@ -300,18 +343,7 @@ fn chart(args: ChartArgs) -> Result<(), Failure> {
     RenderSettings::check_size(s.width, s.height)
         .map_err(|e| Failure::Input(format!("--width/--height: {e}")))?;
     let size = (s.width, s.height);
-    let mut samplers = args.samplers.clone();
-    if samplers.is_empty() {
-        samplers = SamplerKind::ALL.iter().map(|(k, _)| *k).collect();
-    }
-    samplers.dedup();
-    let curves: Vec<chart::Curve> = samplers
-        .iter()
-        .map(|&k| chart::Curve {
-            setting: k.name().to_string(),
-            sampler: k,
-        })
-        .collect();
+    let curves = curves(args.compare, &args.samplers, &scene);
     let output = args
         .output
         .clone()

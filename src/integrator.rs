@@ -1,14 +1,20 @@
-//! Radiance along one ray, Cook-style: direct light from every sphere light by one shadow
-//! ray each, a constant ambient term on diffuse surfaces, one glossy reflection ray and one
-//! glossy transmission ray, each distributed over the material's cone, recursively to
-//! `max_depth`. Shadow rays treat every surface, glass included, as opaque. Below the
-//! camera ray's hit, a dielectric follows one of its two rays at random (see
-//! `one_branch`), so the rays of a sample grow linearly with depth.
+//! Radiance along one ray, Cook-style: direct light from every sphere light by shadow rays,
+//! a constant ambient term on diffuse surfaces, glossy reflection and glossy transmission
+//! rays, each distributed over the material's cone, recursively to `max_depth`. Shadow rays
+//! treat every surface, glass included, as opaque. Below the camera ray's hit, a dielectric
+//! follows one of its two rays at random (see `one_branch`), so the rays of a sample grow
+//! linearly with depth.
+//!
+//! The camera ray's first hit traces `shadow_rays` shadow rays per light and
+//! `reflection_rays` reflection (and as many transmission) rays, and averages them, as the
+//! paper's 20 light and 20 reflection rays per hit; every deeper hit traces one of each,
+//! so a sample costs about `1 + L k_s + 2 k_r` rays more than with one each, not a power.
 //!
 //! Sample dimensions are fixed by role, so that dimension `d` means the same thing in every
 //! pass (which is what keeps each dimension stratified): 0 is the pixel area, 1 the lens,
-//! 2 the shutter time; bounce `b` uses `3 + b (L + 2) + i` for light `i` of `L`, then the
-//! reflection and the transmission lobe. Dimensions an effect does not use are never drawn.
+//! 2 the shutter time; each bounce then has a block (see [`Block`]): one dimension per
+//! shadow ray of each light, then the reflection and the transmission rays. Dimensions an
+//! effect does not use are never drawn.
 
 use crate::bvh::Bvh;
 use crate::color::Rgb;
@@ -59,6 +65,57 @@ impl AddAssign for RayCounts {
     }
 }
 
+/// The sample dimensions of one bounce, and how many rays of each kind it traces.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Block {
+    base: u32,
+    lights: u32,
+    shadow: u32,
+    lobes: u32,
+}
+
+impl Block {
+    /// The block of bounce `depth` (0: the camera ray's hit) in `scene`.
+    fn of(scene: &Scene, depth: u32) -> Self {
+        let lights = scene.lights.len() as u32;
+        let s = &scene.settings;
+        let first = Self {
+            base: 3,
+            lights,
+            shadow: s.shadow_rays,
+            lobes: s.reflection_rays,
+        };
+        if depth == 0 {
+            return first;
+        }
+        Self {
+            base: first.end() + (depth - 1) * (lights + 2),
+            lights,
+            shadow: 1,
+            lobes: 1,
+        }
+    }
+
+    fn end(&self) -> u32 {
+        self.base + self.lights * self.shadow + 2 * self.lobes
+    }
+
+    /// Shadow ray `j` of light `i`.
+    fn light(&self, i: u32, j: u32) -> u32 {
+        self.base + i * self.shadow + j
+    }
+
+    /// Reflection ray `j`.
+    fn reflect(&self, j: u32) -> u32 {
+        self.base + self.lights * self.shadow + j
+    }
+
+    /// Transmission ray `j`.
+    fn transmit(&self, j: u32) -> u32 {
+        self.reflect(self.lobes) + j
+    }
+}
+
 /// What the integrator reads: the scene's shading data and the hierarchy.
 #[derive(Clone, Copy)]
 pub struct Integrator<'a> {
@@ -88,13 +145,12 @@ impl Integrator<'_> {
             return self.scene.settings.background;
         };
         let m = &self.scene.materials[hit.material as usize];
-        let lights = self.scene.lights.len() as u32;
-        let base = 3 + depth * (lights + 2);
+        let block = Block::of(self.scene, depth);
         let mut l = Rgb::ZERO;
         if m.diffuse > 0.0 {
             let albedo = self.albedo(m, &hit);
             l += albedo * self.scene.settings.ambient;
-            l += albedo * FRAC_1_PI * self.direct(&hit, base, sampler, counts);
+            l += albedo * FRAC_1_PI * self.direct(&hit, &block, sampler, counts);
         }
         if depth >= self.scene.settings.max_depth || (m.reflect == 0.0 && m.transmit == 0.0) {
             return l;
@@ -112,34 +168,57 @@ impl Integrator<'_> {
         let transmitted = refracted
             .filter(|_| fresnel < 1.0)
             .map(|axis| (axis, m.color * (m.transmit * (1.0 - fresnel))));
-        let lobe_u = sampler.get_2d(base + lights);
         let both = depth > 0 && reflect_weight != Rgb::ZERO;
         if let Some((axis, transmit_weight)) = transmitted.filter(|_| both) {
             return l + self.one_branch(
                 (m, &hit, ray),
                 [reflect_weight, transmit_weight],
                 axis,
-                lobe_u,
+                sampler.get_2d(block.reflect(0)),
                 depth,
                 sampler,
                 counts,
             );
         }
-        if reflect_weight != Rgb::ZERO {
-            let axis = mirror(ray.dir, hit.shading_normal);
-            if let Some(r) = self.lobe(m, &hit, axis, lobe_u, true, depth, sampler, counts) {
-                counts.reflection += 1;
-                l += reflect_weight * r;
-            }
-        }
-        if let Some((axis, weight)) = transmitted {
-            let u = sampler.get_2d(base + lights + 1);
-            if let Some(t) = self.lobe(m, &hit, axis, u, false, depth, sampler, counts) {
-                counts.transmission += 1;
-                l += weight * t;
-            }
+        let reflected = (reflect_weight != Rgb::ZERO)
+            .then(|| (mirror(ray.dir, hit.shading_normal), reflect_weight, true));
+        let refracted = transmitted.map(|(axis, weight)| (axis, weight, false));
+        for (axis, weight, above) in reflected.into_iter().chain(refracted) {
+            l += weight * self.lobes(m, (&hit, axis, above), &block, depth, sampler, counts);
         }
         l
+    }
+
+    /// The mean radiance of the block's reflection rays (`above`) or transmission rays
+    /// around `axis`; a ray on the wrong side of the surface counts as black (see
+    /// [`Self::lobe`]).
+    fn lobes(
+        &self,
+        m: &Material,
+        (hit, axis, above): (&Hit, Dir3, bool),
+        block: &Block,
+        depth: u32,
+        sampler: &PixelSampler,
+        counts: &mut RayCounts,
+    ) -> Rgb {
+        let mut sum = Rgb::ZERO;
+        for j in 0..block.lobes {
+            let dim = if above {
+                block.reflect(j)
+            } else {
+                block.transmit(j)
+            };
+            let u = sampler.get_2d(dim);
+            if let Some(r) = self.lobe(m, hit, axis, u, above, depth, sampler, counts) {
+                if above {
+                    counts.reflection += 1;
+                } else {
+                    counts.transmission += 1;
+                }
+                sum += r;
+            }
+        }
+        sum / block.lobes as f32
     }
 
     /// Below the first hit a dielectric follows one branch, reflection or transmission,
@@ -210,27 +289,37 @@ impl Integrator<'_> {
         base * m.diffuse
     }
 
-    /// Irradiance at `hit` from all lights (one shadow ray each), before the `albedo / pi`.
-    fn direct(&self, hit: &Hit, base: u32, sampler: &PixelSampler, counts: &mut RayCounts) -> Rgb {
+    /// Irradiance at `hit` from all lights (the block's shadow rays per light, averaged),
+    /// before the `albedo / pi`.
+    fn direct(
+        &self,
+        hit: &Hit,
+        block: &Block,
+        sampler: &PixelSampler,
+        counts: &mut RayCounts,
+    ) -> Rgb {
         let mut e = Rgb::ZERO;
         for (i, light) in self.scene.lights.iter().enumerate() {
-            let Some(s) = light.sample(hit.point, sampler.get_2d(base + i as u32)) else {
-                continue;
-            };
-            // The light must be above the geometric surface (else the shadow ray would
-            // start below it) and in front of the shading normal.
-            let cos = s.dir.dot(hit.shading_normal);
-            if cos <= 0.0 || s.dir.dot(hit.normal) <= 0.0 {
-                continue;
-            }
-            counts.shadow += 1;
-            let shadow = hit.spawn(s.dir);
-            // The offset origin is closer to the light than the hit point was, never further.
-            if !self.bvh.occluded(&shadow, s.distance) {
-                e += s.weight * cos;
+            for j in 0..block.shadow {
+                let u = sampler.get_2d(block.light(i as u32, j));
+                let Some(s) = light.sample(hit.point, u) else {
+                    continue;
+                };
+                // The light must be above the geometric surface (else the shadow ray would
+                // start below it) and in front of the shading normal.
+                let cos = s.dir.dot(hit.shading_normal);
+                if cos <= 0.0 || s.dir.dot(hit.normal) <= 0.0 {
+                    continue;
+                }
+                counts.shadow += 1;
+                let shadow = hit.spawn(s.dir);
+                // The offset origin is closer to the light than the hit point, never further.
+                if !self.bvh.occluded(&shadow, s.distance) {
+                    e += s.weight * cos;
+                }
             }
         }
-        e
+        e / block.shadow as f32
     }
 
     /// The emitted radiance of the nearest light surface hit before `t_max`, if any.
@@ -243,5 +332,35 @@ impl Integrator<'_> {
             }
         }
         best.map(|b| b.1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blocks_give_every_ray_a_dimension_of_its_own() {
+        let src = "[render]\nshadow_rays = 3\nreflection_rays = 2\n[camera]\neye = [0, 0, 5]\n\
+                   look_at = [0, 0, 0]\n[materials.m]\n[[lights]]\ncenter = [0, 4, 0]\n\
+                   intensity = 1\n[[lights]]\ncenter = [0, -4, 0]\nintensity = 1\n";
+        let scene = crate::scene::parse(src, std::path::Path::new("t.toml")).unwrap();
+        let mut dims = vec![DIM_PIXEL, DIM_LENS, DIM_TIME];
+        for depth in 0..3 {
+            let b = Block::of(&scene, depth);
+            assert_eq!(b.base as usize, dims.len(), "blocks follow each other");
+            for i in 0..2 {
+                dims.extend((0..b.shadow).map(|j| b.light(i, j)));
+            }
+            dims.extend((0..b.lobes).map(|j| b.reflect(j)));
+            dims.extend((0..b.lobes).map(|j| b.transmit(j)));
+            assert_eq!(b.end() as usize, dims.len());
+        }
+        // 3 x 2 shadow and 2 x 2 lobe rays at the first hit, 2 + 2 at each deeper one.
+        assert_eq!(dims.len(), 3 + 10 + 4 + 4);
+        assert!(
+            dims.iter().enumerate().all(|(i, &d)| d == i as u32),
+            "{dims:?}"
+        );
     }
 }

@@ -108,3 +108,21 @@ fn ambient_on_a_diffuse_surface_is_albedo_times_ambient() {
         assert!((got - want).abs() < 1e-6, "{got} vs {want}");
     }
 }
+
+#[test]
+fn more_shadow_rays_per_hit_keep_the_radiance_and_cost_what_they_say() {
+    // 4 shadow rays a hit, averaged, over 1024 passes: the same 4096 light samples a
+    // pixel, and the same expected radiance; every camera ray's hit traces exactly 4.
+    let src =
+        plane_under_light(1.5, 1.0, [0.0; 3]).replace("[render]\n", "[render]\nshadow_rays = 4\n");
+    let mut s = common::scene(&src);
+    s.settings.samples = 1024;
+    let mut session = penumbra::render::RenderSession::new(s).unwrap();
+    while !session.is_done() {
+        session.run_pass(&|| false).unwrap();
+    }
+    let rays = session.stats().rays;
+    assert_eq!(rays.shadow, 4 * rays.camera);
+    let got = session.film().resolve()[0].x as f64;
+    assert!((got / EXPECTED - 1.0).abs() < 0.01, "{got} vs {EXPECTED}");
+}

@@ -207,3 +207,45 @@ fn bad_flags_and_outputs_are_refused_before_any_work() {
         common::EDGE_SCENE
     );
 }
+
+#[test]
+fn compare_charts_one_curve_per_ray_budget() {
+    let d = setup("compare");
+    let args = [
+        "edges.toml",
+        "--compare",
+        "shadow-rays",
+        "--max-samples",
+        "8",
+        "--seeds",
+        "2",
+        "--csv",
+        "c.csv",
+    ];
+    let (out, err) = chart(&args, &d);
+    assert!(out.status.success(), "{err}");
+    let csv = std::fs::read_to_string(d.join("c.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(
+        rows.len(),
+        3 * 4 * 2,
+        "1, 4 and 20 shadow rays; 1, 2, 4, 8 samples; 2 seeds"
+    );
+    let rays = |setting: &str| -> u64 {
+        rows.iter()
+            .filter(|r| r[0] == setting && r[2] == "8")
+            .map(|r| r[5].parse::<u64>().unwrap())
+            .sum()
+    };
+    for r in &rows {
+        assert_eq!(r[1], "jittered", "the scene's sampler: {r:?}");
+    }
+    // Most camera rays hit a lit surface: 20 shadow rays there cost far more than one.
+    let (one, twenty) = (rays("shadow_rays=1"), rays("shadow_rays=20"));
+    assert!(twenty > 5 * one, "{one} rays with 1, {twenty} with 20");
+    assert!(rays("shadow_rays=4") > one);
+}

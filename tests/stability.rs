@@ -164,6 +164,35 @@ fn choosing_one_glass_branch_keeps_the_expected_radiance() {
 }
 
 #[test]
+fn more_reflection_rays_at_the_first_hit_keep_the_expected_radiance() {
+    // 4 reflection and 4 transmission rays at the camera ray's hit, one branch below it:
+    // still R + c^2 (1 - R), and the first hit's 8 rays are all the branching there is.
+    let r = 0.04f64;
+    for (c, samples, tolerance) in [(1.0f32, 16, 1e-5), (0.5, 256, 0.01)] {
+        let src = glass_furnace(c).replace("[render]\n", "[render]\nreflection_rays = 4\n");
+        let mut s = common::scene(&src);
+        (s.settings.samples, s.settings.seed) = (samples, 9);
+        let mut session = penumbra::render::RenderSession::new(s).unwrap();
+        while !session.is_done() {
+            session.run_pass(&|| false).unwrap();
+        }
+        let img = session.film().resolve();
+        let mean = img.iter().map(|p| p.x as f64).sum::<f64>() / img.len() as f64;
+        let want = r + (c as f64).powi(2) * (1.0 - r);
+        assert!(
+            (mean - want).abs() < tolerance,
+            "c = {c}: mean {mean}, expected {want}"
+        );
+        let rays = session.stats().rays;
+        let per_camera = (rays.reflection + rays.transmission) as f64 / rays.camera as f64;
+        assert!(
+            (8.0..8.0 + 64.0).contains(&per_camera),
+            "8 at the first hit, at most one a bounce below: {per_camera}"
+        );
+    }
+}
+
+#[test]
 fn a_camera_looking_straight_down_sees_the_floor() {
     // With the default up, the view basis used to degenerate to NaN: every ray missed.
     let src = "[render]\nwidth = 8\nheight = 8\n[camera]\neye = [0, 5, 0]\nlook_at = [0, 0, 0]\n\

@@ -9,6 +9,8 @@
 //! samples = 16             # samples per pixel = progressive passes (default 16)
 //! sampler = "jittered"     # jittered | random (default jittered)
 //! max_depth = 5            # reflection recursion limit (default 5)
+//! reflection_rays = 1      # reflection (and transmission) rays at the first hit (1..64)
+//! shadow_rays = 1          # shadow rays per light at the first hit (1..64)
 //! background = [0.02, 0.02, 0.03]  # radiance of escaping rays (default black)
 //! ambient = [0.0, 0.0, 0.0]        # constant ambient radiance on diffuse surfaces
 //! seed = 0
@@ -30,7 +32,7 @@
 //! [[triangles]]            # vertices = [[x,y,z] x 3], counter-clockwise front; material
 //! ```
 
-use super::{MaterialId, RenderSettings, Scene, Source, MAX_DEPTH, MAX_SAMPLES};
+use super::{MaterialId, RenderSettings, Scene, Source, MAX_DEPTH, MAX_RAYS_PER_HIT, MAX_SAMPLES};
 use crate::camera::Camera;
 use crate::color::Rgb;
 use crate::geometry::{mesh, Primitive, Shape, Sphere, Triangle, TriangleAttributes};
@@ -104,6 +106,8 @@ struct FileRender {
     samples: Option<Int>,
     sampler: Option<Spanned<String>>,
     max_depth: Option<Int>,
+    reflection_rays: Option<Int>,
+    shadow_rays: Option<Int>,
     background: Option<Vec3>,
     ambient: Option<Vec3>,
     seed: Option<Int>,
@@ -614,6 +618,20 @@ impl Ctx<'_> {
                 0,
                 MAX_DEPTH as i64,
                 "render.max_depth",
+            )? as u32,
+            reflection_rays: self.int(
+                r.reflection_rays.as_ref(),
+                1,
+                1,
+                MAX_RAYS_PER_HIT as i64,
+                "render.reflection_rays",
+            )? as u32,
+            shadow_rays: self.int(
+                r.shadow_rays.as_ref(),
+                1,
+                1,
+                MAX_RAYS_PER_HIT as i64,
+                "render.shadow_rays",
             )? as u32,
             background: self.color(r.background.as_ref(), 0.0, f32::MAX, "render.background")?,
             ambient: self.color(r.ambient.as_ref(), 0.0, f32::MAX, "render.ambient")?,

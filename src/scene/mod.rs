@@ -27,6 +27,9 @@ pub const MAX_PIXELS: u64 = 1 << 26;
 pub const MAX_SAMPLES: u32 = 1 << 24;
 /// The deepest reflection recursion allowed.
 pub const MAX_DEPTH: u32 = 64;
+/// The most reflection (or transmission) rays, and the most shadow rays per light, that the
+/// camera ray's first hit may trace.
+pub const MAX_RAYS_PER_HIT: u32 = 64;
 
 /// The `[render]` table: what to compute and how.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -41,6 +44,11 @@ pub struct RenderSettings {
     pub sampler: SamplerKind,
     /// Reflection recursion limit: 0 means no reflection rays.
     pub max_depth: u32,
+    /// Reflection rays (and as many transmission rays) the camera ray's first hit traces,
+    /// averaged; deeper hits trace one each, so the branching stays at the first hit.
+    pub reflection_rays: u32,
+    /// Shadow rays per light at the camera ray's first hit, averaged; deeper hits one each.
+    pub shadow_rays: u32,
     /// Radiance of rays that escape the scene.
     pub background: Rgb,
     /// Constant ambient radiance seen (unshadowed) by diffuse surfaces.
