@@ -12,6 +12,7 @@
 
 use crate::bvh::Bvh;
 use crate::color::{luminance, Rgb};
+use crate::light::LightSampling;
 use crate::metric::luminance_rmse;
 use crate::render::RenderSession;
 use crate::sampling::SamplerKind;
@@ -31,10 +32,33 @@ pub struct Curve {
     pub setting: String,
     /// The sampler its runs use.
     pub sampler: SamplerKind,
-    /// Reflection rays at the first hit, where the curve sets them (else the scene's).
-    pub reflection_rays: Option<u32>,
-    /// Shadow rays per light at the first hit, where the curve sets them.
-    pub shadow_rays: Option<u32>,
+    /// The one render setting it changes, beside the sampler.
+    pub edit: Edit,
+}
+
+/// A render setting a curve changes from the scene's.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Edit {
+    /// Nothing.
+    None,
+    /// `reflection_rays`.
+    ReflectionRays(u32),
+    /// `shadow_rays`.
+    ShadowRays(u32),
+    /// `light_sampling`.
+    LightSampling(LightSampling),
+}
+
+impl Edit {
+    /// `name=value`, as the legend and the CSV show it.
+    pub fn label(self) -> String {
+        match self {
+            Edit::None => String::new(),
+            Edit::ReflectionRays(k) => format!("reflection_rays={k}"),
+            Edit::ShadowRays(k) => format!("shadow_rays={k}"),
+            Edit::LightSampling(m) => format!("light_sampling={}", m.name()),
+        }
+    }
 }
 
 impl Curve {
@@ -43,8 +67,16 @@ impl Curve {
         Self {
             setting: sampler.name().to_string(),
             sampler,
-            reflection_rays: None,
-            shadow_rays: None,
+            edit: Edit::None,
+        }
+    }
+
+    /// The curve of `sampler` with `edit`, named by the edit.
+    pub fn edited(sampler: SamplerKind, edit: Edit) -> Self {
+        Self {
+            setting: edit.label(),
+            sampler,
+            edit,
         }
     }
 
@@ -53,8 +85,12 @@ impl Curve {
         let mut scene = scene.clone();
         let s = &mut scene.settings;
         (s.sampler, s.samples, s.seed) = (self.sampler, samples, seed);
-        s.reflection_rays = self.reflection_rays.unwrap_or(s.reflection_rays);
-        s.shadow_rays = self.shadow_rays.unwrap_or(s.shadow_rays);
+        match self.edit {
+            Edit::None => {}
+            Edit::ReflectionRays(k) => s.reflection_rays = k,
+            Edit::ShadowRays(k) => s.shadow_rays = k,
+            Edit::LightSampling(m) => s.light_sampling = m,
+        }
         scene
     }
 }

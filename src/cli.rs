@@ -9,6 +9,7 @@
 
 use crate::chart;
 use crate::files::write_output;
+use crate::light::LightSampling;
 use crate::memory::{Estimate, Limit};
 use crate::output::{read_snapshot, render_metadata, write_image, Image, ImageFormat, Snapshot};
 use crate::render::{RenderSession, SessionStats};
@@ -127,8 +128,8 @@ struct ChartArgs {
     /// times --max-samples.
     #[arg(long)]
     reference: Option<PathBuf>,
-    /// What the curves compare, everything else fixed: every sampler, or 1, 4 and 20
-    /// reflection or shadow rays at the first hit.
+    /// What the curves compare, everything else fixed: every sampler, 1, 4 and 20
+    /// reflection or shadow rays at the first hit, or the two ways of sampling a light.
     #[arg(long, value_enum, default_value_t = Compare::Samplers)]
     compare: Compare,
     /// Worker threads (default: one per core), at most 256.
@@ -152,6 +153,9 @@ enum Compare {
     ReflectionRays,
     /// shadow_rays = 1, 4, 20 per light at the first hit, likewise.
     ShadowRays,
+    /// light_sampling = cone (uniform in the cone the light subtends) against surface (the
+    /// paper's points by polar and azimuth angle), likewise.
+    LightSampling,
 }
 
 /// The budgets `--compare reflection-rays` and `shadow-rays` chart: Cook's one ray a
@@ -169,25 +173,17 @@ fn curves(compare: Compare, samplers: &[SamplerKind], scene: &scene::Scene) -> V
         return samplers.into_iter().map(chart::Curve::sampler).collect();
     }
     let sampler = samplers.first().copied().unwrap_or(scene.settings.sampler);
-    RAY_BUDGETS
-        .iter()
-        .map(|&k| {
-            let (reflection, shadow) = match compare {
-                Compare::ReflectionRays => (Some(k), None),
-                _ => (None, Some(k)),
-            };
-            let name = if reflection.is_some() {
-                "reflection_rays"
-            } else {
-                "shadow_rays"
-            };
-            chart::Curve {
-                setting: format!("{name}={k}"),
-                reflection_rays: reflection,
-                shadow_rays: shadow,
-                ..chart::Curve::sampler(sampler)
-            }
-        })
+    let edits: Vec<chart::Edit> = match compare {
+        Compare::ReflectionRays => RAY_BUDGETS.map(chart::Edit::ReflectionRays).into(),
+        Compare::ShadowRays => RAY_BUDGETS.map(chart::Edit::ShadowRays).into(),
+        _ => LightSampling::ALL
+            .iter()
+            .map(|(m, _)| chart::Edit::LightSampling(*m))
+            .collect(),
+    };
+    edits
+        .into_iter()
+        .map(|e| chart::Curve::edited(sampler, e))
         .collect()
 }
 

@@ -302,7 +302,8 @@ impl Integrator<'_> {
         for (i, light) in self.scene.lights.iter().enumerate() {
             for j in 0..block.shadow {
                 let u = sampler.get_2d(block.light(i as u32, j));
-                let Some(s) = light.sample(hit.point, u) else {
+                let method = self.scene.settings.light_sampling;
+                let Some(s) = light.sample_by(method, hit.point, u) else {
                     continue;
                 };
                 // The light must be above the geometric surface (else the shadow ray would

@@ -18,6 +18,38 @@ use crate::geometry::Sphere;
 use crate::math::{Dir3, Frame, Interval, Point2, Point3, Ray};
 use crate::sampling::warp::Cone;
 
+/// How shadow rays pick their point on a light (`[render] light_sampling`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum LightSampling {
+    /// Directions uniform in the cone the sphere subtends ([`SphereLight::sample`]).
+    #[default]
+    Cone,
+    /// The 1984 paper's way: points on the sphere's surface drawn by polar and azimuth
+    /// angle, weighted by their cosine and distance ([`SphereLight::sample_surface`]).
+    Surface,
+}
+
+impl LightSampling {
+    /// Every method with its scene-file name.
+    pub const ALL: [(LightSampling, &'static str); 2] = [
+        (LightSampling::Cone, "cone"),
+        (LightSampling::Surface, "surface"),
+    ];
+
+    /// The scene-file name.
+    pub fn name(self) -> &'static str {
+        Self::ALL
+            .iter()
+            .find(|(k, _)| *k == self)
+            .map_or("cone", |(_, n)| n)
+    }
+
+    /// The method of a scene-file name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.iter().find(|(_, n)| *n == name).map(|(k, _)| *k)
+    }
+}
+
 /// A validated sphere light.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SphereLight {
@@ -104,6 +136,50 @@ impl SphereLight {
         })
     }
 
+    /// A shadow ray's direction by `method`: [`Self::sample`] or [`Self::sample_surface`].
+    pub fn sample_by(&self, method: LightSampling, p: Point3, u: Point2) -> Option<LightSample> {
+        match method {
+            LightSampling::Cone => self.sample(p, u),
+            LightSampling::Surface => self.sample_surface(p, u),
+        }
+    }
+
+    /// The paper's method: a point on the sphere at polar angle `pi u.x` (from the axis
+    /// towards `p`) and azimuth `2 pi u.y`, uniform in both angles, so of density
+    /// `1 / (2 pi^2 r^2 sin(theta))` by area. The estimate of `L_e cos_q / d^2` over that
+    /// density is `2 pi I sin(theta) cos_q / d^2`, with `cos_q` the cosine at the light's
+    /// surface; points on the far side (`cos_q <= 0`) are hidden by the light itself and
+    /// give `None`. Unbiased, but every sample off the visible cap is wasted and the visible
+    /// cap is covered unevenly: the noise `penumbra chart --compare light-sampling` shows.
+    /// A point light, and a point inside the light, are sampled as by [`Self::sample`].
+    pub fn sample_surface(&self, p: Point3, u: Point2) -> Option<LightSample> {
+        let to_p = p - self.center;
+        let d_center = to_p.length();
+        if self.radius == 0.0 || d_center < self.radius {
+            return self.sample(p, u);
+        }
+        let theta = std::f32::consts::PI * u.x;
+        let phi = std::f32::consts::TAU * u.y;
+        let (sin_t, cos_t) = theta.sin_cos();
+        let normal = Frame::from_z(to_p / d_center)
+            .to_world(Dir3::new(sin_t * phi.cos(), sin_t * phi.sin(), cos_t))
+            .normalize();
+        let to_q = self.center + self.radius * normal - p;
+        let distance = to_q.length();
+        let dir = to_q / distance;
+        let cos_q = -dir.dot(normal);
+        if cos_q <= 0.0 || distance <= 0.0 {
+            return None;
+        }
+        let weight =
+            self.intensity * (std::f32::consts::TAU * sin_t * cos_q / (distance * distance));
+        Some(LightSample {
+            dir,
+            distance,
+            weight,
+        })
+    }
+
     /// The ray parameter in `range` where `ray` meets the light's surface.
     pub fn intersect(&self, ray: &Ray, range: Interval) -> Option<f32> {
         if self.radius <= 0.0 {
@@ -145,6 +221,31 @@ mod tests {
             }
             e /= (n * n) as f64;
             assert!((e - 2.5).abs() < 2.5e-3, "radius {r}: E = {e}");
+        }
+    }
+
+    #[test]
+    fn surface_points_give_the_same_irradiance() {
+        // The paper's surface sampling: the same E = 10 / 2^2 overhead, with more noise (a
+        // 256 x 256 grid leaves well under 1%).
+        for r in [0.0, 0.5, 1.5] {
+            let l = light(r);
+            let n = 256;
+            let mut e = 0.0f64;
+            for i in 0..n * n {
+                let u = Point2::new((i % n) as f32 + 0.5, (i / n) as f32 + 0.5) / n as f32;
+                if let Some(s) = l.sample_by(LightSampling::Surface, Point3::ZERO, u) {
+                    let q = s.dir * s.distance;
+                    assert!(((q - l.center).length() - r).abs() < 1e-4, "on the sphere");
+                    e += (s.weight.x * s.dir.y.max(0.0)) as f64;
+                }
+            }
+            e /= (n * n) as f64;
+            assert!((e - 2.5).abs() < 0.01, "radius {r}: E = {e}");
+        }
+        for (k, name) in LightSampling::ALL {
+            assert_eq!(LightSampling::from_name(name), Some(k));
+            assert_eq!(k.name(), name);
         }
     }
 

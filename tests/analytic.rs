@@ -126,3 +126,18 @@ fn more_shadow_rays_per_hit_keep_the_radiance_and_cost_what_they_say() {
     let got = session.film().resolve()[0].x as f64;
     assert!((got / EXPECTED - 1.0).abs() < 0.01, "{got} vs {EXPECTED}");
 }
+
+#[test]
+fn the_papers_surface_sampling_of_lights_gives_the_same_radiance() {
+    // Points on the sphere by polar and azimuth angle, weighted by cosine and distance:
+    // unbiased, noisier (16384 samples for 1%), and the same as the cone at every radius.
+    for radius in [0.05f32, 1.5] {
+        let src = plane_under_light(radius, 1.0, [0.0; 3])
+            .replace("[render]\n", "[render]\nlight_sampling = \"surface\"\n");
+        let got = render_src(&src, 16384, 3)[0].x as f64;
+        assert!(
+            (got / EXPECTED - 1.0).abs() < 0.01,
+            "radius {radius}: {got} vs {EXPECTED}"
+        );
+    }
+}

@@ -248,4 +248,22 @@ fn compare_charts_one_curve_per_ray_budget() {
     let (one, twenty) = (rays("shadow_rays=1"), rays("shadow_rays=20"));
     assert!(twenty > 5 * one, "{one} rays with 1, {twenty} with 20");
     assert!(rays("shadow_rays=4") > one);
+
+    // The paper's light sampling against the cone: the same rays, more noise in the
+    // penumbra (half its points lie on the light's far side, the rest unevenly).
+    let mut args = args.to_vec();
+    args[2] = "light-sampling";
+    let (out, err) = chart(&args, &d);
+    assert!(out.status.success(), "{err}");
+    let csv = std::fs::read_to_string(d.join("c.csv")).unwrap();
+    let rmse = |setting: &str| -> f64 {
+        csv.lines()
+            .skip(1)
+            .map(|l| l.split(',').collect::<Vec<_>>())
+            .filter(|r| r[0] == setting && r[2] == "8")
+            .map(|r| r[6].parse::<f64>().unwrap())
+            .sum()
+    };
+    let (cone, surface) = (rmse("light_sampling=cone"), rmse("light_sampling=surface"));
+    assert!(cone > 0.0 && surface > 1.2 * cone, "cone {cone}, surface {surface}");
 }

@@ -11,6 +11,7 @@
 //! max_depth = 5            # reflection recursion limit (default 5)
 //! reflection_rays = 1      # reflection (and transmission) rays at the first hit (1..64)
 //! shadow_rays = 1          # shadow rays per light at the first hit (1..64)
+//! light_sampling = "cone"  # cone (default) | surface: how shadow rays pick a light point
 //! background = [0.02, 0.02, 0.03]  # radiance of escaping rays (default black)
 //! ambient = [0.0, 0.0, 0.0]        # constant ambient radiance on diffuse surfaces
 //! seed = 0
@@ -36,7 +37,7 @@ use super::{MaterialId, RenderSettings, Scene, Source, MAX_DEPTH, MAX_RAYS_PER_H
 use crate::camera::Camera;
 use crate::color::Rgb;
 use crate::geometry::{mesh, Primitive, Shape, Sphere, Triangle, TriangleAttributes};
-use crate::light::SphereLight;
+use crate::light::{LightSampling, SphereLight};
 use crate::material::{Material, TextureId};
 use crate::math::{Dir3, Point2, Point3};
 use crate::sampling::SamplerKind;
@@ -108,6 +109,7 @@ struct FileRender {
     max_depth: Option<Int>,
     reflection_rays: Option<Int>,
     shadow_rays: Option<Int>,
+    light_sampling: Option<Spanned<String>>,
     background: Option<Vec3>,
     ambient: Option<Vec3>,
     seed: Option<Int>,
@@ -601,7 +603,20 @@ impl Ctx<'_> {
                 )
             })?,
         };
+        let light_sampling = match &r.light_sampling {
+            None => LightSampling::default(),
+            Some(s) => LightSampling::from_name(s.get_ref()).ok_or_else(|| {
+                self.error(
+                    s.span(),
+                    format!(
+                        "render.light_sampling: unknown method `{}`; known: cone, surface",
+                        s.get_ref()
+                    ),
+                )
+            })?,
+        };
         Ok(RenderSettings {
+            light_sampling,
             width,
             height,
             samples: self.int(

@@ -8,7 +8,7 @@ pub mod source;
 use crate::camera::Camera;
 use crate::color::Rgb;
 use crate::geometry::{Primitive, TriangleAttributes};
-use crate::light::SphereLight;
+use crate::light::{LightSampling, SphereLight};
 use crate::material::Material;
 use crate::sampling::SamplerKind;
 use crate::texture::Texture;
@@ -49,6 +49,8 @@ pub struct RenderSettings {
     pub reflection_rays: u32,
     /// Shadow rays per light at the camera ray's first hit, averaged; deeper hits one each.
     pub shadow_rays: u32,
+    /// How shadow rays pick their point on a light.
+    pub light_sampling: LightSampling,
     /// Radiance of rays that escape the scene.
     pub background: Rgb,
     /// Constant ambient radiance seen (unshadowed) by diffuse surfaces.
