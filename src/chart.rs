@@ -12,6 +12,7 @@
 
 use crate::bvh::Bvh;
 use crate::color::{luminance, Rgb};
+use crate::integrator::GlossyLights;
 use crate::light::LightSampling;
 use crate::metric::luminance_rmse;
 use crate::render::RenderSession;
@@ -47,6 +48,8 @@ pub enum Edit {
     ShadowRays(u32),
     /// `light_sampling`.
     LightSampling(LightSampling),
+    /// `glossy_lights`.
+    GlossyLights(GlossyLights),
 }
 
 impl Edit {
@@ -57,6 +60,7 @@ impl Edit {
             Edit::ReflectionRays(k) => format!("reflection_rays={k}"),
             Edit::ShadowRays(k) => format!("shadow_rays={k}"),
             Edit::LightSampling(m) => format!("light_sampling={}", m.name()),
+            Edit::GlossyLights(m) => format!("glossy_lights={}", m.name()),
         }
     }
 }
@@ -90,6 +94,7 @@ impl Curve {
             Edit::ReflectionRays(k) => s.reflection_rays = k,
             Edit::ShadowRays(k) => s.shadow_rays = k,
             Edit::LightSampling(m) => s.light_sampling = m,
+            Edit::GlossyLights(m) => s.glossy_lights = m,
         }
         scene
     }

@@ -9,6 +9,7 @@
 
 use crate::chart;
 use crate::files::write_output;
+use crate::integrator::GlossyLights;
 use crate::light::LightSampling;
 use crate::memory::{Estimate, Limit};
 use crate::output::{read_snapshot, render_metadata, write_image, Image, ImageFormat, Snapshot};
@@ -129,7 +130,8 @@ struct ChartArgs {
     #[arg(long)]
     reference: Option<PathBuf>,
     /// What the curves compare, everything else fixed: every sampler, 1, 4 and 20
-    /// reflection or shadow rays at the first hit, or the two ways of sampling a light.
+    /// reflection or shadow rays at the first hit, the two ways of sampling a light, or
+    /// glossy highlights with and without light sampling.
     #[arg(long, value_enum, default_value_t = Compare::Samplers)]
     compare: Compare,
     /// Worker threads (default: one per core), at most 256.
@@ -156,6 +158,8 @@ enum Compare {
     /// light_sampling = cone (uniform in the cone the light subtends) against surface (the
     /// paper's points by polar and azimuth angle), likewise.
     LightSampling,
+    /// glossy_lights = reflection (rays alone) against mis (with light sampling), likewise.
+    GlossyLights,
 }
 
 /// The budgets `--compare reflection-rays` and `shadow-rays` chart: Cook's one ray a
@@ -176,7 +180,11 @@ fn curves(compare: Compare, samplers: &[SamplerKind], scene: &scene::Scene) -> V
     let edits: Vec<chart::Edit> = match compare {
         Compare::ReflectionRays => RAY_BUDGETS.map(chart::Edit::ReflectionRays).into(),
         Compare::ShadowRays => RAY_BUDGETS.map(chart::Edit::ShadowRays).into(),
-        _ => LightSampling::ALL
+        Compare::GlossyLights => GlossyLights::ALL
+            .iter()
+            .map(|(m, _)| chart::Edit::GlossyLights(*m))
+            .collect(),
+        Compare::LightSampling | Compare::Samplers => LightSampling::ALL
             .iter()
             .map(|(m, _)| chart::Edit::LightSampling(*m))
             .collect(),

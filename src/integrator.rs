@@ -10,6 +10,9 @@
 //! paper's 20 light and 20 reflection rays per hit; every deeper hit traces one of each,
 //! so a sample costs about `1 + L k_s + 2 k_r` rays more than with one each, not a power.
 //!
+//! With `glossy_lights = "mis"`, a glossy reflector's highlights come from its reflection
+//! rays and from light sampling both, weighted by the power heuristic ([`GlossyLights`]).
+//!
 //! Sample dimensions are fixed by role, so that dimension `d` means the same thing in every
 //! pass (which is what keeps each dimension stratified): 0 is the pixel area, 1 the lens,
 //! 2 the shutter time; each bounce then has a block (see [`Block`]): one dimension per
@@ -63,6 +66,77 @@ impl AddAssign for RayCounts {
         self.transmission += o.transmission;
         self.invalid += o.invalid;
     }
+}
+
+/// How glossy reflections find the lights (`[render] glossy_lights`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum GlossyLights {
+    /// Cook's way: a light shows in a glossy reflection only where a reflection ray
+    /// happens to hit it, so a small light makes sparkles until many samples have landed.
+    #[default]
+    Reflection,
+    /// Reflection rays and the shadow rays of light sampling both, each weighted by the
+    /// power heuristic (Veach's multiple importance sampling): the light's highlight comes
+    /// from whichever finds it more often. Unbiased: the same image in expectation.
+    Mis,
+}
+
+impl GlossyLights {
+    /// Every method with its scene-file name.
+    pub const ALL: [(GlossyLights, &'static str); 2] = [
+        (GlossyLights::Reflection, "reflection"),
+        (GlossyLights::Mis, "mis"),
+    ];
+
+    /// The scene-file name.
+    pub fn name(self) -> &'static str {
+        crate::names::name_in(&Self::ALL, self)
+    }
+
+    /// The method of a scene-file name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        crate::names::find_in(&Self::ALL, name)
+    }
+}
+
+/// A glossy lobe that light sampling covers too: its axis, its cone and the density of its
+/// directions (uniform over the cone).
+#[derive(Clone, Copy, Debug)]
+struct Glossy {
+    axis: Dir3,
+    one_minus_cos: f32,
+    pdf: f32,
+}
+
+impl Glossy {
+    fn contains(&self, dir: Dir3) -> bool {
+        1.0 - dir.dot(self.axis) <= self.one_minus_cos
+    }
+}
+
+/// What a reflection ray of a [`Glossy`] lobe carries to weigh a light it hits against the
+/// shadow rays that could have found it: sample counts times densities.
+#[derive(Clone, Copy, Debug)]
+struct Mis {
+    /// Reflection rays at the hit times the lobe's density.
+    lobe: f32,
+    /// Shadow rays per light at the hit.
+    shadow_rays: u32,
+}
+
+/// The power heuristic's weight `a^2 / (a^2 + b^2)` of a strategy with (count x density)
+/// `a` against one with `b`, written as `1 / (1 + (b/a)^2)` so that densities whose squares
+/// overflow (a tiny light far away) still weigh right. A point light (infinite density) is
+/// found by light sampling alone.
+fn power(a: f32, b: f32) -> f32 {
+    if a.is_infinite() {
+        return if b.is_infinite() { 0.5 } else { 1.0 };
+    }
+    if a.is_nan() || a <= 0.0 {
+        return 0.0;
+    }
+    let r = b / a;
+    1.0 / (1.0 + r * r)
 }
 
 /// The sample dimensions of one bounce, and how many rays of each kind it traces.
@@ -134,23 +208,46 @@ impl Integrator<'_> {
         sampler: &PixelSampler,
         counts: &mut RayCounts,
     ) -> Rgb {
+        self.radiance_from(ray, depth, None, sampler, counts)
+    }
+
+    /// [`Self::radiance`] of a ray that, leaving a [`Glossy`] lobe, weighs a light it hits
+    /// as `mis` says.
+    fn radiance_from(
+        &self,
+        ray: &Ray,
+        depth: u32,
+        mis: Option<Mis>,
+        sampler: &PixelSampler,
+        counts: &mut RayCounts,
+    ) -> Rgb {
         let hit = self
             .bvh
             .intersect(ray, f32::INFINITY, &self.scene.attributes);
         let t_max = hit.map_or(f32::INFINITY, |h| h.t);
-        if let Some(emitted) = self.light_seen(ray, t_max) {
-            return emitted;
+        if let Some((t, i)) = self.light_seen(ray, t_max) {
+            let light = &self.scene.lights[i];
+            let w = mis.map_or(1.0, |m| {
+                let method = self.scene.settings.light_sampling;
+                let pdf = light.pdf(method, ray.origin, ray.dir, t);
+                power(m.lobe, m.shadow_rays as f32 * pdf)
+            });
+            return light.radiance() * w;
         }
         let Some(hit) = hit else {
             return self.scene.settings.background;
         };
         let m = &self.scene.materials[hit.material as usize];
         let block = Block::of(self.scene, depth);
+        let glossy = self.glossy(m, &hit, ray, depth);
         let mut l = Rgb::ZERO;
-        if m.diffuse > 0.0 {
-            let albedo = self.albedo(m, &hit);
-            l += albedo * self.scene.settings.ambient;
-            l += albedo * FRAC_1_PI * self.direct(&hit, &block, sampler, counts);
+        if m.diffuse > 0.0 || glossy.is_some() {
+            let (e, g) = self.direct(&hit, &block, (m.diffuse > 0.0, glossy), sampler, counts);
+            if m.diffuse > 0.0 {
+                let albedo = self.albedo(m, &hit);
+                l += albedo * self.scene.settings.ambient + albedo * FRAC_1_PI * e;
+            }
+            l += m.specular() * g;
         }
         if depth >= self.scene.settings.max_depth || (m.reflect == 0.0 && m.transmit == 0.0) {
             return l;
@@ -184,9 +281,33 @@ impl Integrator<'_> {
             .then(|| (mirror(ray.dir, hit.shading_normal), reflect_weight, true));
         let refracted = transmitted.map(|(axis, weight)| (axis, weight, false));
         for (axis, weight, above) in reflected.into_iter().chain(refracted) {
-            l += weight * self.lobes(m, (&hit, axis, above), &block, depth, sampler, counts);
+            let mis = glossy.filter(|_| above).map(|g| Mis {
+                lobe: block.lobes as f32 * g.pdf,
+                shadow_rays: block.shadow,
+            });
+            let hit_axis = (&hit, axis, above);
+            l += weight * self.lobes(m, hit_axis, (&block, mis), depth, sampler, counts);
         }
         l
+    }
+
+    /// The reflection lobe of `m` at `hit` as light sampling covers it too, where the scene
+    /// asks for it (`glossy_lights = "mis"`) and reflection rays are traced: a glossy
+    /// reflector (no transmission, a cone wider than 0) below the depth limit.
+    fn glossy(&self, m: &Material, hit: &Hit, ray: &Ray, depth: u32) -> Option<Glossy> {
+        let s = &self.scene.settings;
+        let on = s.glossy_lights == GlossyLights::Mis
+            && m.transmit == 0.0
+            && m.reflect > 0.0
+            && m.spread > 0.0
+            && depth < s.max_depth
+            && !self.scene.lights.is_empty();
+        let cone = m.lobe();
+        on.then(|| Glossy {
+            axis: mirror(ray.dir, hit.shading_normal),
+            one_minus_cos: cone.one_minus_cos,
+            pdf: 1.0 / cone.solid_angle(),
+        })
     }
 
     /// The mean radiance of the block's reflection rays (`above`) or transmission rays
@@ -196,7 +317,7 @@ impl Integrator<'_> {
         &self,
         m: &Material,
         (hit, axis, above): (&Hit, Dir3, bool),
-        block: &Block,
+        (block, mis): (&Block, Option<Mis>),
         depth: u32,
         sampler: &PixelSampler,
         counts: &mut RayCounts,
@@ -209,7 +330,8 @@ impl Integrator<'_> {
                 block.transmit(j)
             };
             let u = sampler.get_2d(dim);
-            if let Some(r) = self.lobe(m, hit, axis, u, above, depth, sampler, counts) {
+            let ray = (axis, u, above, mis);
+            if let Some(r) = self.lobe(m, hit, ray, depth, sampler, counts) {
                 if above {
                     counts.reflection += 1;
                 } else {
@@ -246,7 +368,7 @@ impl Integrator<'_> {
             (refracted, transmit / (1.0 - p), (u.x - p) / (1.0 - p))
         };
         let u = Point2::new(x.min(1.0f32.next_down()), u.y);
-        let Some(l) = self.lobe(m, hit, axis, u, reflected, depth, sampler, counts) else {
+        let Some(l) = self.lobe(m, hit, (axis, u, reflected, None), depth, sampler, counts) else {
             return Rgb::ZERO;
         };
         if reflected {
@@ -261,14 +383,11 @@ impl Integrator<'_> {
     /// or `None` (weight 0, no ray traced) for a direction on the wrong side of the surface:
     /// below it for reflection, above it for transmission. As in Mitsuba, no light leaks
     /// through, and no energy is made up to compensate.
-    #[allow(clippy::too_many_arguments)]
     fn lobe(
         &self,
         m: &Material,
         hit: &Hit,
-        axis: Dir3,
-        u: Point2,
-        above: bool,
+        (axis, u, above, mis): (Dir3, Point2, bool, Option<Mis>),
         depth: u32,
         sampler: &PixelSampler,
         counts: &mut RayCounts,
@@ -277,7 +396,7 @@ impl Integrator<'_> {
         if (dir.dot(hit.normal) > 0.0) != above {
             return None;
         }
-        Some(self.radiance(&hit.spawn(dir), depth + 1, sampler, counts))
+        Some(self.radiance_from(&hit.spawn(dir), depth + 1, mis, sampler, counts))
     }
 
     /// The Lambertian albedo at the hit: the texture's texel (or the colour) times the
@@ -289,56 +408,84 @@ impl Integrator<'_> {
         base * m.diffuse
     }
 
-    /// Irradiance at `hit` from all lights (the block's shadow rays per light, averaged),
-    /// before the `albedo / pi`.
+    /// From all lights, by the block's shadow rays per light (averaged): the irradiance at
+    /// `hit` before the `albedo / pi` (where `diffuse`), and the light-sampled part of the
+    /// `glossy` lobe's mean radiance, weighted against its reflection rays (see [`Mis`]).
     fn direct(
         &self,
         hit: &Hit,
         block: &Block,
+        (diffuse, glossy): (bool, Option<Glossy>),
         sampler: &PixelSampler,
         counts: &mut RayCounts,
-    ) -> Rgb {
-        let mut e = Rgb::ZERO;
+    ) -> (Rgb, Rgb) {
+        let (mut e, mut g) = (Rgb::ZERO, Rgb::ZERO);
+        let method = self.scene.settings.light_sampling;
         for (i, light) in self.scene.lights.iter().enumerate() {
             for j in 0..block.shadow {
                 let u = sampler.get_2d(block.light(i as u32, j));
-                let method = self.scene.settings.light_sampling;
                 let Some(s) = light.sample_by(method, hit.point, u) else {
                     continue;
                 };
                 // The light must be above the geometric surface (else the shadow ray would
-                // start below it) and in front of the shading normal.
+                // start below it); for the diffuse part also in front of the shading normal.
                 let cos = s.dir.dot(hit.shading_normal);
-                if cos <= 0.0 || s.dir.dot(hit.normal) <= 0.0 {
+                let above = s.dir.dot(hit.normal) > 0.0;
+                let lit = diffuse && cos > 0.0 && above;
+                let in_lobe = glossy.filter(|l| above && l.contains(s.dir));
+                if !lit && in_lobe.is_none() {
                     continue;
                 }
                 counts.shadow += 1;
                 let shadow = hit.spawn(s.dir);
                 // The offset origin is closer to the light than the hit point, never further.
-                if !self.bvh.occluded(&shadow, s.distance) {
+                if self.bvh.occluded(&shadow, s.distance) {
+                    continue;
+                }
+                if lit {
                     e += s.weight * cos;
+                }
+                if let Some(l) = in_lobe {
+                    let w = power(block.shadow as f32 * s.pdf, block.lobes as f32 * l.pdf);
+                    g += s.weight * (l.pdf * w);
                 }
             }
         }
-        e / block.shadow as f32
+        let n = block.shadow as f32;
+        (e / n, g / n)
     }
 
-    /// The emitted radiance of the nearest light surface hit before `t_max`, if any.
-    fn light_seen(&self, ray: &Ray, t_max: f32) -> Option<Rgb> {
-        let mut best: Option<(f32, Rgb)> = None;
-        for light in &self.scene.lights {
+    /// The distance to the nearest light surface hit before `t_max`, and which light it is.
+    fn light_seen(&self, ray: &Ray, t_max: f32) -> Option<(f32, usize)> {
+        let mut best: Option<(f32, usize)> = None;
+        for (i, light) in self.scene.lights.iter().enumerate() {
             let limit = best.map_or(t_max, |b| b.0);
             if let Some(t) = light.intersect(ray, Interval::new(0.0, limit)) {
-                best = Some((t, light.radiance()));
+                best = Some((t, i));
             }
         }
-        best.map(|b| b.1)
+        best
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn power_weights_sum_to_one() {
+        for (a, b) in [(1.0f32, 1.0f32), (3.0, 0.5), (0.0, 2.0), (1e-20, 1e20)] {
+            assert!((power(a, b) + power(b, a) - 1.0).abs() < 1e-6, "{a} {b}");
+        }
+        assert_eq!(
+            power(f32::INFINITY, 5.0),
+            1.0,
+            "a point light: light sampling alone"
+        );
+        assert_eq!(power(5.0, f32::INFINITY), 0.0);
+        assert_eq!(power(0.0, 0.0), 0.0);
+        assert!((power(3.0, 1.0) - 0.9).abs() < 1e-6, "9 / (9 + 1)");
+    }
 
     #[test]
     fn blocks_give_every_ray_a_dimension_of_its_own() {

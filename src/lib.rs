@@ -28,6 +28,7 @@ pub mod material;
 pub mod math;
 pub mod memory;
 pub mod metric;
+pub mod names;
 pub mod output;
 pub mod plot;
 pub mod render;

@@ -38,15 +38,12 @@ impl LightSampling {
 
     /// The scene-file name.
     pub fn name(self) -> &'static str {
-        Self::ALL
-            .iter()
-            .find(|(k, _)| *k == self)
-            .map_or("cone", |(_, n)| n)
+        crate::names::name_in(&Self::ALL, self)
     }
 
     /// The method of a scene-file name.
     pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.iter().find(|(_, n)| *n == name).map(|(k, _)| *k)
+        crate::names::find_in(&Self::ALL, name)
     }
 }
 
@@ -71,6 +68,9 @@ pub struct LightSample {
     /// Radiance divided by the direction's pdf: `L_e * solid angle`, which for a light far
     /// away or of radius 0 is `intensity / d^2`.
     pub weight: Rgb,
+    /// The direction's density by solid angle (infinite for a point light), for weighing
+    /// it against another way of finding the light (multiple importance sampling).
+    pub pdf: f32,
 }
 
 impl SphereLight {
@@ -133,6 +133,7 @@ impl SphereLight {
             dir,
             distance,
             weight,
+            pdf: 1.0 / cone.solid_angle(),
         })
     }
 
@@ -177,7 +178,34 @@ impl SphereLight {
             dir,
             distance,
             weight,
+            pdf: self.surface_pdf(sin_t, cos_q, distance),
         })
+    }
+
+    /// The density by solid angle of a surface sample at polar angle `theta` (its sine),
+    /// seen at `distance` under the cosine `cos_q`: `d^2 / (cos_q 2 pi^2 r^2 sin(theta))`.
+    fn surface_pdf(&self, sin_t: f32, cos_q: f32, distance: f32) -> f32 {
+        let pi = std::f32::consts::PI;
+        distance * distance / (cos_q * 2.0 * pi * pi * self.radius * self.radius * sin_t)
+    }
+
+    /// The density by solid angle with which `method` picks `dir` from `p`, for a `dir`
+    /// that meets the light first at `distance`.
+    pub fn pdf(&self, method: LightSampling, p: Point3, dir: Dir3, distance: f32) -> f32 {
+        let to_p = p - self.center;
+        let d = to_p.length();
+        if method == LightSampling::Cone || self.radius == 0.0 || d < self.radius {
+            let cone = if d >= self.radius && d > 0.0 {
+                Cone::subtended_by_sphere(self.radius, d)
+            } else {
+                Cone::from_half_angle(std::f32::consts::PI)
+            };
+            return 1.0 / cone.solid_angle();
+        }
+        let normal = ((p + dir * distance) - self.center) / self.radius;
+        let cos_t = normal.dot(to_p / d).clamp(-1.0, 1.0);
+        let sin_t = (1.0 - cos_t * cos_t).sqrt();
+        self.surface_pdf(sin_t, -dir.dot(normal), distance)
     }
 
     /// The ray parameter in `range` where `ray` meets the light's surface.
@@ -246,6 +274,26 @@ mod tests {
         for (k, name) in LightSampling::ALL {
             assert_eq!(LightSampling::from_name(name), Some(k));
             assert_eq!(k.name(), name);
+        }
+    }
+
+    #[test]
+    fn sample_densities_match_the_pdf_of_their_direction() {
+        let l = light(0.5);
+        let p = Point3::new(0.3, -0.5, 0.2);
+        for method in [LightSampling::Cone, LightSampling::Surface] {
+            for i in 0..50 {
+                let u = Point2::new(((i as f32 + 0.5) * 0.618) % 1.0, (i as f32 + 0.5) / 50.0);
+                let Some(s) = l.sample_by(method, p, u) else {
+                    continue;
+                };
+                let pdf = l.pdf(method, p, s.dir, s.distance);
+                assert!(
+                    (pdf / s.pdf - 1.0).abs() < 1e-3,
+                    "{method:?}: {pdf} vs {}",
+                    s.pdf
+                );
+            }
         }
     }
 

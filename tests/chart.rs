@@ -265,5 +265,8 @@ fn compare_charts_one_curve_per_ray_budget() {
             .sum()
     };
     let (cone, surface) = (rmse("light_sampling=cone"), rmse("light_sampling=surface"));
-    assert!(cone > 0.0 && surface > 1.2 * cone, "cone {cone}, surface {surface}");
+    assert!(
+        cone > 0.0 && surface > 1.2 * cone,
+        "cone {cone}, surface {surface}"
+    );
 }

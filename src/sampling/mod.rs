@@ -55,15 +55,12 @@ impl SamplerKind {
 
     /// The scene-file name.
     pub fn name(self) -> &'static str {
-        Self::ALL
-            .iter()
-            .find(|(k, _)| *k == self)
-            .map_or("?", |(_, n)| *n)
+        crate::names::name_in(&Self::ALL, self)
     }
 
     /// The kind with this scene-file name.
     pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.iter().find(|(_, n)| *n == name).map(|(k, _)| *k)
+        crate::names::find_in(&Self::ALL, name)
     }
 }
 

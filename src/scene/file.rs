@@ -12,6 +12,7 @@
 //! reflection_rays = 1      # reflection (and transmission) rays at the first hit (1..64)
 //! shadow_rays = 1          # shadow rays per light at the first hit (1..64)
 //! light_sampling = "cone"  # cone (default) | surface: how shadow rays pick a light point
+//! glossy_lights = "reflection"  # reflection (default) | mis: how glossy lobes find lights
 //! background = [0.02, 0.02, 0.03]  # radiance of escaping rays (default black)
 //! ambient = [0.0, 0.0, 0.0]        # constant ambient radiance on diffuse surfaces
 //! seed = 0
@@ -37,6 +38,7 @@ use super::{MaterialId, RenderSettings, Scene, Source, MAX_DEPTH, MAX_RAYS_PER_H
 use crate::camera::Camera;
 use crate::color::Rgb;
 use crate::geometry::{mesh, Primitive, Shape, Sphere, Triangle, TriangleAttributes};
+use crate::integrator::GlossyLights;
 use crate::light::{LightSampling, SphereLight};
 use crate::material::{Material, TextureId};
 use crate::math::{Dir3, Point2, Point3};
@@ -110,6 +112,7 @@ struct FileRender {
     reflection_rays: Option<Int>,
     shadow_rays: Option<Int>,
     light_sampling: Option<Spanned<String>>,
+    glossy_lights: Option<Spanned<String>>,
     background: Option<Vec3>,
     ambient: Option<Vec3>,
     seed: Option<Int>,
@@ -615,8 +618,21 @@ impl Ctx<'_> {
                 )
             })?,
         };
+        let glossy_lights = match &r.glossy_lights {
+            None => GlossyLights::default(),
+            Some(s) => GlossyLights::from_name(s.get_ref()).ok_or_else(|| {
+                self.error(
+                    s.span(),
+                    format!(
+                        "render.glossy_lights: unknown method `{}`; known: reflection, mis",
+                        s.get_ref()
+                    ),
+                )
+            })?,
+        };
         Ok(RenderSettings {
             light_sampling,
+            glossy_lights,
             width,
             height,
             samples: self.int(

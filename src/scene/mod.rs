@@ -8,6 +8,7 @@ pub mod source;
 use crate::camera::Camera;
 use crate::color::Rgb;
 use crate::geometry::{Primitive, TriangleAttributes};
+use crate::integrator::GlossyLights;
 use crate::light::{LightSampling, SphereLight};
 use crate::material::Material;
 use crate::sampling::SamplerKind;
@@ -51,6 +52,8 @@ pub struct RenderSettings {
     pub shadow_rays: u32,
     /// How shadow rays pick their point on a light.
     pub light_sampling: LightSampling,
+    /// How glossy reflections find the lights.
+    pub glossy_lights: GlossyLights,
     /// Radiance of rays that escape the scene.
     pub background: Rgb,
     /// Constant ambient radiance seen (unshadowed) by diffuse surfaces.
