@@ -442,8 +442,17 @@ fn chart(args: ChartArgs) -> Result<(), Failure> {
         .iter()
         .map(|c| (c.setting.clone(), chart::points(&runs, &c.setting)))
         .collect();
+    let reference_name = args.reference.as_ref().map_or_else(
+        || format!("{ref_samples} spp"),
+        |p| {
+            p.file_name()
+                .unwrap_or_default()
+                .to_string_lossy()
+                .into_owned()
+        },
+    );
     let title = format!(
-        "{}: {} x {}, {threads} thread(s), {} seed(s), reference {ref_samples} spp",
+        "{}: {} x {}, {threads} thread(s), {} seed(s), reference {reference_name}",
         scene.name, size.0, size.1, args.seeds
     );
     const CHART: (u32, u32) = (1280, 560);
