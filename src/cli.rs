@@ -346,7 +346,6 @@ fn chart(args: ChartArgs) -> Result<(), Failure> {
     );
     RenderSettings::check_size(s.width, s.height)
         .map_err(|e| Failure::Input(format!("--width/--height: {e}")))?;
-    let size = (s.width, s.height);
     let curves = curves(args.compare, &args.samplers, &scene);
     let output = args
         .output
@@ -358,80 +357,34 @@ fn chart(args: ChartArgs) -> Result<(), Failure> {
             output.display()
         )));
     }
-    let ref_samples = chart::reference_samples(args.max_samples);
-    let cache = chart::reference_cache(&output, &chart::reference_key(&scene, ref_samples));
-    let render_reference = args.reference.is_none() && !cache.is_file();
+    let from = ReferenceFrom::choose(&args, &scene, &output);
     let mut outputs = vec![("-o", output.as_path())];
     outputs.extend(args.csv.as_deref().map(|c| ("--csv", c)));
-    if render_reference {
+    if let ReferenceFrom::Render(cache, _) = &from {
         outputs.push(("the reference cache", cache.as_path()));
     }
     let mut inputs: Vec<PathBuf> = scene.sources.iter().map(|s| s.path.clone()).collect();
     inputs.extend(args.reference.iter().cloned());
     crate::files::check_outputs(&outputs, &inputs).map_err(Failure::Output)?;
     let pool = thread_pool(args.threads)?;
-    let threads = pool.current_num_threads();
     if let Some(limit) = Limit::current(None) {
         let estimate = Estimate::render(&scene, ImageFormat::Exr);
-        estimate.check(&limit, threads).map_err(Failure::Input)?;
+        estimate
+            .check(&limit, pool.current_num_threads())
+            .map_err(Failure::Input)?;
     }
     let bvh = std::sync::Arc::new(crate::bvh::Bvh::build(
         &scene.primitives,
         scene.camera.shutter,
     ));
     let runs_passes = chart::total_passes(curves.len(), args.max_samples, args.seeds);
-    let bar = progress_bar(
-        runs_passes
-            + if render_reference {
-                ref_samples as u64
-            } else {
-                0
-            },
-    );
+    let bar = progress_bar(runs_passes + from.passes());
     let tick = || bar.inc(1);
-    let reference = match (&args.reference, render_reference) {
-        (Some(path), _) => chart::read_reference(path, size)
-            .map_err(|e| Failure::Input(format!("--reference {}: {e}", path.display())))?,
-        (None, false) => {
-            bar.suspend(|| eprintln!("reference: reusing {}", cache.display()));
-            chart::read_reference(&cache, size)
-                .map_err(|e| Failure::Input(format!("{}: {e}", cache.display())))?
-        }
-        (None, true) => {
-            bar.suspend(|| {
-                eprintln!(
-                    "reference: rendering {ref_samples} samples into {}",
-                    cache.display()
-                )
-            });
-            bar.set_message("reference");
-            let pixels = pool
-                .install(|| chart::render_reference(&scene, &bvh, ref_samples, &tick))
-                .map_err(Failure::Input)?;
-            let image = Image {
-                width: size.0,
-                height: size.1,
-                pixels: &pixels,
-                exposure: 1.0,
-            };
-            write_image(&cache, image, &[]).map_err(Failure::Output)?;
-            for stale in chart::stale_references(&output, &cache) {
-                let _ = std::fs::remove_file(stale);
-            }
-            pixels
-        }
-    };
+    let reference = pool.install(|| from.image(&scene, &bvh, &output, &bar, &tick))?;
     bar.set_message("runs");
+    let plan = (curves.as_slice(), args.max_samples, args.seeds);
     let runs = pool
-        .install(|| {
-            chart::measure(
-                &scene,
-                &bvh,
-                &reference,
-                (&curves, args.max_samples, args.seeds),
-                &tick,
-            )
-        })
+        .install(|| chart::measure(&scene, &bvh, &reference, plan, &tick))
         .map_err(Failure::Input)?;
     bar.finish_and_clear();
     if let Some(csv) = &args.csv {
@@ -442,24 +395,107 @@ fn chart(args: ChartArgs) -> Result<(), Failure> {
         .iter()
         .map(|c| (c.setting.clone(), chart::points(&runs, &c.setting)))
         .collect();
-    let reference_name = args.reference.as_ref().map_or_else(
-        || format!("{ref_samples} spp"),
-        |p| {
-            p.file_name()
-                .unwrap_or_default()
-                .to_string_lossy()
-                .into_owned()
-        },
-    );
     let title = format!(
-        "{}: {} x {}, {threads} thread(s), {} seed(s), reference {reference_name}",
-        scene.name, size.0, size.1, args.seeds
+        "{}: {} x {}, {} thread(s), {} seed(s), reference {}",
+        scene.name,
+        scene.settings.width,
+        scene.settings.height,
+        pool.current_num_threads(),
+        args.seeds,
+        from.name()
     );
     const CHART: (u32, u32) = (1280, 560);
     let rgb = crate::plot::draw(&lines, &title, CHART).map_err(Failure::Output)?;
     crate::output::write_rgb8_png(&output, CHART, &rgb, &[]).map_err(Failure::Output)?;
     print_summary(&lines);
     Ok(())
+}
+
+/// Where a chart's reference image comes from.
+enum ReferenceFrom {
+    /// `--reference`.
+    Given(PathBuf),
+    /// The cache beside the chart, still current, of this many samples.
+    Cached(PathBuf, u32),
+    /// Rendered at this many samples, then cached at the path.
+    Render(PathBuf, u32),
+}
+
+impl ReferenceFrom {
+    fn choose(args: &ChartArgs, scene: &scene::Scene, output: &Path) -> Self {
+        let samples = chart::reference_samples(args.max_samples);
+        let cache = chart::reference_cache(output, &chart::reference_key(scene, samples));
+        match &args.reference {
+            Some(path) => Self::Given(path.clone()),
+            None if cache.is_file() => Self::Cached(cache, samples),
+            None => Self::Render(cache, samples),
+        }
+    }
+
+    /// Passes it renders, for the progress bar.
+    fn passes(&self) -> u64 {
+        match self {
+            Self::Render(_, samples) => *samples as u64,
+            _ => 0,
+        }
+    }
+
+    /// How the chart's title names it.
+    fn name(&self) -> String {
+        match self {
+            Self::Given(p) => p
+                .file_name()
+                .unwrap_or_default()
+                .to_string_lossy()
+                .into_owned(),
+            Self::Cached(_, samples) => format!("{samples} spp, cached"),
+            Self::Render(_, samples) => format!("{samples} spp"),
+        }
+    }
+
+    /// The reference image, read or rendered (and cached, its stale predecessors removed).
+    fn image(
+        &self,
+        scene: &scene::Scene,
+        bvh: &std::sync::Arc<crate::bvh::Bvh>,
+        output: &Path,
+        bar: &ProgressBar,
+        tick: &(dyn Fn() + Sync),
+    ) -> Result<Vec<crate::color::Rgb>, Failure> {
+        let size = (scene.settings.width, scene.settings.height);
+        let read = |path: &Path, what: String| {
+            chart::read_reference(path, size).map_err(|e| Failure::Input(format!("{what}: {e}")))
+        };
+        match self {
+            Self::Given(path) => read(path, format!("--reference {}", path.display())),
+            Self::Cached(cache, _) => {
+                bar.suspend(|| eprintln!("reference: reusing {}", cache.display()));
+                read(cache, cache.display().to_string())
+            }
+            Self::Render(cache, samples) => {
+                bar.suspend(|| {
+                    eprintln!(
+                        "reference: rendering {samples} samples into {}",
+                        cache.display()
+                    )
+                });
+                bar.set_message("reference");
+                let pixels =
+                    chart::render_reference(scene, bvh, *samples, tick).map_err(Failure::Input)?;
+                let image = Image {
+                    width: size.0,
+                    height: size.1,
+                    pixels: &pixels,
+                    exposure: 1.0,
+                };
+                write_image(cache, image, &[]).map_err(Failure::Output)?;
+                for stale in chart::stale_references(output, cache) {
+                    let _ = std::fs::remove_file(stale);
+                }
+                Ok(pixels)
+            }
+        }
+    }
 }
 
 /// One line per curve on stdout: the fitted slopes and where the largest count ended.
