@@ -236,3 +236,33 @@ fn a_changed_scene_file_reloads_and_keeps_what_the_user_set() {
         "the user's spread survives the reload"
     );
 }
+
+#[test]
+fn ctrl_s_saves_at_once_to_the_next_free_snapshot_name() {
+    // No dialog (none can open without a desktop portal): the next free number under
+    // snapshots/ beside the scene, and the path in the notice.
+    let path = scene_file("quicksave", SCENE);
+    let dir = path.parent().unwrap().join("snapshots");
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.frame().is_some_and(|f| f.stats.passes == 6));
+    for n in 1..=2 {
+        h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::S);
+        h.step();
+        let want = dir.join(format!("scene-{n:04}.png"));
+        assert!(want.is_file(), "{} after Ctrl+S number {n}", want.display());
+        let notice = h.state().notice().unwrap_or_default().to_string();
+        assert_eq!(notice, format!("saved {}", want.display()));
+    }
+    // The button does the same; Ctrl+Shift+S is the dialog's, not a quick save.
+    h.get_by_label("Save snapshot").click();
+    h.step();
+    assert!(dir.join("scene-0003.png").is_file());
+    let snapshot = penumbra::output::read_snapshot(&dir.join("scene-0001.png")).unwrap();
+    assert_eq!(snapshot.passes, Some(6));
+    assert_eq!(
+        std::fs::read_dir(&dir).unwrap().count(),
+        3,
+        "no temporaries left"
+    );
+}

@@ -17,8 +17,10 @@ use std::time::Duration;
 pub struct Actions {
     /// Open a scene file.
     pub open: bool,
-    /// Save a snapshot.
+    /// Save a snapshot at once, to the next free name under `snapshots/` beside the scene.
     pub save: bool,
+    /// Save a snapshot where the system's file dialog says.
+    pub save_as: bool,
     /// Toggle pause.
     pub toggle_pause: bool,
     /// Restart the render from pass 0.
@@ -40,8 +42,12 @@ pub fn controls(
     ui.horizontal(|ui| {
         actions.open = ui.button("Open…").on_hover_text("Ctrl+O").clicked();
         actions.save = ui
-            .button("Save snapshot…")
-            .on_hover_text("Ctrl+S")
+            .button("Save snapshot")
+            .on_hover_text("Ctrl+S: to snapshots/ beside the scene, no dialog")
+            .clicked();
+        actions.save_as = ui
+            .button("Save as…")
+            .on_hover_text("Ctrl+Shift+S")
             .clicked();
     });
     ui.horizontal(|ui| {

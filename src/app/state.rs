@@ -285,6 +285,46 @@ impl Previewer {
         write_image(path, image, &meta)
     }
 
+    /// Where a snapshot saved without asking goes: `snapshots/NAME-NNNN.png` in the scene
+    /// file's folder (the current folder without a scene file), NNNN the first number not
+    /// taken, so no snapshot is ever written over.
+    pub fn quick_save_path(&self) -> PathBuf {
+        let folder = self
+            .scene_path
+            .as_deref()
+            .and_then(Path::parent)
+            .unwrap_or(Path::new(""));
+        let dir = folder.join("snapshots");
+        let name = self.base.as_ref().map_or("penumbra", |s| s.name.as_str());
+        (1u64..)
+            .map(|n| dir.join(format!("{name}-{n:04}.png")))
+            .find(|p| !p.exists())
+            .expect("some number is free")
+    }
+
+    /// Saves the image on display to [`Self::quick_save_path`] (making the folder) and
+    /// says where, or why not, in the notice.
+    pub fn quick_save(&mut self) {
+        if self.frame.is_none() {
+            self.notice = Some("nothing rendered yet".into());
+            return;
+        }
+        let path = self.quick_save_path();
+        let folder = path.parent().unwrap_or(Path::new(""));
+        let saved = std::fs::create_dir_all(folder)
+            .map_err(|e| format!("{}: cannot make the folder: {e}", folder.display()))
+            .and_then(|()| self.save_snapshot(&path));
+        self.notice = Some(match saved {
+            Ok(()) => format!("saved {}", path.display()),
+            Err(e) => e,
+        });
+    }
+
+    /// The notice under the status line (a save's path, a scene's warnings), if any.
+    pub fn notice(&self) -> Option<&str> {
+        self.notice.as_deref()
+    }
+
     /// The default snapshot name: scene name and sample count.
     pub fn default_snapshot_name(&self) -> String {
         let name = self.base.as_ref().map_or("penumbra", |s| s.name.as_str());
@@ -407,6 +447,8 @@ impl Previewer {
     fn shortcuts(&self, ui: &mut egui::Ui) -> Actions {
         ui.input_mut(|i| Actions {
             open: i.consume_key(Modifiers::COMMAND, Key::O),
+            // The longer chord first: Ctrl+S must not also fire for Ctrl+Shift+S.
+            save_as: i.consume_key(Modifiers::COMMAND | Modifiers::SHIFT, Key::S),
             save: i.consume_key(Modifiers::COMMAND, Key::S),
             toggle_pause: i.consume_key(Modifiers::NONE, Key::Space),
             ..Actions::default()
@@ -491,6 +533,9 @@ impl Previewer {
             }
         }
         if a.save {
+            self.quick_save();
+        }
+        if a.save_as {
             let dialog = rfd::FileDialog::new()
                 .set_file_name(self.default_snapshot_name())
                 .add_filter("PNG image", &["png"])
@@ -528,6 +573,7 @@ fn merge(a: Actions, b: Actions) -> Actions {
     Actions {
         open: a.open || b.open,
         save: a.save || b.save,
+        save_as: a.save_as || b.save_as,
         toggle_pause: a.toggle_pause || b.toggle_pause,
         restart: a.restart || b.restart,
         fit: a.fit || b.fit,
