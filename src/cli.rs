@@ -589,9 +589,7 @@ fn run_passes(session: &mut RenderSession, passes: u32) {
         let stats = session.stats();
         bar.set_position(stats.passes as u64);
         let error = session
-            .history()
-            .last()
-            .and_then(|p| p.estimated_rmse)
+            .estimated_rmse()
             .map_or(String::new(), |e| format!(", estimated RMSE {e:.2e}"));
         bar.set_message(format!(
             "{:.2} Mrays/s{error}",

@@ -266,7 +266,7 @@ fn publish(shared: &Shared, generation: u64, s: &RenderSession, exposure: f32) {
         exposure,
         stats: s.stats(),
         target: s.scene().settings.samples,
-        estimated_rmse: film.estimated_rmse(),
+        estimated_rmse: s.estimated_rmse(),
         history: s.history().clone(),
         bvh: Arc::clone(s.bvh()),
     };

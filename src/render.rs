@@ -130,6 +130,8 @@ pub struct RenderSession {
     sample_time: bool,
     stats: SessionStats,
     history: History,
+    /// The film's estimate after the newest pass, computed once per pass.
+    estimate: Option<f64>,
 }
 
 impl RenderSession {
@@ -158,6 +160,7 @@ impl RenderSession {
             pass_buffer,
             stats: SessionStats::default(),
             history: History::default(),
+            estimate: None,
         })
     }
 
@@ -185,6 +188,12 @@ impl RenderSession {
     /// Totals so far.
     pub fn stats(&self) -> SessionStats {
         self.stats
+    }
+
+    /// The film's estimated RMSE after the newest pass (none before two), as computed when
+    /// the pass finished: readers need not scan the film again.
+    pub fn estimated_rmse(&self) -> Option<f64> {
+        self.estimate
     }
 
     /// The record of every finished pass (shared: it stays current as passes finish).
@@ -241,6 +250,7 @@ impl RenderSession {
         }
         self.film.add_pass(&self.pass_buffer);
         let time = start.elapsed();
+        self.estimate = self.film.estimated_rmse();
         self.stats.passes += 1;
         self.stats.rays += rays;
         self.stats.time += time;
@@ -249,7 +259,7 @@ impl RenderSession {
             rays,
             time,
             elapsed: self.stats.time,
-            estimated_rmse: self.film.estimated_rmse(),
+            estimated_rmse: self.estimate,
         };
         self.history.push(stats);
         Some(stats)
