@@ -789,7 +789,7 @@ fn two_buffer_estimate(_: &Path) -> Result<Row, String> {
     })
 }
 
-/// The mean of 2^26 samples in [0, 20): a running f32 sum against the film's f64 sums.
+/// The mean of 2^26 samples in [0, 20): a running f32 sum against the film's fixed-point sums.
 fn film_precision(_: &Path) -> Result<Row, String> {
     let n = 1u32 << 26;
     let sample = |i: u32| 20.0 * penumbra::sampling::rng::unit_f32(i as u64 * 0x9E37_79B9);
@@ -805,6 +805,6 @@ fn film_precision(_: &Path) -> Result<Row, String> {
         method: "accumulating samples",
         regime: "the mean of 2^26 samples in [0, 20): relative error".into(),
         naive: format!("a running f32 sum: {}", err(naive)),
-        ours: format!("f64 sums per pixel: {}", err(ours)),
+        ours: format!("fixed-point sums per pixel: {}", err(ours)),
     })
 }

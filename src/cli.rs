@@ -9,10 +9,11 @@
 
 use crate::chart;
 use crate::files::write_output;
+use crate::film_file::{self, Header};
 use crate::integrator::GlossyLights;
 use crate::light::LightSampling;
 use crate::memory::{Estimate, Limit};
-use crate::output::{read_snapshot, render_metadata, write_image, Image, ImageFormat, Snapshot};
+use crate::output::{read_snapshot, write_image, Image, ImageFormat, Provenance, Snapshot};
 use crate::render::{RenderSession, SessionStats};
 use crate::sampling::SamplerKind;
 use crate::scene::{self, RenderSettings, MAX_SAMPLES};
@@ -20,6 +21,7 @@ use crate::settings::Settings;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::{IsTerminal, Write};
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -44,6 +46,10 @@ enum Command {
     Render(RenderArgs),
     /// Chart error against time and samples for each sampler, against a reference image.
     Chart(ChartArgs),
+    /// Sum film files of one render's pass ranges into its image, exactly.
+    Merge(MergeArgs),
+    /// Render on a Slurm cluster: a job array of pass ranges, then a merge job.
+    Slurm(SlurmArgs),
     /// Open the interactive previewer (the default command).
     #[cfg(feature = "gui")]
     View(ViewArgs),
@@ -103,6 +109,63 @@ struct RenderArgs {
     /// reproduce it; flags given here still override them.
     #[arg(long)]
     settings_from: Option<PathBuf>,
+    /// Render only passes A to B-1 of the target's pattern (`A..B`): one part of a render
+    /// split over machines, to be summed by `penumbra merge`.
+    #[arg(long, value_parser = pass_range, conflicts_with = "part")]
+    passes: Option<Range<u32>>,
+    /// Render share K (0-based) of N even shares of the passes (`K/N`), as a Slurm array
+    /// task or a Kubernetes indexed job numbers its tasks.
+    #[arg(long, value_parser = part_of)]
+    part: Option<(u32, u32)>,
+    /// Write the film (the exact sums of the passes, with what `penumbra merge` checks) to
+    /// this .pfilm file; then the image is written only if -o is given.
+    #[arg(long)]
+    film: Option<PathBuf>,
+}
+
+#[derive(clap::Args, Debug)]
+#[command(group(clap::ArgGroup::new("outputs").required(true).multiple(true).args(["output", "film"])))]
+struct MergeArgs {
+    /// Film files written by `penumbra render --film`, parts of one render.
+    #[arg(required = true)]
+    parts: Vec<PathBuf>,
+    /// The merged image (.png, .exr, .pfm).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Also (or only) write the merged film here.
+    #[arg(long)]
+    film: Option<PathBuf>,
+}
+
+#[derive(clap::Args, Debug)]
+struct SlurmArgs {
+    /// The scene file (TOML); every node must read it at the same path.
+    scene: PathBuf,
+    /// Array tasks: each renders an even share of the passes.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=crate::slurm::MAX_TASKS as i64))]
+    tasks: u32,
+    /// Samples per pixel (overrides [render] samples).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=MAX_SAMPLES as i64))]
+    samples: Option<u32>,
+    /// The merged image (.png, .exr, .pfm), written by the merge job.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// The Slurm partition (sbatch --partition); default: the cluster's.
+    #[arg(long)]
+    partition: Option<String>,
+    /// Time limit of each task (sbatch --time, e.g. 30:00 or 1-00:00:00).
+    #[arg(long)]
+    time: Option<String>,
+    /// Cores for each task (sbatch --cpus-per-task); the task renders on as many threads.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=MAX_THREADS))]
+    cpus_per_task: u16,
+    /// The folder for the job scripts, the parts and the logs. Default: beside the image,
+    /// named after it with .slurm.
+    #[arg(long)]
+    dir: Option<PathBuf>,
+    /// Print the two job scripts and submit nothing.
+    #[arg(long)]
+    dry_run: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -195,6 +258,30 @@ fn curves(compare: Compare, samplers: &[SamplerKind], scene: &scene::Scene) -> V
         .collect()
 }
 
+/// Parses `A..B`.
+fn pass_range(s: &str) -> Result<Range<u32>, String> {
+    let (a, b) = s
+        .split_once("..")
+        .and_then(|(a, b)| Some((a.parse::<u32>().ok()?, b.parse::<u32>().ok()?)))
+        .ok_or_else(|| format!("`{s}` is not a pass range A..B (passes A to B-1)"))?;
+    if a >= b {
+        return Err(format!("`{s}` is empty: A must be below B"));
+    }
+    Ok(a..b)
+}
+
+/// Parses `K/N`.
+fn part_of(s: &str) -> Result<(u32, u32), String> {
+    let (k, n) = s
+        .split_once('/')
+        .and_then(|(k, n)| Some((k.parse::<u32>().ok()?, n.parse::<u32>().ok()?)))
+        .ok_or_else(|| format!("`{s}` is not a part K/N (share K, from 0, of N)"))?;
+    if k >= n {
+        return Err(format!("`{s}`: K counts from 0, so it must be below N"));
+    }
+    Ok((k, n))
+}
+
 fn sampler_name(s: &str) -> Result<SamplerKind, String> {
     SamplerKind::from_name(s).ok_or_else(|| {
         let names: Vec<&str> = SamplerKind::ALL.iter().map(|(_, n)| *n).collect();
@@ -217,6 +304,8 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Some(Command::Render(args)) => render(args),
         Some(Command::Chart(args)) => chart(args),
+        Some(Command::Merge(args)) => merge(args),
+        Some(Command::Slurm(args)) => slurm(args),
         #[cfg(feature = "gui")]
         Some(Command::View(args)) => return view(args),
         #[cfg(feature = "gui")]
@@ -281,23 +370,37 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
         (None, Some(p)) => p.clamp(1, scene.settings.samples),
         _ => scene.settings.samples,
     };
-    let output = match &args.output {
-        Some(p) => p.clone(),
-        None => PathBuf::from(format!("{}.png", scene.name)),
+    let range = passes_of(&args, passes, scene.settings.samples)?;
+    // A film file is an output of its own: the image then only where asked for.
+    let output = match (&args.output, &args.film) {
+        (Some(p), _) => Some(p.clone()),
+        (None, Some(_)) => None,
+        (None, None) => Some(PathBuf::from(format!("{}.png", scene.name))),
     };
-    let format = ImageFormat::from_path(&output).map_err(Failure::Input)?;
+    let format = output
+        .as_deref()
+        .map(ImageFormat::from_path)
+        .transpose()
+        .map_err(Failure::Input)?;
+    if let Some(film) = &args.film {
+        film_path(film, "--film")?;
+    }
     for w in &scene.warnings {
         eprintln!("warning: {}: {w}", args.scene.display());
     }
-    check_outputs(&args, &output, &scene)?;
+    check_outputs(&args, output.as_deref(), &scene)?;
     let pool = thread_pool(args.threads)?;
     let threads = pool.current_num_threads();
-    let estimate = Estimate::render(&scene, format);
+    let estimate = Estimate::render(&scene, format.unwrap_or(ImageFormat::Pfm));
     if let Some(limit) = Limit::current(args.max_memory) {
         estimate.check(&limit, threads).map_err(Failure::Input)?;
     }
-    let mut session = RenderSession::new(scene).map_err(Failure::Input)?;
-    pool.install(|| run_passes(&mut session, passes));
+    let bvh = std::sync::Arc::new(crate::bvh::Bvh::build(
+        &scene.primitives,
+        scene.camera.shutter,
+    ));
+    let mut session = RenderSession::from_pass(scene, bvh, range.start).map_err(Failure::Input)?;
+    pool.install(|| run_passes(&mut session, range.clone()));
     let stats = session.stats();
     let history = session.history().records();
     if stats.rays.invalid > 0 {
@@ -321,8 +424,20 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
         seed: scene.settings.seed,
         ..settings
     };
-    let meta = render_metadata(&scene, &args.scene, &stats, &settings);
-    write_image(&output, image, &meta).map_err(Failure::Output)?;
+    let provenance = Provenance::of(&scene, &args.scene, &settings);
+    if let Some(output) = &output {
+        let meta = provenance.metadata(stats.passes, stats.time.as_secs_f64());
+        write_image(output, image, &meta).map_err(Failure::Output)?;
+    }
+    if let Some(path) = &args.film {
+        let header = Header {
+            rays: stats.rays.total(),
+            invalid_samples: stats.rays.invalid,
+            seconds: stats.time.as_secs_f64(),
+            ..Header::new(provenance, range)
+        };
+        film_file::write(path, &header, &film).map_err(Failure::Output)?;
+    }
     if let Some(path) = &args.stats_json {
         let report = Report {
             scene: &scene,
@@ -408,6 +523,113 @@ fn chart(args: ChartArgs) -> Result<(), Failure> {
     let rgb = crate::plot::draw(&lines, &title, CHART).map_err(Failure::Output)?;
     crate::output::write_rgb8_png(&output, CHART, &rgb, &[]).map_err(Failure::Output)?;
     print_summary(&lines);
+    Ok(())
+}
+
+fn merge(args: MergeArgs) -> Result<(), Failure> {
+    if let Some(film) = &args.film {
+        film_path(film, "--film")?;
+    }
+    if let Some(o) = &args.output {
+        ImageFormat::from_path(o).map_err(Failure::Input)?;
+    }
+    let mut outputs: Vec<(&str, &Path)> = args
+        .output
+        .as_deref()
+        .map(|o| ("-o", o))
+        .into_iter()
+        .collect();
+    outputs.extend(args.film.as_deref().map(|f| ("--film", f)));
+    crate::files::check_outputs(&outputs, &args.parts).map_err(Failure::Output)?;
+    let film_file::Merged { header, film } =
+        film_file::merge(&args.parts).map_err(Failure::Input)?;
+    let p = &header.provenance;
+    if let Some(output) = &args.output {
+        let pixels = film.resolve();
+        let image = Image {
+            width: film.width(),
+            height: film.height(),
+            pixels: &pixels,
+            exposure: p.settings.exposure(),
+        };
+        let meta = p.metadata(film.passes(), header.seconds);
+        write_image(output, image, &meta).map_err(Failure::Output)?;
+    }
+    if let Some(path) = &args.film {
+        film_file::write(path, &header, &film).map_err(Failure::Output)?;
+    }
+    let estimate = film
+        .estimated_rmse()
+        .map_or(String::new(), |e| format!("; estimated RMSE {e:.3e}"));
+    println!(
+        "merged {} part(s) of {}: {}; {} rays in {:.2} s of rendering{estimate}",
+        args.parts.len(),
+        p.scene,
+        header.holds(),
+        header.rays,
+        header.seconds
+    );
+    if header.pass_count() < p.settings.samples {
+        eprintln!("warning: the merge holds {}", header.holds());
+    }
+    Ok(())
+}
+
+fn slurm(args: SlurmArgs) -> Result<(), Failure> {
+    let mut scene = scene::load(&args.scene).map_err(|e| Failure::Input(e.to_string()))?;
+    scene.settings.samples = args.samples.unwrap_or(scene.settings.samples);
+    ImageFormat::from_path(&args.output).map_err(Failure::Input)?;
+    let absolute = |p: &Path| {
+        std::path::absolute(p).map_err(|e| Failure::Input(format!("{}: {e}", p.display())))
+    };
+    let output = absolute(&args.output)?;
+    let dir = match &args.dir {
+        Some(d) => absolute(d)?,
+        None => output.with_extension("slurm"),
+    };
+    let binary = std::env::current_exe()
+        .map_err(|e| Failure::Input(format!("cannot find the penumbra binary: {e}")))?;
+    let job = crate::slurm::Job {
+        name: scene.name.clone(),
+        binary,
+        scene: absolute(&args.scene)?,
+        tasks: args.tasks,
+        samples: scene.settings.samples,
+        output,
+        dir,
+        partition: args.partition.clone(),
+        time: args.time.clone(),
+        cpus_per_task: args.cpus_per_task,
+    };
+    job.check().map_err(Failure::Input)?;
+    let inputs: Vec<PathBuf> = scene.sources.iter().map(|s| s.path.clone()).collect();
+    crate::files::check_outputs(&[("-o", &job.output)], &inputs).map_err(Failure::Output)?;
+    if args.dry_run {
+        println!(
+            "# {}/render.sbatch\n{}",
+            job.dir.display(),
+            job.render_script()
+        );
+        println!(
+            "# {}/merge.sbatch\n{}",
+            job.dir.display(),
+            job.merge_script()
+        );
+        return Ok(());
+    }
+    let ids = job.submit().map_err(Failure::Output)?;
+    println!(
+        "submitted the render array {} ({} tasks) and the merge job {} (after every task succeeds)",
+        ids.array, job.tasks, ids.merge
+    );
+    println!("the image will be at {}", job.output.display());
+    println!(
+        "parts in {}, logs in {}; follow with: squeue -j {},{}",
+        job.dir.join("parts").display(),
+        job.dir.join("logs").display(),
+        ids.array,
+        ids.merge
+    );
     Ok(())
 }
 
@@ -561,11 +783,14 @@ fn warn_of_other_scene(png: &Path, snapshot: &Snapshot, scene: &scene::Scene) {
 
 /// Refuses, before any work, outputs that would destroy an input or each other, or whose
 /// folder takes no new file.
-fn check_outputs(args: &RenderArgs, output: &Path, scene: &scene::Scene) -> Result<(), Failure> {
-    let mut outputs = vec![("-o", output)];
-    if let Some(stats) = &args.stats_json {
-        outputs.push(("--stats-json", stats.as_path()));
-    }
+fn check_outputs(
+    args: &RenderArgs,
+    output: Option<&Path>,
+    scene: &scene::Scene,
+) -> Result<(), Failure> {
+    let mut outputs: Vec<(&str, &Path)> = output.map(|o| ("-o", o)).into_iter().collect();
+    outputs.extend(args.stats_json.as_deref().map(|p| ("--stats-json", p)));
+    outputs.extend(args.film.as_deref().map(|p| ("--film", p)));
     let mut inputs: Vec<PathBuf> = scene.sources.iter().map(|s| s.path.clone()).collect();
     inputs.extend(args.settings_from.iter().cloned());
     crate::files::check_outputs(&outputs, &inputs).map_err(Failure::Output)
@@ -581,10 +806,45 @@ fn apply_overrides(s: &mut RenderSettings, args: &RenderArgs) -> Result<(), Fail
         .map_err(|e| Failure::Input(format!("--width/--height: {e}")))
 }
 
-/// Runs `passes` passes (at most the target) with a progress bar on a terminal's stderr.
-fn run_passes(session: &mut RenderSession, passes: u32) {
-    let bar = progress_bar(passes as u64);
-    while session.film().passes() < passes {
+/// The passes `render` renders: `--passes`, `--part`, or the first `passes`.
+fn passes_of(args: &RenderArgs, passes: u32, target: u32) -> Result<Range<u32>, Failure> {
+    let range = match (&args.passes, args.part) {
+        (Some(r), _) if r.end > target => {
+            return Err(Failure::Input(format!(
+            "--passes {}..{}: the target is {target} samples, so a range must lie in 0..{target}",
+            r.start, r.end
+        )))
+        }
+        (Some(r), _) => r.clone(),
+        (None, Some((k, n))) => film_file::share(k, n, target),
+        (None, None) => 0..passes,
+    };
+    if range.is_empty() {
+        return Err(Failure::Input(format!(
+            "--part {}/{}: {} shares of {target} passes leave this one empty; use at most {target}",
+            args.part.map_or(0, |p| p.0),
+            args.part.map_or(0, |p| p.1),
+            args.part.map_or(0, |p| p.1),
+        )));
+    }
+    Ok(range)
+}
+
+/// Refuses a film file not named `.pfilm`, so an image name is not taken for one.
+fn film_path(path: &Path, flag: &str) -> Result<(), Failure> {
+    match path.extension().and_then(|e| e.to_str()) {
+        Some(e) if e.eq_ignore_ascii_case("pfilm") => Ok(()),
+        _ => Err(Failure::Input(format!(
+            "{flag} {}: name film files .pfilm",
+            path.display()
+        ))),
+    }
+}
+
+/// Runs the passes of `range` with a progress bar on a terminal's stderr.
+fn run_passes(session: &mut RenderSession, range: Range<u32>) {
+    let bar = progress_bar(range.len() as u64);
+    while session.film().next_pass() < range.end {
         session.run_pass(&|| false);
         let stats = session.stats();
         bar.set_position(stats.passes as u64);

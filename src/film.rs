@@ -1,42 +1,120 @@
-//! The progressive film: per-pixel sums of every pass in `f64`, kept apart for even and odd
-//! passes, resolved to linear means on demand.
+//! The progressive film: per-pixel sums of every pass, kept apart for even and odd passes,
+//! resolved to linear means on demand; films of disjoint pass ranges add up exactly.
 //!
-//! `f64` sums matter: after 2^26 samples of magnitude ~10 an `f32` running sum can no
-//! longer absorb a new sample (its ulp exceeds the sample) and the mean drifts by tens of
-//! percent. The even/odd split gives an error estimate without a reference image: the
-//! halves are independent estimates (the samplers give each half a pattern of its own), so
-//! half their RMS difference estimates the RMSE of their mean.
+//! The sums are fixed-point integers ([`Fixed`]: multiples of 2^-40, in `i128`), not
+//! floats, for two reasons. Precision: after 2^26 samples of magnitude ~10 an `f32` running
+//! sum can no longer absorb a new sample and the mean drifts by tens of percent, and even an
+//! `f64` sum depends on the order of its terms. Exactness: integer addition is associative,
+//! so a render split by pass ranges over several machines and merged ([`Film::absorb`])
+//! holds the same sums, bit for bit, as one render of every pass. The price is a sample's
+//! rounding to 2^-40 (9.1e-13, far under any output's precision) and a clamp of single
+//! samples at 2^50 (1.1e15) per channel, which keeps any `u32` count of passes from
+//! overflowing.
+//!
+//! The even/odd split gives an error estimate without a reference image: the halves are
+//! independent estimates (the samplers give each half a pattern of its own), so half their
+//! RMS difference estimates the RMSE of their mean. Halves go by the pass's index in the
+//! render's whole pattern, so a film of passes 5..9 holds passes 6 and 8 as even.
 
 use crate::color::{luminance, Rgb};
 use glam::DVec3;
 
+/// A fixed-point RGB sum: each channel in units of [`Fixed::QUANTUM`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Fixed(pub [i128; 3]);
+
+impl Fixed {
+    /// The unit of the sums: 2^-40 of a radiance unit.
+    pub const QUANTUM: f64 = 1.0 / (1u64 << 40) as f64;
+    /// The largest magnitude a single sample keeps, per channel: 2^50. Even 2^32 passes of
+    /// it stay below 2^122 units, inside `i128`.
+    pub const MAX_SAMPLE: f64 = (1u64 << 50) as f64;
+
+    /// A sample, rounded to the nearest unit (clamped to [`Self::MAX_SAMPLE`]; NaN to 0).
+    pub fn of(c: Rgb) -> Self {
+        let unit = |v: f32| {
+            let v = (v as f64).clamp(-Self::MAX_SAMPLE, Self::MAX_SAMPLE);
+            // In range, so exact: `as` maps NaN to 0.
+            (v / Self::QUANTUM).round() as i128
+        };
+        Self([unit(c.x), unit(c.y), unit(c.z)])
+    }
+
+    fn add(&mut self, other: Fixed) {
+        for (a, b) in self.0.iter_mut().zip(other.0) {
+            *a += b;
+        }
+    }
+
+    /// The value in radiance units. Two `i64`-sized conversions rather than one of the
+    /// whole `i128`, which is a slow software routine; within 2 ulp of exact.
+    pub fn to_dvec3(self) -> DVec3 {
+        let f = |v: i128| {
+            let (hi, lo) = ((v >> 64) as i64, v as u64);
+            (hi as f64 * 18_446_744_073_709_551_616.0 + lo as f64) * Self::QUANTUM
+        };
+        DVec3::new(f(self.0[0]), f(self.0[1]), f(self.0[2]))
+    }
+}
+
 /// Accumulated samples of a `width x height` image, row-major, row 0 at the top.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Film {
     width: u32,
     height: u32,
-    even: Vec<DVec3>,
-    odd: Vec<DVec3>,
-    passes: u32,
+    /// The sums of the even passes, then of the odd ones.
+    sums: [Vec<Fixed>; 2],
+    /// Passes held in each half.
+    counts: [u32; 2],
+    /// The index, in the render's whole pattern, of the next pass added.
+    next: u32,
 }
 
 impl Film {
-    /// An empty film. Fails, rather than aborting, when the memory cannot be had.
+    /// An empty film whose first pass is pass 0. Fails, rather than aborting, when the
+    /// memory cannot be had.
     pub fn new(width: u32, height: u32) -> Result<Self, String> {
+        Self::starting_at(width, height, 0)
+    }
+
+    /// An empty film whose first pass is pass `first` of the render's pattern.
+    pub fn starting_at(width: u32, height: u32, first: u32) -> Result<Self, String> {
         let n = width as usize * height as usize;
-        let zeros = || -> Result<Vec<DVec3>, String> {
+        let zeros = || -> Result<Vec<Fixed>, String> {
             let mut v = Vec::new();
             v.try_reserve_exact(n)
                 .map_err(|_| format!("cannot allocate a film of {width} x {height} pixels"))?;
-            v.resize(n, DVec3::ZERO);
+            v.resize(n, Fixed::default());
             Ok(v)
         };
         Ok(Self {
             width,
             height,
-            even: zeros()?,
-            odd: zeros()?,
-            passes: 0,
+            sums: [zeros()?, zeros()?],
+            counts: [0, 0],
+            next: first,
+        })
+    }
+
+    /// A film of given sums (a film file's), checked for size.
+    pub fn from_sums(
+        (width, height): (u32, u32),
+        sums: [Vec<Fixed>; 2],
+        counts: [u32; 2],
+        next: u32,
+    ) -> Result<Self, String> {
+        let n = width as usize * height as usize;
+        if sums.iter().any(|s| s.len() != n) {
+            return Err(format!(
+                "a film of {width} x {height} needs {n} sums per half"
+            ));
+        }
+        Ok(Self {
+            width,
+            height,
+            sums,
+            counts,
+            next,
         })
     }
 
@@ -52,59 +130,90 @@ impl Film {
 
     /// Passes accumulated so far.
     pub fn passes(&self) -> u32 {
-        self.passes
+        self.counts[0] + self.counts[1]
     }
 
-    /// Adds one complete pass: one sample per pixel, row-major.
+    /// Passes held in the even half, then in the odd.
+    pub fn half_passes(&self) -> [u32; 2] {
+        self.counts
+    }
+
+    /// The index, in the render's whole pattern, of the next pass [`Film::add_pass`] takes.
+    pub fn next_pass(&self) -> u32 {
+        self.next
+    }
+
+    /// The sums of the even passes, then of the odd, row-major.
+    pub fn sums(&self) -> [&[Fixed]; 2] {
+        [&self.sums[0], &self.sums[1]]
+    }
+
+    /// Adds pass [`Film::next_pass`]: one sample per pixel, row-major.
     pub fn add_pass(&mut self, samples: &[Rgb]) {
-        assert_eq!(samples.len(), self.even.len(), "a pass covers every pixel");
-        let sums = if self.passes.is_multiple_of(2) {
-            &mut self.even
-        } else {
-            &mut self.odd
-        };
-        for (sum, s) in sums.iter_mut().zip(samples) {
-            *sum += s.as_dvec3();
+        assert_eq!(
+            samples.len(),
+            self.sums[0].len(),
+            "a pass covers every pixel"
+        );
+        let half = (self.next % 2) as usize;
+        for (sum, s) in self.sums[half].iter_mut().zip(samples) {
+            sum.add(Fixed::of(*s));
         }
-        self.passes += 1;
+        self.counts[half] += 1;
+        self.next += 1;
     }
 
-    /// Forgets every pass.
-    pub fn clear(&mut self) {
-        self.even.fill(DVec3::ZERO);
-        self.odd.fill(DVec3::ZERO);
-        self.passes = 0;
+    /// Adds the passes of `other`, a film of the same size and of other passes of the same
+    /// render; the sums are exact, so the order of the parts does not matter.
+    pub fn absorb(&mut self, other: &Film) -> Result<(), String> {
+        if (other.width, other.height) != (self.width, self.height) {
+            return Err(format!(
+                "a film of {} x {} cannot be added to one of {} x {}",
+                other.width, other.height, self.width, self.height
+            ));
+        }
+        for (mine, theirs) in self.sums.iter_mut().zip(&other.sums) {
+            for (a, b) in mine.iter_mut().zip(theirs) {
+                a.add(*b);
+            }
+        }
+        self.counts = [0, 1].map(|h| self.counts[h] + other.counts[h]);
+        self.next = self.next.max(other.next);
+        Ok(())
     }
 
     /// The mean of every pass per pixel, linear radiance (black before the first pass).
     pub fn resolve(&self) -> Vec<Rgb> {
-        let inv = 1.0 / self.passes.max(1) as f64;
-        self.even
+        let inv = 1.0 / self.passes().max(1) as f64;
+        self.sums[0]
             .iter()
-            .zip(&self.odd)
-            .map(|(e, o)| ((*e + *o) * inv).as_vec3())
+            .zip(&self.sums[1])
+            .map(|(e, o)| {
+                let mut s = *e;
+                s.add(*o);
+                (s.to_dvec3() * inv).as_vec3()
+            })
             .collect()
     }
 
     /// Estimated RMS error of the resolved luminance, from the even/odd half difference;
-    /// `None` before two passes.
+    /// `None` until each half holds a pass.
     pub fn estimated_rmse(&self) -> Option<f64> {
-        if self.passes < 2 {
+        if self.counts.contains(&0) {
             return None;
         }
-        let (ne, no) = (self.passes.div_ceil(2) as f64, (self.passes / 2) as f64);
-        let sq: f64 = self
-            .even
+        let [ne, no] = self.counts.map(f64::from);
+        let sq: f64 = self.sums[0]
             .iter()
-            .zip(&self.odd)
+            .zip(&self.sums[1])
             .map(|(e, o)| {
-                let d = luminance((*e / ne - *o / no).as_vec3()) as f64;
+                let d = luminance((e.to_dvec3() / ne - o.to_dvec3() / no).as_vec3()) as f64;
                 d * d
             })
             .sum();
         // Var(even - odd) = s2/ne + s2/no; Var(mean of all) = s2/(ne + no).
         let ratio = (1.0 / (ne + no)) / (1.0 / ne + 1.0 / no);
-        Some((sq / self.even.len() as f64 * ratio).sqrt())
+        Some((sq / self.sums[0].len() as f64 * ratio).sqrt())
     }
 }
 
@@ -115,7 +224,7 @@ mod tests {
 
     #[test]
     fn mean_of_2_pow_26_samples_does_not_drift() {
-        // Samples uniform in [0, 20): f64 sums stay within 1e-6 of the exact mean, where a
+        // Samples uniform in [0, 20): fixed-point sums stay within 1e-6 of the exact mean, where a
         // naive f32 running sum stalls at 2^24 * 2 and is off by about 20%.
         let mut film = Film::new(1, 1).unwrap();
         let mut exact = 0.0f64;
@@ -156,6 +265,82 @@ mod tests {
         }
         let est = film.estimated_rmse().unwrap();
         assert!((est - 0.125).abs() < 0.0125, "estimate {est}");
+    }
+
+    /// Samples spread over 30 orders of magnitude, as fireflies beside shadows give.
+    fn wild_pass(pass: u64, n: u64) -> Vec<Rgb> {
+        (0..n)
+            .map(|p| {
+                let u = unit_f32(hash_with(pass * 977 + p, 1));
+                Rgb::new(10f32.powf(30.0 * u - 15.0), u, 1.0 - u)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn films_of_pass_ranges_add_up_to_one_film_bit_for_bit() {
+        // 24 passes in one film against parts 0..5, 5..6, 6..17, 17..24 absorbed in a
+        // scrambled order: equal sums, means and estimate. f64 sums of the same samples
+        // in the two groupings differ in the last bits, the reason the sums are integers.
+        let (w, h) = (8, 4);
+        let passes: Vec<Vec<Rgb>> = (0..24).map(|p| wild_pass(p, w * h)).collect();
+        let mut whole = Film::new(w as u32, h as u32).unwrap();
+        passes.iter().for_each(|p| whole.add_pass(p));
+        let part = |a: usize, b: usize| {
+            let mut f = Film::starting_at(w as u32, h as u32, a as u32).unwrap();
+            passes[a..b].iter().for_each(|p| f.add_pass(p));
+            f
+        };
+        let parts = [part(17, 24), part(0, 5), part(6, 17), part(5, 6)];
+        let mut merged = parts[0].clone();
+        for p in &parts[1..] {
+            merged.absorb(p).unwrap();
+        }
+        assert_eq!(merged, whole);
+        assert_eq!(merged.half_passes(), [12, 12]);
+        assert_eq!(merged.resolve(), whole.resolve());
+        assert_eq!(merged.estimated_rmse(), whole.estimated_rmse());
+        let f64_sum = |px: usize, r: std::ops::Range<usize>| {
+            r.fold(0.0f64, |s, p| s + passes[p][px].x as f64)
+        };
+        let differ = (0..w * h)
+            .map(|px| px as usize)
+            .filter(|&px| {
+                let grouped: f64 = [17..24, 0..5, 6..17, 5..6]
+                    .into_iter()
+                    .map(|r| f64_sum(px, r))
+                    .sum();
+                f64_sum(px, 0..24) != grouped
+            })
+            .count();
+        assert!(differ > 0, "f64 sums would have differed somewhere");
+    }
+
+    #[test]
+    fn a_part_sorts_its_passes_into_halves_by_their_index_in_the_render() {
+        // Passes 5, 6, 7: 6 is even, 5 and 7 odd.
+        let mut f = Film::starting_at(1, 1, 5).unwrap();
+        for v in [1.0, 2.0, 3.0] {
+            f.add_pass(&[Rgb::splat(v)]);
+        }
+        assert_eq!((f.half_passes(), f.next_pass()), ([1, 2], 8));
+        assert_eq!(f.sums()[0][0].to_dvec3(), DVec3::splat(2.0));
+        assert_eq!(f.sums()[1][0].to_dvec3(), DVec3::splat(4.0));
+        assert!(Film::new(2, 1).unwrap().absorb(&f).is_err(), "another size");
+    }
+
+    #[test]
+    fn fixed_point_rounds_to_its_quantum_and_clamps_only_absurd_samples() {
+        let v = |x: f32| Fixed::of(Rgb::splat(x)).to_dvec3().x;
+        assert_eq!(v(1.0), 1.0);
+        assert_eq!(v(1e-13), 0.0, "below half of 2^-40 = 9.1e-13");
+        assert_eq!(v(1e-12), Fixed::QUANTUM);
+        assert!((v(123.456) / 123.456f32 as f64 - 1.0).abs() < 1e-14);
+        assert_eq!(v(1e20), Fixed::MAX_SAMPLE);
+        assert_eq!(v(f32::NAN), 0.0);
+        // 2^32 passes of the largest sample stay inside i128.
+        let big = Fixed::of(Rgb::splat(1e30)).0[0];
+        assert!(big.checked_mul(1 << 32).is_some());
     }
 
     #[test]

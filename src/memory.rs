@@ -32,8 +32,8 @@ impl fmt::Display for Bytes {
     }
 }
 
-/// Film: two `f64` RGB sums per pixel (even and odd passes).
-pub const FILM_BYTES_PER_PIXEL: u64 = 48;
+/// Film: two fixed-point RGB sums per pixel (even and odd passes), `i128` a channel.
+pub const FILM_BYTES_PER_PIXEL: u64 = 96;
 /// The pass being rendered, and the resolved image: one `f32` RGB each.
 pub const PASS_BYTES_PER_PIXEL: u64 = 12;
 
@@ -270,15 +270,15 @@ mod tests {
         let scene = crate::scene::parse(src, std::path::Path::new("s.toml")).unwrap();
         let e = Estimate::render(&scene, ImageFormat::Png);
         let px = 8192u64 * 8192;
-        // Film 48 B, then max(pass 12 B, resolve 12 B + PNG 6 B) per pixel: 66 B, 4.1 GiB.
-        assert_eq!(e.peak, BASELINE + px * 66);
+        // Film 96 B, then max(pass 12 B, resolve 12 B + PNG 6 B) per pixel: 114 B, 7.1 GiB.
+        assert_eq!(e.peak, BASELINE + px * 114);
         let limit = Limit {
             bytes: 4_500_000_000,
             address_space: true,
             source: "the address-space limit (ulimit -v)".into(),
         };
         let err = e.check(&limit, 2).unwrap_err();
-        assert!(err.contains("film 3.0 GiB"), "{err}");
+        assert!(err.contains("film 6.0 GiB"), "{err}");
         assert!(
             err.contains("over the address-space limit (ulimit -v) of 4.2 GiB"),
             "{err}"

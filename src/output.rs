@@ -6,6 +6,7 @@ use crate::files::write_output;
 use crate::render::SessionStats;
 use crate::scene::Scene;
 use crate::settings::Settings;
+use serde::{Deserialize, Serialize};
 use std::io::{self, Seek, Write};
 use std::path::Path;
 
@@ -60,41 +61,75 @@ pub const SETTINGS_KEY: &str = "penumbra.settings";
 /// from ([`crate::scene::source::listing`]).
 pub const SOURCES_KEY: &str = "penumbra.sources";
 
-/// What it takes to reproduce an image: scene, its files' digests and one hash of them all,
-/// sampler, samples, seed, size, time, and the full settings as JSON under [`SETTINGS_KEY`].
+/// What identifies the render an image or a film file comes from: the scene, its files'
+/// digests and one hash of them all, the size, and the full settings (sampler, target,
+/// seed and every control).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Provenance {
+    /// The scene's name.
+    pub scene: String,
+    /// The scene file as it was named to penumbra (informative: machines differ).
+    pub scene_file: String,
+    /// [`crate::scene::source::content_hash`] of its files.
+    pub scene_hash: String,
+    /// Their `sha256sum` listing ([`crate::scene::source::listing`]).
+    pub sources: String,
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// The settings, `samples` the target whose pattern the passes follow.
+    pub settings: Settings,
+}
+
+impl Provenance {
+    /// The provenance of rendering `scene`, read from `scene_file`, with `settings`.
+    pub fn of(scene: &Scene, scene_file: &Path, settings: &Settings) -> Self {
+        Self {
+            scene: scene.name.clone(),
+            scene_file: scene_file.display().to_string(),
+            scene_hash: crate::scene::source::content_hash(&scene.sources),
+            sources: crate::scene::source::listing(&scene.sources),
+            width: scene.settings.width,
+            height: scene.settings.height,
+            settings: settings.clone(),
+        }
+    }
+
+    /// PNG text chunks for an image of `passes` passes that took `seconds` to render.
+    pub fn metadata(&self, passes: u32, seconds: f64) -> Vec<(String, String)> {
+        let json = serde_json::to_string(&self.settings).expect("settings serialise");
+        [
+            (
+                "Software",
+                format!("penumbra {}", env!("CARGO_PKG_VERSION")),
+            ),
+            ("penumbra.scene", self.scene.clone()),
+            ("penumbra.scene_file", self.scene_file.clone()),
+            ("penumbra.scene_hash", self.scene_hash.clone()),
+            (SOURCES_KEY, self.sources.clone()),
+            ("penumbra.sampler", self.settings.sampler.clone()),
+            ("penumbra.samples", passes.to_string()),
+            ("penumbra.seed", self.settings.seed.to_string()),
+            ("penumbra.size", format!("{}x{}", self.width, self.height)),
+            ("penumbra.render_seconds", format!("{seconds:.3}")),
+            (SETTINGS_KEY, json),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect()
+    }
+}
+
+/// What it takes to reproduce an image ([`Provenance::metadata`]), for a render of
+/// `scene` read from `scene_file` with `settings`.
 pub fn render_metadata(
     scene: &Scene,
     scene_file: &Path,
     stats: &SessionStats,
     settings: &Settings,
 ) -> Vec<(String, String)> {
-    let s = &scene.settings;
-    let json = serde_json::to_string(settings).expect("settings serialise");
-    [
-        (
-            "Software",
-            format!("penumbra {}", env!("CARGO_PKG_VERSION")),
-        ),
-        ("penumbra.scene", scene.name.clone()),
-        ("penumbra.scene_file", scene_file.display().to_string()),
-        (
-            "penumbra.scene_hash",
-            crate::scene::source::content_hash(&scene.sources),
-        ),
-        (SOURCES_KEY, crate::scene::source::listing(&scene.sources)),
-        ("penumbra.sampler", s.sampler.name().to_string()),
-        ("penumbra.samples", stats.passes.to_string()),
-        ("penumbra.seed", s.seed.to_string()),
-        ("penumbra.size", format!("{}x{}", s.width, s.height)),
-        (
-            "penumbra.render_seconds",
-            format!("{:.3}", stats.time.as_secs_f64()),
-        ),
-        (SETTINGS_KEY, json),
-    ]
-    .into_iter()
-    .map(|(k, v)| (k.to_string(), v))
-    .collect()
+    Provenance::of(scene, scene_file, settings).metadata(stats.passes, stats.time.as_secs_f64())
 }
 
 /// The largest snapshot file read for its settings.

@@ -24,7 +24,7 @@ use std::time::{Duration, Instant};
 /// What one finished pass cost, and where the image stood after it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PassStats {
-    /// Index of the pass (0-based).
+    /// Index of the pass in the scene's pattern (0-based).
     pub pass: u32,
     /// Rays it traced.
     pub rays: RayCounts,
@@ -143,9 +143,15 @@ impl RenderSession {
 
     /// A session over a hierarchy already built from `scene.primitives`.
     pub fn with_bvh(scene: Scene, bvh: Arc<Bvh>) -> Result<Self, String> {
+        Self::from_pass(scene, bvh, 0)
+    }
+
+    /// A session whose first pass is pass `first` of the scene's pattern: one part of a
+    /// render split by pass ranges, which renders exactly the passes a whole render would.
+    pub fn from_pass(scene: Scene, bvh: Arc<Bvh>, first: u32) -> Result<Self, String> {
         let s = scene.settings;
         RenderSettings::check_size(s.width, s.height)?;
-        let film = Film::new(s.width, s.height)?;
+        let film = Film::starting_at(s.width, s.height, first)?;
         let mut pass_buffer = Vec::new();
         pass_buffer
             .try_reserve_exact(film.width() as usize * film.height() as usize)
@@ -203,7 +209,7 @@ impl RenderSession {
 
     /// Whether the target sample count is reached.
     pub fn is_done(&self) -> bool {
-        self.film.passes() >= self.scene.settings.samples
+        self.film.next_pass() >= self.scene.settings.samples
     }
 
     /// Changes the target sample count without touching the passes so far. The sample
@@ -218,7 +224,7 @@ impl RenderSession {
     /// before every row.
     pub fn run_pass(&mut self, stop: &(dyn Fn() -> bool + Sync)) -> Option<PassStats> {
         let start = Instant::now();
-        let pass = self.film.passes();
+        let pass = self.film.next_pass();
         let width = self.film.width() as usize;
         let integrator = Integrator {
             scene: &self.scene,

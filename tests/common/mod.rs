@@ -82,3 +82,48 @@ pub fn fresh_dir(group: &str, tag: &str) -> PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+/// Every sampled dimension in use: a lens, an open shutter with a moving sphere, a glossy
+/// floor, glass and a sphere light.
+pub const EFFECTS_SCENE: &str = r#"
+[render]
+width = 24
+height = 16
+samples = 21
+[camera]
+eye = [0, 1.2, 5]
+look_at = [0, 0.6, 0]
+fov = 40
+aperture = 0.15
+focus_distance = 5
+shutter = [0, 1]
+[materials.floor]
+color = [0.6, 0.6, 0.6]
+reflect = 0.3
+spread = 0.2
+[materials.glass]
+transmit = 0.9
+ior = 1.5
+spread = 0.05
+[materials.red]
+color = [0.8, 0.2, 0.2]
+[[lights]]
+center = [1, 4, 2]
+radius = 0.6
+intensity = 40
+[[spheres]]
+center = [-0.8, 0.6, 0]
+radius = 0.6
+material = "red"
+velocity = [1, 0, 0]
+[[spheres]]
+center = [0.8, 0.6, 0.5]
+radius = 0.6
+material = "glass"
+[[triangles]]
+vertices = [[-5, 0, -5], [-5, 0, 5], [5, 0, 5]]
+material = "floor"
+[[triangles]]
+vertices = [[-5, 0, -5], [5, 0, 5], [5, 0, -5]]
+material = "floor"
+"#;
