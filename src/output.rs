@@ -147,6 +147,8 @@ pub struct Snapshot {
     pub size: Option<(u32, u32)>,
     /// The `sha256sum` listing of the scene's files, where recorded.
     pub sources: Option<String>,
+    /// The scene file as it was named to penumbra, where recorded.
+    pub scene_file: Option<String>,
 }
 
 /// The [`Settings`] stored in a PNG written by penumbra; errors leave naming the file to
@@ -195,6 +197,7 @@ pub fn read_snapshot(path: &Path) -> Result<Snapshot, String> {
         passes,
         size,
         sources: text(SOURCES_KEY),
+        scene_file: text("penumbra.scene_file"),
     })
 }
 

@@ -266,3 +266,124 @@ fn ctrl_s_saves_at_once_to_the_next_free_snapshot_name() {
         "no temporaries left"
     );
 }
+
+#[test]
+fn a_scene_that_fails_its_first_load_is_watched_and_loads_once_fixed() {
+    let broken = SCENE.replace("radius = 1\n", "radius = -1\n");
+    let path = scene_file("fixlater", &broken);
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.error().is_some());
+    assert_eq!(h.state().generation(), 0, "nothing to render yet");
+    std::fs::write(&path, SCENE).unwrap();
+    step_until(&mut h, |a| a.frame().is_some());
+    assert!(
+        h.state().error().is_none(),
+        "the fixed scene clears the error"
+    );
+}
+
+#[test]
+fn an_edit_wakes_an_idle_window_without_any_input() {
+    // The watcher's thread asks for the repaint: a window with no events at all (no
+    // repaint of its own pending) still reloads within a second.
+    let path = scene_file("idle", SCENE);
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.frame().is_some_and(|f| f.stats.passes == 6));
+    for _ in 0..3 {
+        h.step();
+    }
+    let generation = h.state().generation();
+    assert!(!h.ctx.has_requested_repaint(), "idle: no repaint pending");
+    std::fs::write(&path, SCENE.replace("radius = 0.5", "radius = 0.6")).unwrap();
+    let written = Instant::now();
+    while !h.ctx.has_requested_repaint() {
+        assert!(
+            written.elapsed() < Duration::from_secs(1),
+            "no repaint asked for within 1 s of the edit"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    step_until(&mut h, |a| a.generation() > generation && !a.is_loading());
+    assert_eq!(h.state().settings.light_radii[0], 0.6);
+}
+
+/// A file dropped from a file manager.
+#[derive(Debug)]
+struct Dropped(std::path::PathBuf);
+
+impl egui::DroppedFile for Dropped {
+    fn path(&self) -> &Path {
+        &self.0
+    }
+
+    fn bytes(&self) -> Result<Vec<u8>, String> {
+        std::fs::read(&self.0).map_err(|e| e.to_string())
+    }
+}
+
+/// Drops `path` onto the window.
+fn drop_file(h: &mut Harness<'static, Previewer>, path: &Path) {
+    h.input_mut()
+        .dropped_files
+        .push(Arc::new(Dropped(path.to_path_buf())));
+    h.step();
+}
+
+#[test]
+fn dropping_a_snapshot_restores_its_scene_and_settings() {
+    let path = scene_file("dropsnap", SCENE);
+    let dir = path.parent().unwrap().to_path_buf();
+    let _ = std::fs::remove_dir_all(dir.join("snapshots"));
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.frame().is_some());
+    h.state_mut().settings.light_radii[0] = 0.3;
+    h.state_mut().settings.seed = 5;
+    h.state_mut().settings_changed();
+    let wanted = h.state().settings.clone();
+    let generation = h.state().generation();
+    step_until(&mut h, |a| {
+        a.frame().is_some_and(|f| f.generation == generation)
+    });
+    h.state_mut().quick_save();
+    let snap = dir.join("snapshots/scene-0001.png");
+    assert!(snap.is_file());
+    // Another scene is open when the snapshot is dropped.
+    let other = scene_file(
+        "dropsnap-other",
+        &SCENE.replace("samples = 6", "samples = 3"),
+    );
+    h.state_mut().open(&other);
+    step_until(&mut h, |a| a.settings.samples == 3 && !a.is_loading());
+    drop_file(&mut h, &snap);
+    step_until(&mut h, |a| !a.is_loading() && a.settings == wanted);
+    let notice = h.state().notice().unwrap_or_default().to_string();
+    assert_eq!(notice, "restored the settings of scene-0001.png");
+    // Edited since: still restored, saying how the scene differs.
+    std::fs::write(&path, SCENE.replace("intensity = 60", "intensity = 61")).unwrap();
+    drop_file(&mut h, &snap);
+    step_until(&mut h, |a| {
+        a.notice()
+            .is_some_and(|n| n.contains("the image will differ"))
+    });
+    let notice = h.state().notice().unwrap().to_string();
+    assert!(
+        notice.contains("the scene file scene.toml has changed"),
+        "{notice}"
+    );
+}
+
+#[test]
+fn dropping_a_png_penumbra_did_not_write_says_so() {
+    let path = scene_file("dropforeign", SCENE);
+    let png = path.with_file_name("plain.png");
+    image::RgbImage::new(4, 4).save(&png).unwrap();
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.frame().is_some());
+    drop_file(&mut h, &png);
+    let shown = h.state().error().unwrap_or_default().to_string();
+    assert!(
+        shown.contains("plain.png: no `penumbra.settings` text chunk: not a penumbra snapshot"),
+        "{shown}"
+    );
+    assert!(h.state().frame().is_some(), "the open scene stays");
+}

@@ -92,3 +92,111 @@ fn previewer_window_renders_and_saves_a_snapshot() {
     let meta = penumbra::output::read_settings(&out).expect("the snapshot carries its settings");
     assert_eq!(meta.samples, 9, "the demo's target");
 }
+
+/// The previewer's stderr lines, read on a thread of their own.
+fn lines_of(child: &mut Child) -> std::sync::mpsc::Receiver<String> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let stderr = child.stderr.take().unwrap();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    rx
+}
+
+/// Waits up to `limit` for a line containing `want`.
+fn expect_line(rx: &std::sync::mpsc::Receiver<String>, want: &str, limit: Duration) -> Duration {
+    let start = Instant::now();
+    loop {
+        let left = limit.saturating_sub(start.elapsed());
+        match rx.recv_timeout(left) {
+            Ok(line) if line.contains(want) => return start.elapsed(),
+            Ok(_) => {}
+            Err(_) => panic!("no `{want}` from the previewer within {limit:?}"),
+        }
+    }
+}
+
+fn xdotool(args: &[&str], display: &str) -> String {
+    let out = Command::new("xdotool")
+        .args(args)
+        .env("DISPLAY", display)
+        .output()
+        .expect("xdotool drives the real window: install the xdotool package to run this test");
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// The previewer that a test started, killed on drop.
+struct Window(Child);
+
+impl Drop for Window {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[test]
+fn the_real_window_watches_a_broken_scene_saves_by_ctrl_s_and_reloads_while_idle() {
+    // Under Xvfb with no desktop portal and no window manager, driven by xdotool.
+    let scene = "[render]\nwidth = 64\nheight = 48\nsamples = 4\n[camera]\neye = [0, 1, 5]\n\
+                 look_at = [0, 1, 0]\n[materials.m]\n[[lights]]\ncenter = [0, 5, 0]\n\
+                 intensity = 60\n[[spheres]]\ncenter = [0, 1, 0]\nradius = 1\nmaterial = \"m\"\n";
+    let (display, _server) = display();
+    let dir = std::env::temp_dir().join(format!("penumbra-window-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("scene.toml");
+    std::fs::write(&path, scene.replace("radius = 1", "radius = -1")).unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_penumbra"))
+        .args(["view", "scene.toml"])
+        .current_dir(&dir)
+        .env("DISPLAY", &display)
+        .env("PENUMBRA_TIMING", "1")
+        .env_remove("WAYLAND_DISPLAY")
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let rx = lines_of(&mut child);
+    let _window = Window(child);
+    // The broken scene shows its error; once the window is up, fix the file.
+    let start = Instant::now();
+    while xdotool(&["search", "--name", "penumbra"], &display)
+        .trim()
+        .is_empty()
+    {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "no window within 60 s"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    std::fs::write(&path, scene).unwrap();
+    expect_line(&rx, "generation 1: first image", Duration::from_secs(5));
+    // Ctrl+S saves without a dialog.
+    let id = xdotool(&["search", "--name", "^scene.toml"], &display);
+    let id = id
+        .lines()
+        .next()
+        .expect("the title names the scene")
+        .to_string();
+    xdotool(&["windowfocus", "--sync", &id], &display);
+    xdotool(&["key", "ctrl+s"], &display);
+    let saved = dir.join("snapshots/scene-0001.png");
+    let start = Instant::now();
+    while !saved.is_file() {
+        assert!(
+            start.elapsed() < Duration::from_secs(5),
+            "Ctrl+S saved nothing"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // Idle: rendering done, no input. An edit reloads within a second.
+    std::thread::sleep(Duration::from_millis(1500));
+    while rx.try_recv().is_ok() {}
+    std::fs::write(&path, scene.replace("intensity = 60", "intensity = 61")).unwrap();
+    let took = expect_line(&rx, "generation 2: first image", Duration::from_secs(1));
+    eprintln!("idle reload: first image {took:?} after the edit");
+}

@@ -34,7 +34,7 @@ pub fn run(scene: Option<PathBuf>, snapshot: Option<SnapshotPlan>, threads: usiz
             let mut app = Previewer::new(threads, snapshot, app_exit);
             app.attach(&cc.egui_ctx);
             if let Some(path) = scene {
-                app.open(&path);
+                app.open_any(&path);
             }
             Ok(Box::new(app))
         }),

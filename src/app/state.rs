@@ -12,12 +12,12 @@ use crate::scene::{self, Scene, SceneError};
 use crate::settings::Settings;
 use egui::{Key, Modifiers, TextureHandle, TextureOptions, Vec2};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU8, Ordering};
-use std::sync::{mpsc, Arc, OnceLock};
+use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
+use std::sync::{mpsc, Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant, SystemTime};
 
-/// How often the open scene file is checked for changes.
-const RELOAD_POLL: Duration = Duration::from_millis(500);
+/// How often the watched scene file is checked for changes.
+const RELOAD_POLL: Duration = Duration::from_millis(200);
 
 /// Save the image after a number of passes, then close: for scripts and CI.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -34,8 +34,69 @@ type FileStamp = (SystemTime, u64);
 /// A scene being read by a loader thread.
 struct Loading {
     path: PathBuf,
-    stamp: Option<FileStamp>,
     result: mpsc::Receiver<Result<Scene, SceneError>>,
+}
+
+/// The scene file last opened, and the version of it last seen.
+struct Watch {
+    path: PathBuf,
+    stamp: Option<FileStamp>,
+}
+
+/// Watches the scene file last opened (whether or not it loaded: a scene that fails is
+/// fixed by editing it) from a thread of its own, every [`RELOAD_POLL`], and wakes the UI
+/// when it changes. A timer in the UI would depend on repaints: egui drops a delayed
+/// repaint request whenever any other frame runs first, so an idle window stopped looking.
+struct Watcher {
+    watch: Arc<Mutex<Option<Watch>>>,
+    changed: Arc<AtomicBool>,
+}
+
+impl Watcher {
+    fn spawn(repaint: Arc<OnceLock<egui::Context>>) -> Self {
+        let watch: Arc<Mutex<Option<Watch>>> = Arc::default();
+        let changed = Arc::new(AtomicBool::new(false));
+        let (weak, flag) = (Arc::downgrade(&watch), Arc::clone(&changed));
+        std::thread::spawn(move || {
+            // Ends with the previewer, when the watch it shares is dropped.
+            while let Some(watch) = weak.upgrade() {
+                if let Some(w) = lock(&watch).as_mut() {
+                    let now = file_stamp(&w.path);
+                    if now != w.stamp {
+                        w.stamp = now;
+                        flag.store(true, Ordering::SeqCst);
+                        if let Some(ctx) = repaint.get() {
+                            ctx.request_repaint();
+                        }
+                    }
+                }
+                drop(watch);
+                std::thread::sleep(RELOAD_POLL);
+            }
+        });
+        Self { watch, changed }
+    }
+
+    /// Watches `path` from its present version on.
+    fn set(&self, path: &Path) {
+        *lock(&self.watch) = Some(Watch {
+            path: path.to_path_buf(),
+            stamp: file_stamp(path),
+        });
+    }
+
+    /// The watched file, if it changed since the last call.
+    fn take_change(&self) -> Option<PathBuf> {
+        if !self.changed.swap(false, Ordering::SeqCst) {
+            return None;
+        }
+        lock(&self.watch).as_ref().map(|w| w.path.clone())
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    // The watch is a plain value: one left by a panicking thread is still whole.
+    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// The previewer.
@@ -55,8 +116,7 @@ pub struct Previewer {
     texture: Option<TextureHandle>,
     error: Option<String>,
     notice: Option<String>,
-    stamp: Option<FileStamp>,
-    last_poll: Instant,
+    watcher: Watcher,
     view: ImageView,
     restart_at: Option<Instant>,
     first_image: Option<Duration>,
@@ -68,6 +128,15 @@ pub struct Previewer {
     snapshot: Option<SnapshotPlan>,
     exit: Arc<AtomicU8>,
     loading: Option<Loading>,
+    /// A snapshot whose settings apply once its scene has loaded.
+    restoring: Option<Restore>,
+}
+
+/// A snapshot being restored: its scene is loading.
+struct Restore {
+    png: PathBuf,
+    scene: PathBuf,
+    snapshot: crate::output::Snapshot,
 }
 
 impl Previewer {
@@ -82,6 +151,7 @@ impl Previewer {
                 ctx.request_repaint();
             }
         });
+        let watcher = Watcher::spawn(Arc::clone(&repaint));
         Self {
             scene_path: None,
             base: None,
@@ -96,8 +166,7 @@ impl Previewer {
             texture: None,
             error: None,
             notice: None,
-            stamp: None,
-            last_poll: Instant::now(),
+            watcher,
             view: ImageView::default(),
             restart_at: None,
             first_image: None,
@@ -106,6 +175,7 @@ impl Previewer {
             snapshot,
             exit,
             loading: None,
+            restoring: None,
         }
     }
 
@@ -144,9 +214,32 @@ impl Previewer {
         });
         self.loading = Some(Loading {
             path: path.to_path_buf(),
-            stamp: file_stamp(path),
             result: rx,
         });
+        self.watcher.set(path);
+    }
+
+    /// Opens a scene file, or a snapshot PNG penumbra saved: then its scene, with the
+    /// settings it was made with (dropped files and the Open dialog come here).
+    pub fn open_any(&mut self, path: &Path) {
+        let png = path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("png"));
+        if !png {
+            self.restoring = None;
+            return self.open(path);
+        }
+        match snapshot_scene(path) {
+            Ok((scene, snapshot)) => {
+                self.open(&scene);
+                self.restoring = Some(Restore {
+                    png: path.to_path_buf(),
+                    scene,
+                    snapshot,
+                });
+            }
+            Err(e) => self.error = Some(format!("{}: {e}", path.display())),
+        }
     }
 
     /// Whether a scene is still being read.
@@ -166,14 +259,14 @@ impl Previewer {
                 message: "the scene loader stopped unexpectedly".into(),
             }),
         };
-        let Loading { path, stamp, .. } = self.loading.take().expect("checked above");
-        self.loaded(&path, stamp, result);
+        let Loading { path, .. } = self.loading.take().expect("checked above");
+        self.loaded(&path, result);
     }
 
     /// Takes a loaded scene. One that failed leaves the previous scene and image in place
     /// and shows the error. Reopening the same file keeps the user's control values
     /// wherever the file did not change them.
-    fn loaded(&mut self, path: &Path, stamp: Option<FileStamp>, result: Result<Scene, SceneError>) {
+    fn loaded(&mut self, path: &Path, result: Result<Scene, SceneError>) {
         match result {
             Ok(scene) => {
                 let same_file = self.scene_path.as_deref() == Some(path);
@@ -181,6 +274,10 @@ impl Previewer {
                     (Some(old), true) => self.settings.rebase(old, &scene),
                     _ => Settings::from_scene(&scene),
                 };
+                let mut notices: Vec<String> = scene.warnings.clone();
+                if let Some(r) = self.restoring.take().filter(|r| r.scene == path) {
+                    notices.insert(0, self.restore(&r, &scene));
+                }
                 let same_geometry = self
                     .base
                     .as_ref()
@@ -191,23 +288,43 @@ impl Previewer {
                 if !same_file {
                     self.view = ImageView::default();
                 }
-                self.notice = (!scene.warnings.is_empty()).then(|| scene.warnings.join("; "));
+                self.notice = (!notices.is_empty()).then(|| notices.join("; "));
                 self.base = Some(scene);
                 self.error = None;
                 self.scene_path = Some(path.to_path_buf());
-                self.stamp = stamp;
+                if let Some(ctx) = self.repaint.get() {
+                    let title = format!("{} · penumbra", path.display());
+                    ctx.send_viewport_cmd(egui::ViewportCommand::Title(title));
+                }
                 self.restart();
             }
             Err(e) => {
                 self.error = Some(e.to_string());
-                if self.scene_path.as_deref() == Some(path) {
-                    self.stamp = stamp;
-                }
+                self.restoring = None;
                 if self.snapshot.is_some() {
                     eprintln!("error: {e}");
                     self.finish(2);
                 }
             }
+        }
+    }
+
+    /// Takes a restored snapshot's settings for `scene` (fitted to it where the scene has
+    /// changed since) and says what was restored, and how the scene differs.
+    fn restore(&mut self, r: &Restore, scene: &Scene) -> String {
+        let s = &r.snapshot.settings;
+        self.settings = s.checked(scene).unwrap_or_else(|_| s.clamped(scene));
+        let now = scene::source::listing(&scene.sources);
+        let differences =
+            scene::source::differences(r.snapshot.sources.as_deref().unwrap_or(""), &now);
+        let name = r.png.file_name().unwrap_or_default().to_string_lossy();
+        if differences.is_empty() {
+            format!("restored the settings of {name}")
+        } else {
+            format!(
+                "restored the settings of {name}, but {}: the image will differ",
+                differences.join("; ")
+            )
         }
     }
 
@@ -344,15 +461,8 @@ impl Previewer {
                 self.show_frame(ctx, frame);
             }
         }
-        if self.last_poll.elapsed() >= RELOAD_POLL {
-            self.last_poll = Instant::now();
-            if let Some(path) = self.scene_path.clone().filter(|_| self.loading.is_none()) {
-                if file_stamp(&path) != self.stamp {
-                    self.open(&path);
-                }
-            }
-            // Keep polling the file while idle.
-            ctx.request_repaint_after(RELOAD_POLL);
+        if let Some(path) = self.watcher.take_change() {
+            self.open(&path);
         }
         self.run_snapshot_plan(ctx);
     }
@@ -421,7 +531,7 @@ impl Previewer {
         for file in ui.input(|i| i.raw.dropped_files.clone()) {
             let path = file.path().to_path_buf();
             if !path.as_os_str().is_empty() {
-                self.open(&path);
+                self.open_any(&path);
             }
         }
         egui::Panel::left("controls")
@@ -527,9 +637,10 @@ impl Previewer {
         if a.open {
             if let Some(path) = rfd::FileDialog::new()
                 .add_filter("penumbra scene", &["toml"])
+                .add_filter("penumbra snapshot (restores its settings)", &["png"])
                 .pick_file()
             {
-                self.open(&path);
+                self.open_any(&path);
             }
         }
         if a.save {
@@ -579,6 +690,37 @@ fn merge(a: Actions, b: Actions) -> Actions {
         fit: a.fit || b.fit,
         actual_size: a.actual_size || b.actual_size,
     }
+}
+
+/// The scene file a snapshot PNG was made from, and what the PNG records. The file is
+/// looked for where the PNG names it, then beside the PNG and in the folder above (a
+/// quick save lies in `snapshots/` beside its scene), so a folder moved whole still works.
+fn snapshot_scene(png: &Path) -> Result<(PathBuf, crate::output::Snapshot), String> {
+    let snapshot = crate::output::read_snapshot(png)?;
+    let named = snapshot
+        .scene_file
+        .clone()
+        .filter(|f| !f.is_empty())
+        .ok_or("the snapshot does not name its scene file")?;
+    let named = PathBuf::from(named);
+    let dir = png.parent().unwrap_or(Path::new(""));
+    let file = named.file_name().map(PathBuf::from).unwrap_or_default();
+    let candidates = [
+        named.clone(),
+        dir.join(&named),
+        dir.join(&file),
+        dir.join("..").join(&file),
+    ];
+    candidates
+        .into_iter()
+        .find(|c| c.is_file())
+        .map(|c| (c, snapshot))
+        .ok_or_else(|| {
+            format!(
+                "its scene file {} is not there, nor beside the snapshot",
+                named.display()
+            )
+        })
 }
 
 fn file_stamp(path: &Path) -> Option<FileStamp> {
