@@ -18,6 +18,7 @@
 
 use crate::color::{luminance, Rgb};
 use glam::DVec3;
+use rayon::prelude::*;
 
 /// A fixed-point RGB sum: each channel in units of [`Fixed::QUANTUM`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -33,9 +34,15 @@ impl Fixed {
     /// A sample, rounded to the nearest unit (clamped to [`Self::MAX_SAMPLE`]; NaN to 0).
     pub fn of(c: Rgb) -> Self {
         let unit = |v: f32| {
-            let v = (v as f64).clamp(-Self::MAX_SAMPLE, Self::MAX_SAMPLE);
-            // In range, so exact: `as` maps NaN to 0.
-            (v / Self::QUANTUM).round() as i128
+            let units =
+                ((v as f64).clamp(-Self::MAX_SAMPLE, Self::MAX_SAMPLE) / Self::QUANTUM).round();
+            // Exact either way (`as` maps NaN to 0); through i64, a hardware conversion,
+            // for every sample below 2^23, rather than the slow software one to i128.
+            if units.abs() < 9.2e18 {
+                units as i64 as i128
+            } else {
+                units as i128
+            }
         };
         Self([unit(c.x), unit(c.y), unit(c.z)])
     }
@@ -156,9 +163,12 @@ impl Film {
             "a pass covers every pixel"
         );
         let half = (self.next % 2) as usize;
-        for (sum, s) in self.sums[half].iter_mut().zip(samples) {
-            sum.add(Fixed::of(*s));
-        }
+        // Each pixel on its own, so any split over threads gives the same sums.
+        self.sums[half]
+            .par_iter_mut()
+            .zip(samples)
+            .with_min_len(4096)
+            .for_each(|(sum, s)| sum.add(Fixed::of(*s)));
         self.counts[half] += 1;
         self.next += 1;
     }
