@@ -387,3 +387,114 @@ fn dropping_a_png_penumbra_did_not_write_says_so() {
     );
     assert!(h.state().frame().is_some(), "the open scene stays");
 }
+
+/// A previewer that never asks the system for a dialog (none can open here anyway).
+fn harness_own_dialogs(path: &Path) -> Harness<'static, Previewer> {
+    let mut h = harness(path);
+    h.state_mut().use_own_dialogs("turned off for the test");
+    h
+}
+
+#[test]
+fn without_a_system_dialog_open_asks_for_the_path_itself_and_says_why() {
+    let path = scene_file("owndialog", SCENE);
+    let other = scene_file(
+        "owndialog-other",
+        &SCENE.replace("samples = 6", "samples = 2"),
+    );
+    let mut h = harness_own_dialogs(&path);
+    step_until(&mut h, |a| a.frame().is_some());
+    h.key_press(egui::Key::Space);
+    h.step();
+    assert!(h.state().is_paused(), "Space pauses");
+    h.key_press(egui::Key::Space);
+    h.step();
+    assert!(!h.state().is_paused(), "and resumes");
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::O);
+    h.step();
+    h.step();
+    assert!(
+        h.state().dialog().is_some(),
+        "the window's own dialog is open"
+    );
+    h.get_by_label_contains("No system file dialog: turned off for the test");
+    h.get_by_label("scene.toml");
+    // Escape closes it without a change.
+    h.key_press(egui::Key::Escape);
+    h.step();
+    assert!(h.state().dialog().is_none());
+    // A typed path and Enter open it; Space in the field types, it does not pause.
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::O);
+    h.step();
+    h.step();
+    let field = h.get_by_role(Role::TextInput);
+    field.focus();
+    h.step();
+    h.key_press(egui::Key::Space);
+    h.step();
+    assert!(
+        !h.state().is_paused(),
+        "Space in a text field does not pause"
+    );
+    h.get_by_role(Role::TextInput)
+        .type_text(&other.display().to_string());
+    h.step();
+    h.key_press(egui::Key::Enter);
+    h.step();
+    step_until(&mut h, |a| a.settings.samples == 2 && !a.is_loading());
+    assert!(h.state().dialog().is_none());
+}
+
+#[test]
+fn without_a_system_dialog_save_as_takes_the_offered_name() {
+    let path = scene_file("ownsave", SCENE);
+    let dir = path.parent().unwrap().to_path_buf();
+    let want = dir.join("scene-6spp.png");
+    let _ = std::fs::remove_file(&want);
+    let mut h = harness_own_dialogs(&path);
+    step_until(&mut h, |a| a.frame().is_some_and(|f| f.stats.passes == 6));
+    h.key_press_modifiers(
+        egui::Modifiers::COMMAND | egui::Modifiers::SHIFT,
+        egui::Key::S,
+    );
+    h.step();
+    h.step();
+    h.key_press(egui::Key::Enter);
+    h.step();
+    assert!(want.is_file(), "saved under the offered name");
+    assert_eq!(
+        h.state().notice().unwrap_or_default(),
+        format!("saved {}", want.display())
+    );
+}
+
+#[test]
+fn recent_files_are_kept_listed_and_reopened() {
+    let a = scene_file("recent-a", SCENE);
+    let b = scene_file("recent-b", &SCENE.replace("samples = 6", "samples = 3"));
+    let list = a.with_file_name("recent");
+    let _ = std::fs::remove_file(&list);
+    let mut app = Previewer::new(2, None, Arc::new(AtomicU8::new(0)));
+    app.remember_recent_in(&list);
+    app.open(&a);
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1100.0, 700.0))
+        .build_ui_state(|ui, app: &mut Previewer| app.ui(ui), app);
+    step_until(&mut h, |s| s.frame().is_some());
+    h.state_mut().open(&b);
+    step_until(&mut h, |s| s.settings.samples == 3 && !s.is_loading());
+    assert_eq!(h.state().recent(), [b.clone(), a.clone()], "newest first");
+    // A new window reads the list, and its Recent menu opens an entry.
+    let mut app = Previewer::new(2, None, Arc::new(AtomicU8::new(0)));
+    app.remember_recent_in(&list);
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1100.0, 700.0))
+        .build_ui_state(|ui, app: &mut Previewer| app.ui(ui), app);
+    h.step();
+    h.get_by_label("Recent").click();
+    h.step();
+    h.step();
+    h.get_by_label(&a.display().to_string()).click();
+    h.step();
+    step_until(&mut h, |s| s.frame().is_some() && s.settings.samples == 6);
+}

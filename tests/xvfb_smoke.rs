@@ -13,9 +13,24 @@ struct Xvfb(Child);
 
 impl Drop for Xvfb {
     fn drop(&mut self) {
-        let _ = self.0.kill();
+        // SIGTERM, so the server removes its socket and lock: killed outright, it left
+        // them for the next server on the same display number, whose clients then failed
+        // to connect now and then.
+        let pid = self.0.id().to_string();
+        let terminated = Command::new("kill").args(["-TERM", &pid]).status();
+        if !terminated.is_ok_and(|s| s.success()) {
+            let _ = self.0.kill();
+        }
         let _ = self.0.wait();
     }
+}
+
+/// The tests take turns: one holds a reload to a second, which should not measure the
+/// other window's rendering on a 2-core machine.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// The display to use: the session's own, or a fresh Xvfb whose number it reports.
@@ -48,6 +63,7 @@ fn display() -> (String, Option<Xvfb>) {
 
 #[test]
 fn previewer_window_renders_and_saves_a_snapshot() {
+    let _turn = one_at_a_time();
     let (display, _server) = display();
     let out = std::env::temp_dir().join(format!("penumbra-smoke-{}.png", std::process::id()));
     let _ = std::fs::remove_file(&out);
@@ -61,6 +77,7 @@ fn previewer_window_renders_and_saves_a_snapshot() {
         ])
         .arg(&out)
         .env("DISPLAY", &display)
+        .env("XDG_STATE_HOME", std::env::temp_dir())
         .env_remove("WAYLAND_DISPLAY")
         .spawn()
         .unwrap();
@@ -127,6 +144,15 @@ fn xdotool(args: &[&str], display: &str) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
+/// Waits up to 5 s for `path` to appear, else fails saying `what`.
+fn wait_for_file(path: &std::path::Path, what: &str) {
+    let start = Instant::now();
+    while !path.is_file() {
+        assert!(start.elapsed() < Duration::from_secs(5), "{what}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
 /// The previewer that a test started, killed on drop.
 struct Window(Child);
 
@@ -138,11 +164,12 @@ impl Drop for Window {
 }
 
 #[test]
-fn the_real_window_watches_a_broken_scene_saves_by_ctrl_s_and_reloads_while_idle() {
+fn the_real_window_watches_a_broken_scene_saves_reloads_while_idle_and_opens_without_a_portal() {
     // Under Xvfb with no desktop portal and no window manager, driven by xdotool.
     let scene = "[render]\nwidth = 64\nheight = 48\nsamples = 4\n[camera]\neye = [0, 1, 5]\n\
                  look_at = [0, 1, 0]\n[materials.m]\n[[lights]]\ncenter = [0, 5, 0]\n\
                  intensity = 60\n[[spheres]]\ncenter = [0, 1, 0]\nradius = 1\nmaterial = \"m\"\n";
+    let _turn = one_at_a_time();
     let (display, _server) = display();
     let dir = std::env::temp_dir().join(format!("penumbra-window-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -154,18 +181,29 @@ fn the_real_window_watches_a_broken_scene_saves_by_ctrl_s_and_reloads_while_idle
         .current_dir(&dir)
         .env("DISPLAY", &display)
         .env("PENUMBRA_TIMING", "1")
+        // The recent-files list goes here, not into the user's home.
+        .env("XDG_STATE_HOME", &dir)
         .env_remove("WAYLAND_DISPLAY")
+        // No session bus, so no desktop portal: the window's own dialogs.
+        .env_remove("DBUS_SESSION_BUS_ADDRESS")
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let rx = lines_of(&mut child);
-    let _window = Window(child);
+    let mut window = Window(child);
     // The broken scene shows its error; once the window is up, fix the file.
     let start = Instant::now();
     while xdotool(&["search", "--name", "penumbra"], &display)
         .trim()
         .is_empty()
     {
+        if let Some(status) = window.0.try_wait().unwrap() {
+            let said: Vec<String> = rx.try_iter().collect();
+            panic!(
+                "the previewer exited ({status}) on {display}: {}",
+                said.join("\n")
+            );
+        }
         assert!(
             start.elapsed() < Duration::from_secs(60),
             "no window within 60 s"
@@ -176,27 +214,50 @@ fn the_real_window_watches_a_broken_scene_saves_by_ctrl_s_and_reloads_while_idle
     std::fs::write(&path, scene).unwrap();
     expect_line(&rx, "generation 1: first image", Duration::from_secs(5));
     // Ctrl+S saves without a dialog.
-    let id = xdotool(&["search", "--name", "^scene.toml"], &display);
-    let id = id
-        .lines()
-        .next()
-        .expect("the title names the scene")
-        .to_string();
-    xdotool(&["windowfocus", "--sync", &id], &display);
-    xdotool(&["key", "ctrl+s"], &display);
-    let saved = dir.join("snapshots/scene-0001.png");
+    // The new title reaches the X server a frame or two after the first image.
     let start = Instant::now();
-    while !saved.is_file() {
+    let id = loop {
+        let found = xdotool(&["search", "--name", "^scene.toml"], &display);
+        if let Some(id) = found.lines().next() {
+            break id.to_string();
+        }
         assert!(
             start.elapsed() < Duration::from_secs(5),
-            "Ctrl+S saved nothing"
+            "the title does not name the scene"
         );
         std::thread::sleep(Duration::from_millis(50));
-    }
+    };
+    xdotool(&["windowfocus", "--sync", &id], &display);
+    xdotool(&["key", "ctrl+s"], &display);
+    wait_for_file(
+        &dir.join("snapshots/scene-0001.png"),
+        "Ctrl+S saved nothing",
+    );
     // Idle: rendering done, no input. An edit reloads within a second.
     std::thread::sleep(Duration::from_millis(1500));
     while rx.try_recv().is_ok() {}
     std::fs::write(&path, scene.replace("intensity = 60", "intensity = 61")).unwrap();
     let took = expect_line(&rx, "generation 2: first image", Duration::from_secs(1));
     eprintln!("idle reload: first image {took:?} after the edit");
+    // Save as… and Open… fall back to the window's own path field.
+    std::thread::sleep(Duration::from_millis(500));
+    xdotool(&["key", "ctrl+shift+s"], &display);
+    std::thread::sleep(Duration::from_millis(300));
+    xdotool(&["key", "Return"], &display);
+    wait_for_file(&dir.join("scene-4spp.png"), "Save as… saved nothing");
+    std::fs::write(
+        dir.join("other.toml"),
+        scene.replace("samples = 4", "samples = 2"),
+    )
+    .unwrap();
+    xdotool(&["key", "ctrl+o"], &display);
+    std::thread::sleep(Duration::from_millis(300));
+    xdotool(&["type", "other.toml"], &display);
+    xdotool(&["key", "Return"], &display);
+    expect_line(&rx, "generation 3: first image", Duration::from_secs(5));
+    let recent = std::fs::read_to_string(dir.join("penumbra/recent")).unwrap();
+    assert!(
+        recent.starts_with(&format!("{}\n", dir.join("other.toml").display())),
+        "{recent}"
+    );
 }

@@ -4,8 +4,10 @@
 //! - [`state`]: the previewer's state and what it does with it (open, reload, restart,
 //!   save), independent of how it is drawn;
 //! - [`panels`]: the side panel of controls and the status line;
-//! - [`view`]: the image view (fit, 1:1, zoom, pan).
+//! - [`view`]: the image view (fit, 1:1, zoom, pan);
+//! - [`dialogs`]: the system's file dialogs, and the window's own when none can be shown.
 
+pub mod dialogs;
 pub mod panels;
 pub mod state;
 pub mod view;
@@ -33,6 +35,9 @@ pub fn run(scene: Option<PathBuf>, snapshot: Option<SnapshotPlan>, threads: usiz
         Box::new(move |cc| {
             let mut app = Previewer::new(threads, snapshot, app_exit);
             app.attach(&cc.egui_ctx);
+            if let Some(file) = recent_files() {
+                app.remember_recent_in(&file);
+            }
             if let Some(path) = scene {
                 app.open_any(&path);
             }
@@ -46,4 +51,14 @@ pub fn run(scene: Option<PathBuf>, snapshot: Option<SnapshotPlan>, threads: usiz
             ExitCode::from(1)
         }
     }
+}
+
+/// Where the recent files are kept: `$XDG_STATE_HOME/penumbra/recent` (by default
+/// `~/.local/state/penumbra/recent`).
+fn recent_files() -> Option<PathBuf> {
+    let state = std::env::var_os("XDG_STATE_HOME")
+        .map(PathBuf::from)
+        .filter(|p| p.is_absolute())
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".local/state")))?;
+    Some(state.join("penumbra").join("recent"))
 }

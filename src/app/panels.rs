@@ -29,6 +29,43 @@ pub struct Actions {
     pub fit: bool,
     /// Show the image at 1:1 pixels.
     pub actual_size: bool,
+    /// Open this entry of the recent files.
+    pub open_recent: Option<usize>,
+}
+
+impl Actions {
+    /// What either asked for.
+    pub fn or(self, b: Actions) -> Actions {
+        Actions {
+            open: self.open || b.open,
+            save: self.save || b.save,
+            save_as: self.save_as || b.save_as,
+            toggle_pause: self.toggle_pause || b.toggle_pause,
+            restart: self.restart || b.restart,
+            fit: self.fit || b.fit,
+            actual_size: self.actual_size || b.actual_size,
+            open_recent: self.open_recent.or(b.open_recent),
+        }
+    }
+}
+
+/// The Open button with its recent files beside it.
+pub fn open_buttons(ui: &mut egui::Ui, recent: &[std::path::PathBuf], label: &str) -> Actions {
+    let mut actions = Actions {
+        open: ui.button(label).on_hover_text("Ctrl+O").clicked(),
+        ..Actions::default()
+    };
+    if !recent.is_empty() {
+        ui.menu_button("Recent", |ui| {
+            for (i, path) in recent.iter().enumerate() {
+                if ui.button(path.display().to_string()).clicked() {
+                    actions.open_recent = Some(i);
+                    ui.close();
+                }
+            }
+        });
+    }
+    actions
 }
 
 /// Draws the file and render controls for `scene` into `ui`, editing `settings`.
@@ -36,11 +73,11 @@ pub fn controls(
     ui: &mut egui::Ui,
     settings: &mut Settings,
     scene: &Scene,
-    paused: bool,
+    (paused, recent): (bool, &[std::path::PathBuf]),
 ) -> Actions {
     let mut actions = Actions::default();
     ui.horizontal(|ui| {
-        actions.open = ui.button("Open…").on_hover_text("Ctrl+O").clicked();
+        actions = open_buttons(ui, recent, "Open…");
         actions.save = ui
             .button("Save snapshot")
             .on_hover_text("Ctrl+S: to snapshots/ beside the scene, no dialog")
@@ -156,7 +193,8 @@ pub fn status_text(frame: &Frame, paused: bool) -> String {
         "rendering"
     };
     let remaining = frame.target.saturating_sub(s.passes);
-    let eta = if s.passes > 0 && remaining > 0 {
+    // A paused render has no time to go: it is not going.
+    let eta = if s.passes > 0 && remaining > 0 && !paused {
         format!(
             ", {} to go",
             fmt_duration(s.time.mul_f64(remaining as f64 / s.passes as f64))

@@ -2,6 +2,7 @@
 //! what the worker is rendering, and the newest image; opening, reloading on change,
 //! restarting only when the image's meaning changes, and saving snapshots.
 
+use super::dialogs::{self, Answer, PathDialog, Purpose};
 use super::panels::{self, Actions};
 use super::view::ImageView;
 use crate::bvh::Bvh;
@@ -130,7 +131,17 @@ pub struct Previewer {
     loading: Option<Loading>,
     /// A snapshot whose settings apply once its scene has loaded.
     restoring: Option<Restore>,
+    /// The window's own file dialog, while one is open.
+    dialog: Option<PathDialog>,
+    /// Why the system's file dialog cannot be shown, once that is known.
+    no_system_dialog: Option<String>,
+    /// Scene files opened, newest first, and the file that keeps them, if any.
+    recent: Vec<PathBuf>,
+    recent_file: Option<PathBuf>,
 }
+
+/// How many recent files the Open menu lists.
+const RECENT: usize = 8;
 
 /// A snapshot being restored: its scene is loading.
 struct Restore {
@@ -176,6 +187,114 @@ impl Previewer {
             exit,
             loading: None,
             restoring: None,
+            dialog: None,
+            no_system_dialog: None,
+            recent: Vec::new(),
+            recent_file: None,
+        }
+    }
+
+    /// Keeps the recent files in `file` (one path a line), reading those it holds.
+    pub fn remember_recent_in(&mut self, file: &Path) {
+        self.recent = crate::files::read_bounded(file, 1 << 16, "recent-files list")
+            .map(|bytes| {
+                String::from_utf8_lossy(&bytes)
+                    .lines()
+                    .filter(|l| !l.is_empty())
+                    .map(PathBuf::from)
+                    .take(RECENT)
+                    .collect()
+            })
+            .unwrap_or_default();
+        self.recent_file = Some(file.to_path_buf());
+    }
+
+    /// The recent files, newest first.
+    pub fn recent(&self) -> &[PathBuf] {
+        &self.recent
+    }
+
+    fn add_recent(&mut self, path: &Path) {
+        let path = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+        self.recent.retain(|p| *p != path);
+        self.recent.insert(0, path);
+        self.recent.truncate(RECENT);
+        let Some(file) = &self.recent_file else {
+            return;
+        };
+        let text: String = self
+            .recent
+            .iter()
+            .map(|p| format!("{}\n", p.display()))
+            .collect();
+        // Remembering is a convenience: a list that cannot be written costs nothing else.
+        let _ = file.parent().map(std::fs::create_dir_all);
+        let _ = crate::files::write_output(file, |w| std::io::Write::write_all(w, text.as_bytes()));
+    }
+
+    /// Uses the window's own file dialog, never the system's (tests; a desktop whose
+    /// portal misbehaves).
+    pub fn use_own_dialogs(&mut self, why: &str) {
+        self.no_system_dialog = Some(why.to_string());
+    }
+
+    /// The window's own file dialog, while one is open.
+    pub fn dialog(&self) -> Option<&PathDialog> {
+        self.dialog.as_ref()
+    }
+
+    /// Asks where to open from or save to: the system's dialog, or where it cannot be
+    /// shown, the window's own (saying why).
+    pub fn ask_path(&mut self, purpose: Purpose) {
+        let folder = self
+            .scene_path
+            .as_deref()
+            .and_then(Path::parent)
+            .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+        let folder = if folder.as_os_str().is_empty() {
+            PathBuf::from(".")
+        } else {
+            folder
+        };
+        let name = match purpose {
+            Purpose::Open => String::new(),
+            Purpose::SaveAs => self.default_snapshot_name(),
+        };
+        if self.no_system_dialog.is_none() {
+            match dialogs::system(purpose, &folder, &name) {
+                Ok(Some(path)) => return self.chosen(purpose, &path),
+                Ok(None) => return,
+                Err(why) => self.no_system_dialog = Some(why),
+            }
+        }
+        let why = self.no_system_dialog.as_deref().unwrap_or_default();
+        self.dialog = Some(PathDialog::new(purpose, &folder, &name, why));
+    }
+
+    fn chosen(&mut self, purpose: Purpose, path: &Path) {
+        match purpose {
+            Purpose::Open => self.open_any(path),
+            Purpose::SaveAs => {
+                self.notice = Some(match self.save_snapshot(path) {
+                    Ok(()) => format!("saved {}", path.display()),
+                    Err(e) => e,
+                });
+            }
+        }
+    }
+
+    fn dialog_ui(&mut self, ctx: &egui::Context) {
+        let Some(dialog) = &mut self.dialog else {
+            return;
+        };
+        let purpose = dialog.purpose();
+        match dialog.show(ctx) {
+            Answer::Open => {}
+            Answer::Cancelled => self.dialog = None,
+            Answer::Chosen(path) => {
+                self.dialog = None;
+                self.chosen(purpose, &path);
+            }
         }
     }
 
@@ -292,6 +411,9 @@ impl Previewer {
                 self.base = Some(scene);
                 self.error = None;
                 self.scene_path = Some(path.to_path_buf());
+                if !same_file {
+                    self.add_recent(path);
+                }
                 if let Some(ctx) = self.repaint.get() {
                     let title = format!("{} · penumbra", path.display());
                     ctx.send_viewport_cmd(egui::ViewportCommand::Title(title));
@@ -372,6 +494,11 @@ impl Previewer {
             self.worker.set_exposure(self.settings.exposure());
         }
         self.running = Some(self.settings.clone());
+    }
+
+    /// Whether the render is paused.
+    pub fn is_paused(&self) -> bool {
+        self.worker.is_paused()
     }
 
     /// Pauses or resumes the worker.
@@ -539,9 +666,10 @@ impl Previewer {
             .default_size(320.0)
             .show(ui, |ui| {
                 egui::ScrollArea::vertical()
-                    .show(ui, |ui| actions = merge(actions, self.side_panel(ui)));
+                    .show(ui, |ui| actions = actions.or(self.side_panel(ui)));
             });
         egui::CentralPanel::default().show(ui, |ui| self.image_panel(ui));
+        self.dialog_ui(&ctx);
         self.act(actions);
         let ms = self
             .frame_cpu_ms
@@ -555,12 +683,14 @@ impl Previewer {
     }
 
     fn shortcuts(&self, ui: &mut egui::Ui) -> Actions {
+        // Keys typed into a text field (a path, a seed) are the field's.
+        let typing = ui.ctx().egui_wants_keyboard_input() || self.dialog.is_some();
         ui.input_mut(|i| Actions {
             open: i.consume_key(Modifiers::COMMAND, Key::O),
             // The longer chord first: Ctrl+S must not also fire for Ctrl+Shift+S.
             save_as: i.consume_key(Modifiers::COMMAND | Modifiers::SHIFT, Key::S),
             save: i.consume_key(Modifiers::COMMAND, Key::S),
-            toggle_pause: i.consume_key(Modifiers::NONE, Key::Space),
+            toggle_pause: !typing && i.consume_key(Modifiers::NONE, Key::Space),
             ..Actions::default()
         })
     }
@@ -569,13 +699,16 @@ impl Previewer {
         let mut actions = Actions::default();
         if let Some(base) = self.base.clone() {
             let before = self.settings.clone();
-            actions = panels::controls(ui, &mut self.settings, &base, self.worker.is_paused());
+            let paused = self.worker.is_paused();
+            actions = panels::controls(ui, &mut self.settings, &base, (paused, &self.recent));
             if self.settings != before {
                 self.settings_changed();
             }
         } else {
-            actions.open = ui.button("Open a scene…").clicked();
-            ui.label("or drop a scene file (.toml) onto the window.");
+            ui.horizontal(|ui| actions = panels::open_buttons(ui, &self.recent, "Open a scene…"));
+            ui.label(
+                "or drop a scene file (.toml), or a snapshot (.png) to restore, onto the window.",
+            );
         }
         ui.separator();
         if let Some(frame) = &self.frame {
@@ -635,28 +768,16 @@ impl Previewer {
 
     fn act(&mut self, a: Actions) {
         if a.open {
-            if let Some(path) = rfd::FileDialog::new()
-                .add_filter("penumbra scene", &["toml"])
-                .add_filter("penumbra snapshot (restores its settings)", &["png"])
-                .pick_file()
-            {
-                self.open_any(&path);
-            }
+            self.ask_path(Purpose::Open);
+        }
+        if let Some(path) = a.open_recent.and_then(|i| self.recent.get(i).cloned()) {
+            self.open_any(&path);
         }
         if a.save {
             self.quick_save();
         }
         if a.save_as {
-            let dialog = rfd::FileDialog::new()
-                .set_file_name(self.default_snapshot_name())
-                .add_filter("PNG image", &["png"])
-                .add_filter("OpenEXR (linear float)", &["exr"]);
-            if let Some(path) = dialog.save_file() {
-                self.notice = Some(match self.save_snapshot(&path) {
-                    Ok(()) => format!("saved {}", path.display()),
-                    Err(e) => e,
-                });
-            }
+            self.ask_path(Purpose::SaveAs);
         }
         if a.toggle_pause {
             self.toggle_pause();
@@ -677,18 +798,6 @@ impl eframe::App for Previewer {
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         self.frame_cpu_ms = frame.info().cpu_usage.map(|s| s * 1000.0);
         Previewer::ui(self, ui);
-    }
-}
-
-fn merge(a: Actions, b: Actions) -> Actions {
-    Actions {
-        open: a.open || b.open,
-        save: a.save || b.save,
-        save_as: a.save_as || b.save_as,
-        toggle_pause: a.toggle_pause || b.toggle_pause,
-        restart: a.restart || b.restart,
-        fit: a.fit || b.fit,
-        actual_size: a.actual_size || b.actual_size,
     }
 }
 
