@@ -49,6 +49,9 @@ pub struct Frame {
     pub target: u32,
     /// Estimated RMSE of the image (from the even/odd pass split).
     pub estimated_rmse: Option<f64>,
+    /// Each pixel's estimated error, row-major ([`crate::film::Film::pixel_errors`]);
+    /// empty before two passes.
+    pub pixel_error: Vec<f32>,
     /// The session's record of every pass so far (shared, so it keeps growing).
     pub history: History,
     /// The hierarchy the frame was rendered with, for reuse and for picking.
@@ -267,6 +270,7 @@ fn publish(shared: &Shared, generation: u64, s: &RenderSession, exposure: f32) {
         stats: s.stats(),
         target: s.scene().settings.samples,
         estimated_rmse: s.estimated_rmse(),
+        pixel_error: film.pixel_errors(),
         history: s.history().clone(),
         bvh: Arc::clone(s.bvh()),
     };

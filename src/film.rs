@@ -209,21 +209,31 @@ impl Film {
     /// Estimated RMS error of the resolved luminance, from the even/odd half difference;
     /// `None` until each half holds a pass.
     pub fn estimated_rmse(&self) -> Option<f64> {
+        let n = self.sums[0].len().max(1) as f64;
+        self.squared_errors()
+            .map(|errors| (errors.sum::<f64>() / n).sqrt())
+    }
+
+    /// Each pixel's own estimate of its error (the same estimate from one pixel: noisy, but
+    /// its square is unbiased), row-major; empty until each half holds a pass.
+    pub fn pixel_errors(&self) -> Vec<f32> {
+        self.squared_errors()
+            .map_or_else(Vec::new, |errors| errors.map(|e| e.sqrt() as f32).collect())
+    }
+
+    /// Per pixel, the squared half difference of luminance scaled to the variance of the
+    /// mean of all passes.
+    fn squared_errors(&self) -> Option<impl Iterator<Item = f64> + '_> {
         if self.counts.contains(&0) {
             return None;
         }
         let [ne, no] = self.counts.map(f64::from);
-        let sq: f64 = self.sums[0]
-            .iter()
-            .zip(&self.sums[1])
-            .map(|(e, o)| {
-                let d = luminance((e.to_dvec3() / ne - o.to_dvec3() / no).as_vec3()) as f64;
-                d * d
-            })
-            .sum();
         // Var(even - odd) = s2/ne + s2/no; Var(mean of all) = s2/(ne + no).
         let ratio = (1.0 / (ne + no)) / (1.0 / ne + 1.0 / no);
-        Some((sq / self.sums[0].len() as f64 * ratio).sqrt())
+        Some(self.sums[0].iter().zip(&self.sums[1]).map(move |(e, o)| {
+            let d = luminance((e.to_dvec3() / ne - o.to_dvec3() / no).as_vec3()) as f64;
+            d * d * ratio
+        }))
     }
 }
 

@@ -251,6 +251,31 @@ impl Settings {
         strip(self) != strip(new)
     }
 
+    /// Each spread of `new_base`'s materials, following each material by name: the user's
+    /// value where the material was there before with the spread the file still gives it,
+    /// else the file's. By position, a material added to the file would hand the user's
+    /// spread to whichever material took its place.
+    fn spreads_by_name(
+        &self,
+        old_base: &Scene,
+        new_base: &Scene,
+        old: &[f32],
+        new: &[f32],
+    ) -> Vec<f32> {
+        new_base
+            .material_names
+            .iter()
+            .zip(new)
+            .map(|(name, &n)| {
+                let was = old_base.material_names.iter().position(|m| m == name);
+                match was.and_then(|j| Some((old.get(j)?, self.spreads.get(j)?))) {
+                    Some((&o, &user)) if o == n => user,
+                    _ => n,
+                }
+            })
+            .collect()
+    }
+
     /// After the scene file changed from `old_base` to `new_base`, keeps each value the user
     /// set where the file left it unchanged, and takes the file's value where it changed.
     pub fn rebase(&self, old_base: &Scene, new_base: &Scene) -> Self {
@@ -283,7 +308,7 @@ impl Settings {
             } else {
                 new.max_depth
             },
-            spreads: list(&self.spreads, &old.spreads, &new.spreads),
+            spreads: self.spreads_by_name(old_base, new_base, &old.spreads, &new.spreads),
             light_radii: list(&self.light_radii, &old.light_radii, &new.light_radii),
             aperture: pick(self.aperture, Some(&old.aperture), new.aperture),
             focus_distance: pick(
@@ -423,5 +448,22 @@ material = "chrome"
             "the file changed the radius: its value wins"
         );
         assert_eq!(r.exposure_stops, 1.0);
+    }
+
+    #[test]
+    fn rebase_follows_each_material_by_name() {
+        // A material added to the file ahead of `chrome` (materials are kept in name
+        // order) must not take the user's spread of `chrome`.
+        let old = scene(SRC);
+        let added = "[materials.brass]\nreflect = 0.5\nspread = 0.05\n[materials.chrome]";
+        let new = scene(&SRC.replace("[materials.chrome]", added));
+        let mut user = Settings::from_scene(&old);
+        user.spreads[0] = 0.3;
+        let r = user.rebase(&old, &new);
+        let spread = |name: &str| {
+            let i = new.material_names.iter().position(|m| m == name).unwrap();
+            r.spreads[i]
+        };
+        assert_eq!((spread("brass"), spread("chrome")), (0.05, 0.3));
     }
 }

@@ -46,10 +46,20 @@ fn scene_file(tag: &str, src: &str) -> std::path::PathBuf {
 }
 
 fn harness(path: &Path) -> Harness<'static, Previewer> {
-    let mut app = Previewer::new(2, None, Arc::new(AtomicU8::new(0)));
+    let mut app = new_app();
     app.open(path);
+    harness_of(app, 0.25)
+}
+
+fn new_app() -> Previewer {
+    Previewer::new(2, None, Arc::new(AtomicU8::new(0)))
+}
+
+/// A window over `app` whose frames are `step_dt` seconds apart.
+fn harness_of(app: Previewer, step_dt: f32) -> Harness<'static, Previewer> {
     Harness::builder()
         .with_size(egui::vec2(1100.0, 700.0))
+        .with_step_dt(step_dt)
         .build_ui_state(|ui, app: &mut Previewer| app.ui(ui), app)
 }
 
@@ -474,22 +484,18 @@ fn recent_files_are_kept_listed_and_reopened() {
     let b = scene_file("recent-b", &SCENE.replace("samples = 6", "samples = 3"));
     let list = a.with_file_name("recent");
     let _ = std::fs::remove_file(&list);
-    let mut app = Previewer::new(2, None, Arc::new(AtomicU8::new(0)));
+    let mut app = new_app();
     app.remember_recent_in(&list);
     app.open(&a);
-    let mut h = Harness::builder()
-        .with_size(egui::vec2(1100.0, 700.0))
-        .build_ui_state(|ui, app: &mut Previewer| app.ui(ui), app);
+    let mut h = harness_of(app, 0.25);
     step_until(&mut h, |s| s.frame().is_some());
     h.state_mut().open(&b);
     step_until(&mut h, |s| s.settings.samples == 3 && !s.is_loading());
     assert_eq!(h.state().recent(), [b.clone(), a.clone()], "newest first");
     // A new window reads the list, and its Recent menu opens an entry.
-    let mut app = Previewer::new(2, None, Arc::new(AtomicU8::new(0)));
+    let mut app = new_app();
     app.remember_recent_in(&list);
-    let mut h = Harness::builder()
-        .with_size(egui::vec2(1100.0, 700.0))
-        .build_ui_state(|ui, app: &mut Previewer| app.ui(ui), app);
+    let mut h = harness_of(app, 0.25);
     h.step();
     h.get_by_label("Recent").click();
     h.step();
@@ -497,4 +503,72 @@ fn recent_files_are_kept_listed_and_reopened() {
     h.get_by_label(&a.display().to_string()).click();
     h.step();
     step_until(&mut h, |s| s.frame().is_some() && s.settings.samples == 6);
+}
+
+#[test]
+fn keys_restart_fit_and_list_the_shortcuts_but_not_while_typing() {
+    let path = scene_file("keys", SCENE);
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.frame().is_some());
+    let generation = h.state().generation();
+    h.key_press(egui::Key::R);
+    h.step();
+    assert_eq!(h.state().generation(), generation + 1, "R restarts");
+    h.key_press(egui::Key::F1);
+    h.step();
+    h.step();
+    h.get_by_label("show or hide these shortcuts");
+    h.get_by_label("Ctrl+Shift+S");
+    // Typing into the seed's field: R is a character there, not a restart.
+    let generation = h.state().generation();
+    h.get_by_role_and_label(Role::SpinButton, "Seed").focus();
+    h.step();
+    h.key_press(egui::Key::R);
+    h.step();
+    assert_eq!(h.state().generation(), generation);
+}
+
+#[test]
+fn every_material_with_a_lobe_has_a_spread_that_a_double_click_resets() {
+    // Frosted glass (transmission, no reflection) gets a slider too.
+    let src = SCENE.replace(
+        "[materials.floor]",
+        "[materials.frosted]\ntransmit = 0.9\nspread = 0.2\n[materials.floor]",
+    );
+    let path = scene_file("lobes", &src);
+    let mut app = new_app();
+    app.open(&path);
+    // Frames 50 ms apart, so two clicks fall within the 0.3 s of a double-click.
+    let mut h = harness_of(app, 0.05);
+    step_until(&mut h, |a| a.frame().is_some());
+    h.get_by_role_and_label(Role::Slider, "Spread frosted (rad)")
+        .set_value_accesskit(0.6);
+    h.step();
+    let i = h.state().settings.spreads.iter().position(|&s| s == 0.6);
+    assert!(i.is_some(), "{:?}", h.state().settings.spreads);
+    // A double-click: two clicks in one frame (they also move the slider; the reset
+    // comes after).
+    let slider = h.get_by_role_and_label(Role::Slider, "Spread frosted (rad)");
+    slider.click();
+    slider.click();
+    h.step();
+    assert_eq!(
+        h.state().settings.spreads[i.unwrap()],
+        0.2,
+        "the file's value"
+    );
+}
+
+#[test]
+fn the_status_line_names_the_pixel_under_the_pointer() {
+    let path = scene_file("inspect", SCENE);
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.frame().is_some_and(|f| f.stats.passes == 6));
+    // The image fills the central panel, fitted: its centre is the panel's.
+    h.hover_at(egui::pos2(720.0, 330.0));
+    h.step();
+    h.step();
+    h.get_by_label_contains("· linear RGB (");
+    h.get_by_label_contains("est. error");
+    h.get_by_label_contains("zoom ");
 }

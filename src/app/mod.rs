@@ -5,10 +5,12 @@
 //!   save), independent of how it is drawn;
 //! - [`panels`]: the side panel of controls and the status line;
 //! - [`view`]: the image view (fit, 1:1, zoom, pan);
-//! - [`dialogs`]: the system's file dialogs, and the window's own when none can be shown.
+//! - [`dialogs`]: the system's file dialogs, and the window's own when none can be shown;
+//! - [`shortcuts`]: the keyboard shortcuts, read and listed from one table.
 
 pub mod dialogs;
 pub mod panels;
+pub mod shortcuts;
 pub mod state;
 pub mod view;
 

@@ -31,6 +31,8 @@ pub struct Actions {
     pub actual_size: bool,
     /// Open this entry of the recent files.
     pub open_recent: Option<usize>,
+    /// Show or hide the shortcuts.
+    pub help: bool,
 }
 
 impl Actions {
@@ -45,6 +47,7 @@ impl Actions {
             fit: self.fit || b.fit,
             actual_size: self.actual_size || b.actual_size,
             open_recent: self.open_recent.or(b.open_recent),
+            help: self.help || b.help,
         }
     }
 }
@@ -90,17 +93,23 @@ pub fn controls(
     ui.horizontal(|ui| {
         let label = if paused { "Resume" } else { "Pause" };
         actions.toggle_pause = ui.button(label).on_hover_text("Space").clicked();
-        actions.restart = ui.button("Restart").clicked();
-        actions.fit = ui.button("Fit").clicked();
-        actions.actual_size = ui.button("1:1").clicked();
+        actions.restart = ui.button("Restart").on_hover_text("R").clicked();
+        actions.fit = ui.button("Fit").on_hover_text("F").clicked();
+        actions.actual_size = ui.button("1:1").on_hover_text("1").clicked();
+        actions.help = ui.button("Shortcuts").on_hover_text("F1").clicked();
     });
     ui.separator();
+    // Sliders take the panel's width, less room for their labels.
+    ui.spacing_mut().slider_width = (ui.available_width() - 190.0).max(80.0);
+    let file = Settings::from_scene(scene);
+    ui.label(egui::RichText::new("Double-click a slider to reset it to the file's value.").weak());
     ui.heading("Sampling");
-    ui.add(
+    let r = ui.add(
         slider(&mut settings.samples, 1..=4096)
             .logarithmic(true)
             .text("Samples per pixel"),
     );
+    reset(ui, r, &mut settings.samples, file.samples);
     ComboBox::from_label("Sampler")
         .selected_text(settings.sampler.clone())
         .show_ui(ui, |ui| {
@@ -110,10 +119,15 @@ pub fn controls(
         });
     ui.horizontal(|ui| {
         let label = ui.label("Seed");
-        ui.add(egui::DragValue::new(&mut settings.seed).speed(1.0))
-            .labelled_by(label.id);
+        ui.add(
+            egui::DragValue::new(&mut settings.seed)
+                .speed(1.0)
+                .update_while_editing(false),
+        )
+        .labelled_by(label.id);
     });
-    ui.add(slider(&mut settings.max_depth, 0..=MAX_DEPTH.min(16)).text("Max depth"));
+    let r = ui.add(slider(&mut settings.max_depth, 0..=MAX_DEPTH.min(16)).text("Max depth"));
+    reset(ui, r, &mut settings.max_depth, file.max_depth);
     ComboBox::from_label("Resolution")
         .selected_text(scale_label(settings.resolution_scale))
         .show_ui(ui, |ui| {
@@ -121,46 +135,71 @@ pub fn controls(
                 ui.selectable_value(&mut settings.resolution_scale, s, scale_label(s));
             }
         });
-    ui.add(
+    let r = ui.add(
         slider(
             &mut settings.exposure_stops,
             -MAX_EXPOSURE_STOPS..=MAX_EXPOSURE_STOPS,
         )
         .text("Exposure (stops)"),
     );
+    reset(ui, r, &mut settings.exposure_stops, 0.0);
     ui.separator();
-    ui.heading("Glossy reflection");
-    ui.add(slider(&mut settings.spread_scale, 0.0..=MAX_MULTIPLIER).text("Spread ×"));
+    ui.heading("Glossy reflection and translucency");
+    let r = ui.add(slider(&mut settings.spread_scale, 0.0..=MAX_MULTIPLIER).text("Spread ×"));
+    reset(ui, r, &mut settings.spread_scale, 1.0);
+    // Every material with a lobe: reflection, or transmission (frosted glass).
     for (i, m) in scene.materials.iter().enumerate() {
-        if m.reflect > 0.0 {
+        if m.reflect > 0.0 || m.transmit > 0.0 {
             let label = format!("Spread {} (rad)", scene.material_names[i]);
-            ui.add(slider(&mut settings.spreads[i], 0.0..=FRAC_PI_2).text(label));
+            let r = ui.add(slider(&mut settings.spreads[i], 0.0..=FRAC_PI_2).text(label));
+            reset(ui, r, &mut settings.spreads[i], file.spreads[i]);
         }
     }
     ui.separator();
     ui.heading("Lights");
-    ui.add(slider(&mut settings.radius_scale, 0.0..=MAX_MULTIPLIER).text("Radius ×"));
+    let r = ui.add(slider(&mut settings.radius_scale, 0.0..=MAX_MULTIPLIER).text("Radius ×"));
+    reset(ui, r, &mut settings.radius_scale, 1.0);
     for (i, light) in scene.lights.iter().enumerate() {
         // Up to twice the file's radius, or a tenth of the light's distance to the camera
         // for a point light, so the slider has a useful range either way.
         let reach = (light.center - scene.camera.eye).length();
         let max = (2.0 * light.radius).max(0.1 * reach).max(1e-3);
-        ui.add(
+        let r = ui.add(
             slider(&mut settings.light_radii[i], 0.0..=max).text(format!("Light {} radius", i + 1)),
         );
+        reset(ui, r, &mut settings.light_radii[i], file.light_radii[i]);
     }
     ui.separator();
     ui.heading("Camera");
     let reach = scene.camera.focus_distance.max(1e-3);
-    ui.add(slider(&mut settings.aperture, 0.0..=0.25 * reach).text("Aperture (lens radius)"));
-    ui.add(
-        slider(&mut settings.focus_distance, 1e-3 * reach..=4.0 * reach)
-            .logarithmic(true)
-            .text("Focus distance"),
-    )
-    .on_hover_text("Or click the image to focus on the point under the cursor");
-    ui.add(slider(&mut settings.shutter_length, 0.0..=2.0).text("Shutter length"));
+    let r =
+        ui.add(slider(&mut settings.aperture, 0.0..=0.25 * reach).text("Aperture (lens radius)"));
+    reset(ui, r, &mut settings.aperture, file.aperture);
+    let r = ui
+        .add(
+            slider(&mut settings.focus_distance, 1e-3 * reach..=4.0 * reach)
+                .logarithmic(true)
+                .text("Focus distance"),
+        )
+        .on_hover_text("Or click the image to focus on the point under the cursor");
+    reset(ui, r, &mut settings.focus_distance, file.focus_distance);
+    let r = ui.add(slider(&mut settings.shutter_length, 0.0..=2.0).text("Shutter length"));
+    reset(ui, r, &mut settings.shutter_length, file.shutter_length);
     actions
+}
+
+/// A double-click on a control puts back `default`, the scene file's value. A slider
+/// senses drags only, so the clicks are caught over it: egui gives clicks and drags to
+/// the widgets that sense them, so the slider still drags.
+fn reset<T>(ui: &egui::Ui, response: egui::Response, value: &mut T, default: T) {
+    let clicks = ui.interact(
+        response.rect,
+        response.id.with("reset"),
+        egui::Sense::click(),
+    );
+    if clicks.double_clicked() {
+        *value = default;
+    }
 }
 
 /// A slider that keeps values set elsewhere (the scene file, a click to focus) even when they
@@ -170,7 +209,10 @@ fn slider<'a, N: egui::emath::Numeric>(
     value: &'a mut N,
     range: std::ops::RangeInclusive<N>,
 ) -> Slider<'a> {
-    Slider::new(value, range).clamping(SliderClamping::Edits)
+    // A typed value applies on Enter (or leaving the field), not at every keystroke.
+    Slider::new(value, range)
+        .clamping(SliderClamping::Edits)
+        .update_while_editing(false)
 }
 
 fn scale_label(s: f32) -> String {

@@ -11,7 +11,7 @@ use crate::math::Point2;
 use crate::output::{render_metadata, write_image, Image};
 use crate::scene::{self, Scene, SceneError};
 use crate::settings::Settings;
-use egui::{Key, Modifiers, TextureHandle, TextureOptions, Vec2};
+use egui::{TextureHandle, TextureOptions, Vec2};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::sync::{mpsc, Arc, Mutex, OnceLock};
@@ -135,6 +135,10 @@ pub struct Previewer {
     dialog: Option<PathDialog>,
     /// Why the system's file dialog cannot be shown, once that is known.
     no_system_dialog: Option<String>,
+    /// What the pixel under the pointer holds, as the status line shows it.
+    inspected: Option<String>,
+    /// Whether the shortcuts window is open.
+    help: bool,
     /// Scene files opened, newest first, and the file that keeps them, if any.
     recent: Vec<PathBuf>,
     recent_file: Option<PathBuf>,
@@ -189,6 +193,8 @@ impl Previewer {
             restoring: None,
             dialog: None,
             no_system_dialog: None,
+            inspected: None,
+            help: false,
             recent: Vec::new(),
             recent_file: None,
         }
@@ -613,9 +619,14 @@ impl Previewer {
         }
         let image =
             egui::ColorImage::from_rgb([frame.width as usize, frame.height as usize], &frame.srgb);
+        // Magnified, pixels stay sharp squares, as an image inspector shows them.
+        let options = TextureOptions {
+            magnification: egui::TextureFilter::Nearest,
+            ..TextureOptions::LINEAR
+        };
         match &mut self.texture {
-            Some(t) => t.set(image, TextureOptions::LINEAR),
-            None => self.texture = Some(ctx.load_texture("render", image, TextureOptions::LINEAR)),
+            Some(t) => t.set(image, options),
+            None => self.texture = Some(ctx.load_texture("render", image, options)),
         }
         self.frame = Some(frame);
     }
@@ -661,6 +672,8 @@ impl Previewer {
                 self.open_any(&path);
             }
         }
+        // The status line and messages stay in sight at any window size.
+        egui::Panel::bottom("status").show(ui, |ui| self.status_ui(ui));
         egui::Panel::left("controls")
             .resizable(true)
             .default_size(320.0)
@@ -670,6 +683,7 @@ impl Previewer {
             });
         egui::CentralPanel::default().show(ui, |ui| self.image_panel(ui));
         self.dialog_ui(&ctx);
+        super::shortcuts::help_window(&ctx, &mut self.help);
         self.act(actions);
         let ms = self
             .frame_cpu_ms
@@ -685,14 +699,7 @@ impl Previewer {
     fn shortcuts(&self, ui: &mut egui::Ui) -> Actions {
         // Keys typed into a text field (a path, a seed) are the field's.
         let typing = ui.ctx().egui_wants_keyboard_input() || self.dialog.is_some();
-        ui.input_mut(|i| Actions {
-            open: i.consume_key(Modifiers::COMMAND, Key::O),
-            // The longer chord first: Ctrl+S must not also fire for Ctrl+Shift+S.
-            save_as: i.consume_key(Modifiers::COMMAND | Modifiers::SHIFT, Key::S),
-            save: i.consume_key(Modifiers::COMMAND, Key::S),
-            toggle_pause: !typing && i.consume_key(Modifiers::NONE, Key::Space),
-            ..Actions::default()
-        })
+        super::shortcuts::read(ui, typing)
     }
 
     fn side_panel(&mut self, ui: &mut egui::Ui) -> Actions {
@@ -710,7 +717,10 @@ impl Previewer {
                 "or drop a scene file (.toml), or a snapshot (.png) to restore, onto the window.",
             );
         }
-        ui.separator();
+        actions
+    }
+
+    fn status_ui(&self, ui: &mut egui::Ui) {
         if let Some(frame) = &self.frame {
             ui.label(panels::status_text(frame, self.worker.is_paused()));
             let rmse = frame
@@ -719,8 +729,14 @@ impl Previewer {
             let first = self.first_image.map_or(String::new(), |d| {
                 format!("first image {} ms · ", d.as_millis())
             });
-            ui.label(format!("{}×{}{rmse}", frame.width, frame.height));
-            ui.label(format!("{first}UI {:.1} ms/frame", self.ui_ms));
+            let zoom = self.view.shown_zoom() * 100.0;
+            ui.label(format!(
+                "{}×{}{rmse} · {first}UI {:.1} ms/frame · zoom {zoom:.0}% · F1: shortcuts",
+                frame.width, frame.height, self.ui_ms
+            ));
+        }
+        if let Some(p) = &self.inspected {
+            ui.label(p.clone());
         }
         if let Some(notice) = &self.notice {
             ui.label(notice.clone());
@@ -728,14 +744,15 @@ impl Previewer {
         if let Some(e) = &self.error {
             ui.colored_label(ui.visuals().error_fg_color, e.clone());
         }
-        actions
     }
 
     fn image_panel(&mut self, ui: &mut egui::Ui) {
         match (&self.texture, &self.frame) {
             (Some(texture), Some(frame)) => {
                 let size = Vec2::new(frame.width as f32, frame.height as f32);
-                if let Some(film) = self.view.show(ui, texture, size) {
+                let pointer = self.view.show(ui, texture, size);
+                self.inspected = pointer.hovered.map(|p| inspect(frame, p));
+                if let Some(film) = pointer.clicked {
                     self.focus_at(Point2::new(film.x, film.y));
                 }
             }
@@ -781,6 +798,9 @@ impl Previewer {
         }
         if a.toggle_pause {
             self.toggle_pause();
+        }
+        if a.help {
+            self.help = !self.help;
         }
         if a.restart {
             self.restart();
@@ -830,6 +850,23 @@ fn snapshot_scene(png: &Path) -> Result<(PathBuf, crate::output::Snapshot), Stri
                 named.display()
             )
         })
+}
+
+/// The pixel at `at` (`[0, 1]^2` of the image): its coordinates, linear RGB and estimated
+/// error, as tev shows them.
+fn inspect(frame: &Frame, at: egui::Pos2) -> String {
+    let x = ((at.x * frame.width as f32) as u32).min(frame.width - 1);
+    let y = ((at.y * frame.height as f32) as u32).min(frame.height - 1);
+    let i = (y * frame.width + x) as usize;
+    let c = frame.linear[i];
+    let error = frame
+        .pixel_error
+        .get(i)
+        .map_or(String::new(), |e| format!(" · est. error {e:.4}"));
+    format!(
+        "pixel ({x}, {y}) · linear RGB ({:.4}, {:.4}, {:.4}){error}",
+        c.x, c.y, c.z
+    )
 }
 
 fn file_stamp(path: &Path) -> Option<FileStamp> {

@@ -16,6 +16,17 @@ pub struct ImageView {
     pub zoom: f32,
     /// Offset of the image centre from the panel centre, screen pixels.
     pub pan: Vec2,
+    /// The zoom last drawn (the fitted one in fit mode).
+    shown: f32,
+}
+
+/// What the pointer did over the image, in `[0, 1]^2` image coordinates (origin top-left).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Pointer {
+    /// Where a click landed on the image.
+    pub clicked: Option<Pos2>,
+    /// Where the pointer rests on the image.
+    pub hovered: Option<Pos2>,
 }
 
 impl Default for ImageView {
@@ -24,6 +35,7 @@ impl Default for ImageView {
             fit: true,
             zoom: 1.0,
             pan: Vec2::ZERO,
+            shown: 1.0,
         }
     }
 }
@@ -35,12 +47,18 @@ impl ImageView {
             fit: false,
             zoom: 1.0,
             pan: Vec2::ZERO,
+            shown: 1.0,
         };
     }
 
-    /// Draws `texture` (of `size` image pixels) into the rest of `ui`. Returns the image
-    /// position under a click, in `[0, 1]^2` image coordinates (origin top-left), if any.
-    pub fn show(&mut self, ui: &mut egui::Ui, texture: &TextureHandle, size: Vec2) -> Option<Pos2> {
+    /// Screen pixels per image pixel as last drawn.
+    pub fn shown_zoom(&self) -> f32 {
+        self.shown
+    }
+
+    /// Draws `texture` (of `size` image pixels) into the rest of `ui`, and says where the
+    /// pointer is on it.
+    pub fn show(&mut self, ui: &mut egui::Ui, texture: &TextureHandle, size: Vec2) -> Pointer {
         let (panel, response) =
             ui.allocate_exact_size(ui.available_size(), Sense::click_and_drag());
         let fit_zoom = (panel.width() / size.x)
@@ -64,6 +82,7 @@ impl ImageView {
             }
         }
         let zoom = if self.fit { fit_zoom } else { self.zoom };
+        self.shown = zoom;
         let rect = Rect::from_center_size(
             panel.center() + if self.fit { Vec2::ZERO } else { self.pan },
             size * zoom,
@@ -74,12 +93,19 @@ impl ImageView {
             Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)),
             Color32::WHITE,
         );
-        let click = response
-            .clicked()
-            .then(|| response.interact_pointer_pos())
-            .flatten()?;
-        rect.contains(click)
-            .then(|| ((click - rect.min) / rect.size()).to_pos2())
+        let on_image = |p: Option<Pos2>| {
+            p.filter(|p| rect.contains(*p))
+                .map(|p| ((p - rect.min) / rect.size()).to_pos2())
+        };
+        Pointer {
+            clicked: on_image(
+                response
+                    .clicked()
+                    .then(|| response.interact_pointer_pos())
+                    .flatten(),
+            ),
+            hovered: on_image(response.hover_pos()),
+        }
     }
 
     /// Leaves fit mode at the zoom it showed, so a drag or wheel starts from what is seen.
