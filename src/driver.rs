@@ -28,7 +28,8 @@ pub struct Job {
     pub exposure: f32,
 }
 
-/// One finished pass, resolved and tone-mapped.
+/// One finished pass, resolved and tone-mapped; or, right after a restart, a coarse
+/// preview of the first pass at a fraction of the resolution.
 #[derive(Clone, Debug)]
 pub struct Frame {
     /// The job it belongs to.
@@ -37,6 +38,11 @@ pub struct Frame {
     pub width: u32,
     /// Height in pixels.
     pub height: u32,
+    /// The render's own size: larger than `width x height` for a preview, which is shown
+    /// scaled up to it.
+    pub full_size: (u32, u32),
+    /// Whether this is a coarse preview (no pass of the render itself yet).
+    pub preview: bool,
     /// Linear radiance, row-major, the mean of `stats.passes` passes.
     pub linear: Vec<Rgb>,
     /// The same, exposed and encoded as 8-bit sRGB (RGB triplets).
@@ -191,14 +197,53 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// The coarse previews rendered after every restart, as fractions of the resolution:
+/// 1/8, then 1/4, then the render itself (as Cycles' viewport does), so the first image of
+/// any change comes within tens of milliseconds at any size.
+const PREVIEW_DIVISORS: [u32; 2] = [8, 4];
+
+/// A preview smaller than this many pixels is not worth a frame.
+const MIN_PREVIEW_PIXELS: u64 = 1024;
+
+/// The shortest time between two frames published for the same job (while the previous
+/// one is still untaken): about a display's rate, so fast small passes do not make the
+/// UI resolve and upload images no one sees.
+const MIN_FRAME_INTERVAL: std::time::Duration = std::time::Duration::from_millis(16);
+
+/// The session of the newest job and the previews it still owes.
+struct Running {
+    generation: u64,
+    session: RenderSession,
+    previews: Vec<(u32, u32)>,
+    published: Option<std::time::Instant>,
+}
+
+impl Running {
+    fn new(generation: u64, session: RenderSession) -> Self {
+        let s = session.scene().settings;
+        let previews = PREVIEW_DIVISORS
+            .iter()
+            .map(|d| (s.width / d, s.height / d))
+            .filter(|(w, h)| *w as u64 * *h as u64 >= MIN_PREVIEW_PIXELS)
+            .rev()
+            .collect();
+        Self {
+            generation,
+            session,
+            previews,
+            published: None,
+        }
+    }
+}
+
 /// The worker loop: wait for something to do, do one step of it, publish.
 fn run(shared: &Shared) {
-    let mut session: Option<(u64, RenderSession)> = None;
+    let mut session: Option<Running> = None;
     loop {
         let (job, target, retonemap, exposure) = {
             let mut c = lock(&shared.control);
             loop {
-                let idle = session.as_ref().is_none_or(|(_, s)| s.is_done())
+                let idle = session.as_ref().is_none_or(|r| r.session.is_done())
                     || shared.paused.load(Ordering::SeqCst);
                 if c.quit || c.job.is_some() || c.target.is_some() || c.retonemap || !idle {
                     break;
@@ -225,21 +270,22 @@ fn run(shared: &Shared) {
                 .bvh
                 .unwrap_or_else(|| Arc::new(Bvh::build(&job.scene.primitives, shutter)));
             match RenderSession::with_bvh(job.scene, bvh) {
-                Ok(s) => session = Some((job.generation, s)),
+                Ok(s) => session = Some(Running::new(job.generation, s)),
                 Err(e) => lock(&shared.control).error = Some(e),
             }
         }
-        let Some((generation, s)) = session.as_mut() else {
+        let Some(r) = session.as_mut() else {
             continue;
         };
         if let Some(target) = target {
-            s.set_target(target);
+            r.session.set_target(target);
         }
-        let generation = *generation;
-        if retonemap && s.film().passes() > 0 {
-            publish(shared, generation, s, exposure);
+        let generation = r.generation;
+        if retonemap && r.session.film().passes() > 0 {
+            r.published = None;
+            publish(shared, r, None, exposure);
         }
-        if s.is_done() || shared.paused.load(Ordering::SeqCst) {
+        if r.session.is_done() || shared.paused.load(Ordering::SeqCst) {
             continue;
         }
         shared.busy.store(true, Ordering::SeqCst);
@@ -247,30 +293,67 @@ fn run(shared: &Shared) {
             shared.generation.load(Ordering::Relaxed) != generation
                 || shared.paused.load(Ordering::Relaxed)
         };
-        let finished = s.run_pass(&stop).is_some();
+        // A preview still owed comes before the first pass; a cancelled one is not owed.
+        let preview = r.previews.pop().filter(|_| r.session.film().passes() == 0);
+        let finished = match preview {
+            Some(size) => r
+                .session
+                .preview(size, &stop)
+                .map(|(pixels, _)| Some((size, pixels))),
+            None => r.session.run_pass(&stop).map(|_| None),
+        };
         shared.busy.store(false, Ordering::SeqCst);
-        if finished {
+        if let Some(preview) = finished {
             let exposure = lock(&shared.control).exposure;
-            publish(shared, generation, s, exposure);
+            publish(shared, r, preview, exposure);
         }
     }
 }
 
-fn publish(shared: &Shared, generation: u64, s: &RenderSession, exposure: f32) {
+/// Hands the newest image to the driver: the film's, or a `preview`'s. A frame for the
+/// same job is skipped while the last one is untaken and fresh, unless the render is done.
+fn publish(
+    shared: &Shared,
+    r: &mut Running,
+    preview: Option<((u32, u32), Vec<Rgb>)>,
+    exposure: f32,
+) {
+    let (s, generation) = (&r.session, r.generation);
+    let untaken = lock(&shared.latest)
+        .as_ref()
+        .is_some_and(|f| f.generation == generation);
+    let fresh = r
+        .published
+        .is_some_and(|t| t.elapsed() < MIN_FRAME_INTERVAL);
+    if untaken && fresh && !s.is_done() && preview.is_none() {
+        return;
+    }
+    r.published = Some(std::time::Instant::now());
     let film = s.film();
-    let linear = film.resolve();
+    let full_size = (film.width(), film.height());
+    let is_preview = preview.is_some();
+    let ((width, height), linear) = match preview {
+        Some(p) => p,
+        None => (full_size, film.resolve()),
+    };
     let srgb = linear.iter().flat_map(|&c| to_srgb8(c, exposure)).collect();
     let frame = Frame {
         generation,
-        width: film.width(),
-        height: film.height(),
+        width,
+        height,
+        full_size,
+        preview: is_preview,
         linear,
         srgb,
         exposure,
         stats: s.stats(),
         target: s.scene().settings.samples,
         estimated_rmse: s.estimated_rmse(),
-        pixel_error: film.pixel_errors(),
+        pixel_error: if is_preview {
+            Vec::new()
+        } else {
+            film.pixel_errors()
+        },
         history: s.history().clone(),
         bvh: Arc::clone(s.bvh()),
     };

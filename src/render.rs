@@ -225,32 +225,18 @@ impl RenderSession {
     pub fn run_pass(&mut self, stop: &(dyn Fn() -> bool + Sync)) -> Option<PassStats> {
         let start = Instant::now();
         let pass = self.film.next_pass();
-        let width = self.film.width() as usize;
         let integrator = Integrator {
             scene: &self.scene,
             bvh: &self.bvh,
         };
-        let (sampler, film, sample_time) = (&self.sampler, &self.film, self.sample_time);
-        let rays = self
-            .pass_buffer
-            .par_chunks_mut(width)
-            .enumerate()
-            .map(|(y, row)| {
-                if stop() {
-                    return RayCounts::default();
-                }
-                render_row(
-                    &integrator,
-                    sampler,
-                    film,
-                    (pass, y as u32, sample_time),
-                    row,
-                )
-            })
-            .reduce(RayCounts::default, |mut a, b| {
-                a += b;
-                a
-            });
+        let size = (self.film.width(), self.film.height());
+        let rays = render_rows(
+            &integrator,
+            (&self.sampler, self.sample_time),
+            (size, pass),
+            &mut self.pass_buffer,
+            stop,
+        );
         if stop() {
             return None;
         }
@@ -272,15 +258,70 @@ impl RenderSession {
     }
 }
 
-/// One sample for every pixel of row `y`.
+impl RenderSession {
+    /// One pass of the scene at `width x height` (a fraction of its size), off the film:
+    /// the coarse image a previewer shows first after a restart, while the first full
+    /// pass renders. `None` if `stop` said so.
+    pub fn preview(
+        &self,
+        (width, height): (u32, u32),
+        stop: &(dyn Fn() -> bool + Sync),
+    ) -> Option<(Vec<Rgb>, RayCounts)> {
+        let (width, height) = (width.max(1), height.max(1));
+        let mut pixels = vec![Rgb::ZERO; width as usize * height as usize];
+        let integrator = Integrator {
+            scene: &self.scene,
+            bvh: &self.bvh,
+        };
+        let rays = render_rows(
+            &integrator,
+            (&self.sampler, self.sample_time),
+            ((width, height), 0),
+            &mut pixels,
+            stop,
+        );
+        (!stop()).then_some((pixels, rays))
+    }
+}
+
+/// One sample for every pixel of an image of `size`, pass `pass`, into `pixels`, over the
+/// rayon pool; `stop` is asked before every row.
+fn render_rows(
+    integrator: &Integrator,
+    (sampler, sample_time): (&SamplerSetup, bool),
+    (size, pass): ((u32, u32), u32),
+    pixels: &mut [Rgb],
+    stop: &(dyn Fn() -> bool + Sync),
+) -> RayCounts {
+    pixels
+        .par_chunks_mut(size.0 as usize)
+        .enumerate()
+        .map(|(y, row)| {
+            if stop() {
+                return RayCounts::default();
+            }
+            render_row(
+                integrator,
+                sampler,
+                size,
+                (pass, y as u32, sample_time),
+                row,
+            )
+        })
+        .reduce(RayCounts::default, |mut a, b| {
+            a += b;
+            a
+        })
+}
+
+/// One sample for every pixel of row `y` of an image of `(w, h)`.
 fn render_row(
     integrator: &Integrator,
     sampler: &SamplerSetup,
-    film: &Film,
+    (w, h): (u32, u32),
     (pass, y, sample_time): (u32, u32, bool),
     row: &mut [Rgb],
 ) -> RayCounts {
-    let (w, h) = (film.width(), film.height());
     let aspect = w as f32 / h as f32;
     let camera = &integrator.scene.camera;
     let lens = camera.has_lens();

@@ -164,3 +164,37 @@ fn frames_carry_the_record_of_every_pass() {
     );
     assert_eq!(records[5].estimated_rmse, f.estimated_rmse);
 }
+
+#[test]
+fn a_restart_shows_coarse_previews_first_and_they_leave_the_film_alone() {
+    // 320 x 240: a 1/8 preview (40 x 30), then 1/4 (80 x 60), then the passes themselves,
+    // which match a render that never previewed, bit for bit.
+    let scene = slow_scene(0.8, 3);
+    let bvh = Arc::new(Bvh::build(&scene.primitives, scene.camera.shutter));
+    let worker = Worker::spawn(2, || {});
+    worker.start(job(1, scene.clone(), &bvh));
+    // Every frame up to the first of the render itself.
+    let mut sizes = Vec::new();
+    loop {
+        let f = wait_for(&worker, |_| true);
+        sizes.push((f.width, f.height, f.preview));
+        if !f.preview {
+            break;
+        }
+        assert_eq!((f.full_size, f.stats.passes), ((320, 240), 0));
+        assert!(f.pixel_error.is_empty() && f.estimated_rmse.is_none());
+    }
+    assert_eq!(
+        sizes[0],
+        (40, 30, true),
+        "the first image is the 1/8 preview"
+    );
+    assert!(sizes.contains(&(80, 60, true)), "then 1/4: {sizes:?}");
+    let done = wait_for(&worker, |f| f.stats.passes == 3);
+    assert!(!done.preview && (done.width, done.height) == (320, 240));
+    let mut clean = RenderSession::with_bvh(scene, Arc::clone(&bvh)).unwrap();
+    while !clean.is_done() {
+        clean.run_pass(&|| false).unwrap();
+    }
+    assert_eq!(bits(&done.linear), bits(&clean.film().resolve()));
+}

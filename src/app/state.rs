@@ -17,6 +17,9 @@ use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::sync::{mpsc, Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant, SystemTime};
 
+/// A display's frame: the shortest time between two repaints for new images.
+const DISPLAY_FRAME: Duration = Duration::from_millis(16);
+
 /// How often the watched scene file is checked for changes.
 const RELOAD_POLL: Duration = Duration::from_millis(200);
 
@@ -161,9 +164,17 @@ impl Previewer {
     pub fn new(threads: usize, snapshot: Option<SnapshotPlan>, exit: Arc<AtomicU8>) -> Self {
         let repaint: Arc<OnceLock<egui::Context>> = Arc::new(OnceLock::new());
         let notify = Arc::clone(&repaint);
+        let last = Mutex::new(None::<Instant>);
         let worker = Worker::spawn(threads, move || {
-            if let Some(ctx) = notify.get() {
-                ctx.request_repaint();
+            let Some(ctx) = notify.get() else { return };
+            // At most one repaint per display frame, however fast passes finish.
+            let mut last = lock(&last);
+            match last.map(|t| DISPLAY_FRAME.saturating_sub(t.elapsed())) {
+                Some(wait) if !wait.is_zero() => ctx.request_repaint_after(wait),
+                _ => {
+                    *last = Some(Instant::now());
+                    ctx.request_repaint();
+                }
             }
         });
         let watcher = Watcher::spawn(Arc::clone(&repaint));
@@ -518,6 +529,9 @@ impl Previewer {
         let (Some(frame), Some(base)) = (&self.frame, &self.base) else {
             return Err("nothing rendered yet".into());
         };
+        if frame.preview {
+            return Err("the first pass is still rendering: save again in a moment".into());
+        }
         let image = Image {
             width: frame.width,
             height: frame.height,
@@ -730,9 +744,15 @@ impl Previewer {
                 format!("first image {} ms · ", d.as_millis())
             });
             let zoom = self.view.shown_zoom() * 100.0;
+            let (w, h) = frame.full_size;
+            let preview = if frame.preview {
+                format!(" (preview {}×{})", frame.width, frame.height)
+            } else {
+                String::new()
+            };
             ui.label(format!(
-                "{}×{}{rmse} · {first}UI {:.1} ms/frame · zoom {zoom:.0}% · F1: shortcuts",
-                frame.width, frame.height, self.ui_ms
+                "{w}×{h}{preview}{rmse} · {first}UI {:.1} ms/frame · zoom {zoom:.0}% · F1: shortcuts",
+                self.ui_ms
             ));
         }
         if let Some(p) = &self.inspected {
@@ -749,7 +769,8 @@ impl Previewer {
     fn image_panel(&mut self, ui: &mut egui::Ui) {
         match (&self.texture, &self.frame) {
             (Some(texture), Some(frame)) => {
-                let size = Vec2::new(frame.width as f32, frame.height as f32);
+                // A coarse preview is shown at the render's own size.
+                let size = Vec2::new(frame.full_size.0 as f32, frame.full_size.1 as f32);
                 let pointer = self.view.show(ui, texture, size);
                 self.inspected = pointer.hovered.map(|p| inspect(frame, p));
                 if let Some(film) = pointer.clicked {
