@@ -26,6 +26,9 @@ pub struct Job {
     pub bvh: Option<Arc<Bvh>>,
     /// Display exposure for the tone-mapped image.
     pub exposure: f32,
+    /// Stop once the estimated relative error is at most this fraction (besides the
+    /// target); `None` renders to the target.
+    pub error_goal: Option<f64>,
 }
 
 /// One finished pass, resolved and tone-mapped; or, right after a restart, a coarse
@@ -55,6 +58,10 @@ pub struct Frame {
     pub target: u32,
     /// Estimated RMSE of the image (from the even/odd pass split).
     pub estimated_rmse: Option<f64>,
+    /// The same over the image's RMS luminance.
+    pub relative_error: Option<f64>,
+    /// The error goal, and the render time at which it was met, if it was.
+    pub error_goal: Option<(f64, Option<std::time::Duration>)>,
     /// Each pixel's estimated error, row-major ([`crate::film::Film::pixel_errors`]);
     /// empty before two passes.
     pub pixel_error: Vec<f32>,
@@ -68,6 +75,8 @@ pub struct Frame {
 struct Control {
     job: Option<Job>,
     target: Option<u32>,
+    /// A new error goal for the running job.
+    error_goal: Option<Option<f64>>,
     exposure: f32,
     retonemap: bool,
     quit: bool,
@@ -98,6 +107,7 @@ impl Worker {
             control: Mutex::new(Control {
                 job: None,
                 target: None,
+                error_goal: None,
                 exposure: 1.0,
                 retonemap: false,
                 quit: false,
@@ -134,6 +144,7 @@ impl Worker {
             .store(job.generation, Ordering::SeqCst);
         c.exposure = job.exposure;
         c.target = None;
+        c.error_goal = None;
         c.job = Some(job);
         self.shared.wake.notify_all();
     }
@@ -141,6 +152,12 @@ impl Worker {
     /// Changes the sample target of the running job without restarting it.
     pub fn set_target(&self, samples: u32) {
         lock(&self.shared.control).target = Some(samples);
+        self.shared.wake.notify_all();
+    }
+
+    /// Changes the error goal of the running job without restarting it.
+    pub fn set_error_goal(&self, goal: Option<f64>) {
+        lock(&self.shared.control).error_goal = Some(goal);
         self.shared.wake.notify_all();
     }
 
@@ -240,12 +257,13 @@ impl Running {
 fn run(shared: &Shared) {
     let mut session: Option<Running> = None;
     loop {
-        let (job, target, retonemap, exposure) = {
+        let (job, (target, goal), retonemap, exposure) = {
             let mut c = lock(&shared.control);
             loop {
                 let idle = session.as_ref().is_none_or(|r| r.session.is_done())
                     || shared.paused.load(Ordering::SeqCst);
-                if c.quit || c.job.is_some() || c.target.is_some() || c.retonemap || !idle {
+                let asked = c.job.is_some() || c.target.is_some() || c.error_goal.is_some();
+                if c.quit || asked || c.retonemap || !idle {
                     break;
                 }
                 c = shared.wake.wait(c).unwrap_or_else(|e| e.into_inner());
@@ -255,7 +273,7 @@ fn run(shared: &Shared) {
             }
             (
                 c.job.take(),
-                c.target.take(),
+                (c.target.take(), c.error_goal.take()),
                 std::mem::take(&mut c.retonemap),
                 c.exposure,
             )
@@ -270,7 +288,10 @@ fn run(shared: &Shared) {
                 .bvh
                 .unwrap_or_else(|| Arc::new(Bvh::build(&job.scene.primitives, shutter)));
             match RenderSession::with_bvh(job.scene, bvh) {
-                Ok(s) => session = Some(Running::new(job.generation, s)),
+                Ok(mut s) => {
+                    s.set_error_goal(job.error_goal);
+                    session = Some(Running::new(job.generation, s));
+                }
                 Err(e) => lock(&shared.control).error = Some(e),
             }
         }
@@ -279,6 +300,14 @@ fn run(shared: &Shared) {
         };
         if let Some(target) = target {
             r.session.set_target(target);
+        }
+        if let Some(goal) = goal {
+            r.session.set_error_goal(goal);
+            // The status line says whether the new goal is met.
+            if r.session.film().passes() > 0 {
+                r.published = None;
+                publish(shared, r, None, exposure);
+            }
         }
         let generation = r.generation;
         if retonemap && r.session.film().passes() > 0 {
@@ -349,6 +378,8 @@ fn publish(
         stats: s.stats(),
         target: s.scene().settings.samples,
         estimated_rmse: s.estimated_rmse(),
+        relative_error: s.relative_error(),
+        error_goal: s.error_goal().map(|g| (g, s.goal_reached())),
         pixel_error: if is_preview {
             Vec::new()
         } else {

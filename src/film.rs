@@ -206,6 +206,20 @@ impl Film {
             .collect()
     }
 
+    /// The RMS of the resolved luminance over all pixels: the scale an error is relative to.
+    pub fn rms_luminance(&self) -> f64 {
+        let inv = 1.0 / self.passes().max(1) as f64;
+        let sq: f64 = self.sums[0]
+            .iter()
+            .zip(&self.sums[1])
+            .map(|(e, o)| {
+                let l = luminance(((e.to_dvec3() + o.to_dvec3()) * inv).as_vec3()) as f64;
+                l * l
+            })
+            .sum();
+        (sq / self.sums[0].len().max(1) as f64).sqrt()
+    }
+
     /// Estimated RMS error of the resolved luminance, from the even/odd half difference;
     /// `None` until each half holds a pass.
     pub fn estimated_rmse(&self) -> Option<f64> {

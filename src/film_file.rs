@@ -151,21 +151,11 @@ impl Header {
             (sa != sb).then(|| {
                 format!(
                     "its settings differ from the first part's ({})",
-                    setting_differences(sa, sb).join(", ")
+                    sa.differences(sb).join(", ")
                 )
             })
         })
     }
-}
-
-/// The names of the settings that differ.
-fn setting_differences(
-    a: &crate::settings::Settings,
-    b: &crate::settings::Settings,
-) -> Vec<String> {
-    let (a, b) = (serde_json::json!(a), serde_json::json!(b));
-    let keys = a.as_object().into_iter().flat_map(|o| o.keys());
-    keys.filter(|k| a.get(*k) != b.get(*k)).cloned().collect()
 }
 
 /// The ranges of `0..target` that `held` (sorted, disjoint) leaves out.

@@ -132,6 +132,12 @@ pub struct RenderSession {
     history: History,
     /// The film's estimate after the newest pass, computed once per pass.
     estimate: Option<f64>,
+    /// That estimate over the image's RMS luminance.
+    relative_error: Option<f64>,
+    /// Stop once the relative error is at most this (a fraction), beside the target.
+    error_goal: Option<f64>,
+    /// The elapsed time of the pass that first met the goal.
+    goal_reached: Option<Duration>,
 }
 
 impl RenderSession {
@@ -167,6 +173,9 @@ impl RenderSession {
             stats: SessionStats::default(),
             history: History::default(),
             estimate: None,
+            relative_error: None,
+            error_goal: None,
+            goal_reached: None,
         })
     }
 
@@ -207,9 +216,43 @@ impl RenderSession {
         &self.history
     }
 
-    /// Whether the target sample count is reached.
+    /// Whether the target sample count, or the error goal, is reached.
     pub fn is_done(&self) -> bool {
-        self.film.next_pass() >= self.scene.settings.samples
+        let met = |goal: f64| self.relative_error.is_some_and(|e| e <= goal);
+        self.film.next_pass() >= self.scene.settings.samples || self.error_goal.is_some_and(met)
+    }
+
+    /// Renders until the estimated relative error (RMSE over the image's RMS luminance)
+    /// is at most `goal`, or the target is reached, whichever comes first; `None` renders
+    /// to the target alone.
+    pub fn set_error_goal(&mut self, goal: Option<f64>) {
+        self.error_goal = goal.filter(|g| *g > 0.0);
+        self.note_goal();
+    }
+
+    /// The error goal, a fraction.
+    pub fn error_goal(&self) -> Option<f64> {
+        self.error_goal
+    }
+
+    /// The estimated RMSE over the image's RMS luminance after the newest pass.
+    pub fn relative_error(&self) -> Option<f64> {
+        self.relative_error
+    }
+
+    /// The elapsed render time at which the error goal was first met, if it was.
+    pub fn goal_reached(&self) -> Option<Duration> {
+        self.goal_reached
+    }
+
+    fn note_goal(&mut self) {
+        let met = self
+            .error_goal
+            .zip(self.relative_error)
+            .is_some_and(|(g, e)| e <= g);
+        if met && self.goal_reached.is_none() {
+            self.goal_reached = Some(self.stats.time);
+        }
     }
 
     /// Changes the target sample count without touching the passes so far. The sample
@@ -243,9 +286,12 @@ impl RenderSession {
         self.film.add_pass(&self.pass_buffer);
         let time = start.elapsed();
         self.estimate = self.film.estimated_rmse();
+        let rms = self.film.rms_luminance();
+        self.relative_error = self.estimate.map(|e| e / rms.max(f64::MIN_POSITIVE));
         self.stats.passes += 1;
         self.stats.rays += rays;
         self.stats.time += time;
+        self.note_goal();
         let stats = PassStats {
             pass,
             rays,

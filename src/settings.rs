@@ -39,6 +39,8 @@ impl Bound {
     pub const MULTIPLIER: Bound = Bound::new(0.0, MAX_MULTIPLIER);
     /// Exposure, stops.
     pub const EXPOSURE: Bound = Bound::new(-MAX_EXPOSURE_STOPS, MAX_EXPOSURE_STOPS);
+    /// An error goal in percent (0 = none).
+    pub const ERROR_GOAL: Bound = Bound::new(0.0, 100.0);
 
     const fn new(min: f32, max: f32) -> Self {
         Self { min, max }
@@ -95,6 +97,10 @@ pub struct Settings {
     pub focus_distance: f32,
     /// How long the shutter stays open from the scene's opening time.
     pub shutter_length: f32,
+    /// Stop once the estimated relative error is at most this many percent, besides the
+    /// sample target; 0 = render to the target. (Absent from older snapshots.)
+    #[serde(default)]
+    pub error_goal_percent: f32,
 }
 
 impl Settings {
@@ -115,6 +121,7 @@ impl Settings {
             aperture: scene.camera.aperture,
             focus_distance: scene.camera.focus_distance,
             shutter_length: scene.camera.shutter[1] - scene.camera.shutter[0],
+            error_goal_percent: 0.0,
         }
     }
 
@@ -157,6 +164,7 @@ impl Settings {
             aperture: Bound::LENGTH.clamp(self.aperture, base.aperture),
             focus_distance: Bound::FOCUS.clamp(self.focus_distance, base.focus_distance),
             shutter_length: Bound::LENGTH.clamp(self.shutter_length, base.shutter_length),
+            error_goal_percent: Bound::ERROR_GOAL.clamp(self.error_goal_percent, 0.0),
         }
     }
 
@@ -206,7 +214,27 @@ impl Settings {
         Bound::LENGTH.check(self.aperture, "aperture")?;
         Bound::FOCUS.check(self.focus_distance, "focus_distance")?;
         Bound::LENGTH.check(self.shutter_length, "shutter_length")?;
+        Bound::ERROR_GOAL.check(self.error_goal_percent, "error_goal_percent")?;
         Ok(self.clone())
+    }
+
+    /// Each setting whose value differs in `other`, as `name value` with this one's value
+    /// (display only values included).
+    pub fn differences(&self, other: &Settings) -> Vec<String> {
+        let (a, b) = (serde_json::json!(self), serde_json::json!(other));
+        let Some(fields) = a.as_object() else {
+            return Vec::new();
+        };
+        fields
+            .iter()
+            .filter(|(k, v)| b.get(k.as_str()) != Some(*v))
+            .map(|(k, v)| format!("{k} {v}"))
+            .collect()
+    }
+
+    /// The error goal as a fraction, if one is set.
+    pub fn error_goal(&self) -> Option<f64> {
+        (self.error_goal_percent > 0.0).then(|| self.error_goal_percent as f64 / 100.0)
     }
 
     /// The exposure as a linear factor, `2^stops`.
@@ -246,6 +274,7 @@ impl Settings {
         let strip = |s: &Settings| Settings {
             samples: 0,
             exposure_stops: 0.0,
+            error_goal_percent: 0.0,
             ..s.clone()
         };
         strip(self) != strip(new)

@@ -569,6 +569,44 @@ fn the_status_line_names_the_pixel_under_the_pointer() {
     h.step();
     h.step();
     h.get_by_label_contains("· linear RGB (");
-    h.get_by_label_contains("est. error");
+    h.get_by_label_contains(") · est. error ");
     h.get_by_label_contains("zoom ");
+}
+
+#[test]
+fn the_chart_keeps_the_curve_of_the_settings_before_a_change() {
+    let path = scene_file("chart", &SCENE.replace("samples = 6", "samples = 12"));
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.frame().is_some_and(|f| f.stats.passes == 12));
+    h.get_by_label("Error against time");
+    assert_eq!(
+        h.state().chart().current_points(),
+        11,
+        "a point per pass after the first"
+    );
+    h.get_by_role_and_label(Role::Slider, "Light 1 radius")
+        .set_value_accesskit(0.2);
+    h.step();
+    let generation = h.state().generation();
+    step_until(&mut h, |a| {
+        a.frame()
+            .is_some_and(|f| f.generation == generation && f.stats.passes == 12)
+    });
+    assert_eq!(h.state().chart().kept_labels(), ["light_radii [0.5]"]);
+}
+
+#[test]
+fn an_error_goal_set_in_the_window_stops_the_render_and_says_when() {
+    let path = scene_file("goal", &SCENE.replace("samples = 6", "samples = 100000"));
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.frame().is_some_and(|f| f.stats.passes >= 2));
+    h.state_mut().settings.error_goal_percent = 20.0;
+    h.state_mut().settings_changed();
+    step_until(&mut h, |a| {
+        a.frame()
+            .is_some_and(|f| f.error_goal.is_some_and(|(_, reached)| reached.is_some()))
+    });
+    h.get_by_label_contains("goal 20.00%: reached after");
+    let passes = h.state().frame().unwrap().stats.passes;
+    assert!(passes < 100000);
 }

@@ -25,6 +25,7 @@ fn job(generation: u64, scene: Scene, bvh: &Arc<Bvh>) -> Job {
         scene,
         bvh: Some(Arc::clone(bvh)),
         exposure: 1.0,
+        error_goal: None,
     }
 }
 
@@ -197,4 +198,34 @@ fn a_restart_shows_coarse_previews_first_and_they_leave_the_film_alone() {
         clean.run_pass(&|| false).unwrap();
     }
     assert_eq!(bits(&done.linear), bits(&clean.film().resolve()));
+}
+
+#[test]
+fn an_error_goal_stops_the_render_once_the_estimate_meets_it() {
+    // The demo at 320 x 240 with a target of 10,000 samples and a goal of 6%: the session
+    // stops as soon as its estimate is that low, long before the target, and says when.
+    let mut scene = slow_scene(0.8, 10_000);
+    scene.settings.width = 80;
+    scene.settings.height = 60;
+    let mut s = RenderSession::new(scene).unwrap();
+    s.set_error_goal(Some(0.06));
+    while !s.is_done() {
+        s.run_pass(&|| false).unwrap();
+    }
+    let (passes, error) = (s.stats().passes, s.relative_error().unwrap());
+    assert!(
+        error <= 0.06 && passes < 10_000,
+        "{passes} passes, error {error}"
+    );
+    assert_eq!(s.goal_reached(), Some(s.stats().time));
+    // One pass fewer had not met it (the same passes, without a goal): the rule stops at
+    // the first pass that does.
+    let mut fewer = RenderSession::new(s.scene().clone()).unwrap();
+    for _ in 1..passes {
+        fewer.run_pass(&|| false).unwrap();
+    }
+    assert!(fewer.relative_error().unwrap() > 0.06);
+    // A lower goal carries on from there.
+    s.set_error_goal(Some(0.03));
+    assert!(!s.is_done());
 }

@@ -6,8 +6,10 @@
 //! - [`panels`]: the side panel of controls and the status line;
 //! - [`view`]: the image view (fit, 1:1, zoom, pan);
 //! - [`dialogs`]: the system's file dialogs, and the window's own when none can be shown;
-//! - [`shortcuts`]: the keyboard shortcuts, read and listed from one table.
+//! - [`shortcuts`]: the keyboard shortcuts, read and listed from one table;
+//! - [`chart`]: the live chart of error against time.
 
+pub mod chart;
 pub mod dialogs;
 pub mod panels;
 pub mod shortcuts;

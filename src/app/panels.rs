@@ -7,7 +7,7 @@
 use crate::driver::Frame;
 use crate::sampling::SamplerKind;
 use crate::scene::{Scene, MAX_DEPTH};
-use crate::settings::{Settings, MAX_EXPOSURE_STOPS, MAX_MULTIPLIER, RESOLUTION_SCALES};
+use crate::settings::{Bound, Settings, MAX_EXPOSURE_STOPS, MAX_MULTIPLIER, RESOLUTION_SCALES};
 use egui::{ComboBox, Slider, SliderClamping};
 use std::f32::consts::FRAC_PI_2;
 use std::time::Duration;
@@ -110,6 +110,21 @@ pub fn controls(
             .text("Samples per pixel"),
     );
     reset(ui, r, &mut settings.samples, file.samples);
+    ui.horizontal(|ui| {
+        let label = ui.label("Stop at est. error (%)");
+        let r = ui
+            .add(
+                egui::DragValue::new(&mut settings.error_goal_percent)
+                    .range(Bound::ERROR_GOAL.min..=Bound::ERROR_GOAL.max)
+                    .speed(0.05)
+                    .max_decimals(2)
+                    .update_while_editing(false)
+                    .custom_formatter(|v, _| if v == 0.0 { "off".into() } else { format!("{v:.2}") }),
+            )
+            .labelled_by(label.id)
+            .on_hover_text("Render until the estimated relative error is this low (or the target is reached); 0 = off");
+        reset(ui, r, &mut settings.error_goal_percent, 0.0);
+    });
     ComboBox::from_label("Sampler")
         .selected_text(settings.sampler.clone())
         .show_ui(ui, |ui| {

@@ -142,6 +142,8 @@ pub struct Previewer {
     inspected: Option<String>,
     /// Whether the shortcuts window is open.
     help: bool,
+    /// Error against time, for this render and the last few before it.
+    chart: super::chart::ErrorChart,
     /// Scene files opened, newest first, and the file that keeps them, if any.
     recent: Vec<PathBuf>,
     recent_file: Option<PathBuf>,
@@ -206,6 +208,7 @@ impl Previewer {
             no_system_dialog: None,
             inspected: None,
             help: false,
+            chart: Default::default(),
             recent: Vec::new(),
             recent_file: None,
         }
@@ -486,6 +489,7 @@ impl Previewer {
             scene,
             bvh,
             exposure: self.settings.exposure(),
+            error_goal: self.settings.error_goal(),
         });
         self.running = Some(self.settings.clone());
         self.restart_at = Some(Instant::now());
@@ -506,6 +510,9 @@ impl Previewer {
         }
         if running.samples != self.settings.samples {
             self.worker.set_target(self.settings.samples);
+        }
+        if running.error_goal_percent != self.settings.error_goal_percent {
+            self.worker.set_error_goal(self.settings.error_goal());
         }
         if running.exposure_stops != self.settings.exposure_stops {
             self.worker.set_exposure(self.settings.exposure());
@@ -642,7 +649,14 @@ impl Previewer {
             Some(t) => t.set(image, options),
             None => self.texture = Some(ctx.load_texture("render", image, options)),
         }
+        self.chart
+            .update(&frame, self.running.as_ref().unwrap_or(&self.settings));
         self.frame = Some(frame);
+    }
+
+    /// The live chart's curves.
+    pub fn chart(&self) -> &super::chart::ErrorChart {
+        &self.chart
     }
 
     fn run_snapshot_plan(&mut self, ctx: &egui::Context) {
@@ -725,6 +739,10 @@ impl Previewer {
             if self.settings != before {
                 self.settings_changed();
             }
+            ui.separator();
+            egui::CollapsingHeader::new("Error against time")
+                .default_open(true)
+                .show(ui, |ui| self.chart.show(ui));
         } else {
             ui.horizontal(|ui| actions = panels::open_buttons(ui, &self.recent, "Open a scene…"));
             ui.label(
@@ -737,9 +755,18 @@ impl Previewer {
     fn status_ui(&self, ui: &mut egui::Ui) {
         if let Some(frame) = &self.frame {
             ui.label(panels::status_text(frame, self.worker.is_paused()));
-            let rmse = frame
-                .estimated_rmse
-                .map_or(String::new(), |e| format!(" · est. RMSE {e:.4}"));
+            let rmse = frame.estimated_rmse.map_or(String::new(), |e| {
+                let relative = frame
+                    .relative_error
+                    .map_or(String::new(), |r| format!(" ({:.2}%)", 100.0 * r));
+                format!(" · est. RMSE {e:.4}{relative}")
+            });
+            let goal = frame.error_goal.map_or(String::new(), |(g, reached)| {
+                let when = reached.map_or("not yet".to_string(), |t| {
+                    format!("reached after {:.1} s", t.as_secs_f64())
+                });
+                format!(" · goal {:.2}%: {when}", 100.0 * g)
+            });
             let first = self.first_image.map_or(String::new(), |d| {
                 format!("first image {} ms · ", d.as_millis())
             });
@@ -751,7 +778,7 @@ impl Previewer {
                 String::new()
             };
             ui.label(format!(
-                "{w}×{h}{preview}{rmse} · {first}UI {:.1} ms/frame · zoom {zoom:.0}% · F1: shortcuts",
+                "{w}×{h}{preview}{rmse}{goal} · {first}UI {:.1} ms/frame · zoom {zoom:.0}% · F1: shortcuts",
                 self.ui_ms
             ));
         }
