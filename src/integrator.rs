@@ -24,7 +24,7 @@ use crate::color::Rgb;
 use crate::geometry::Hit;
 use crate::material::{dielectric, mirror, Material};
 use crate::math::{Dir3, Frame, Interval, Point2, Ray};
-use crate::sampling::PixelSampler;
+use crate::sampling::{Effect, PixelSampler};
 use crate::scene::Scene;
 use std::f32::consts::FRAC_1_PI;
 use std::ops::AddAssign;
@@ -271,7 +271,7 @@ impl Integrator<'_> {
                 (m, &hit, ray),
                 [reflect_weight, transmit_weight],
                 axis,
-                sampler.get_2d(block.reflect(0)),
+                sampler.get(Effect::Transmission, block.reflect(0)),
                 depth,
                 sampler,
                 counts,
@@ -324,12 +324,12 @@ impl Integrator<'_> {
     ) -> Rgb {
         let mut sum = Rgb::ZERO;
         for j in 0..block.lobes {
-            let dim = if above {
-                block.reflect(j)
+            let (effect, dim) = if above {
+                (Effect::Reflection, block.reflect(j))
             } else {
-                block.transmit(j)
+                (Effect::Transmission, block.transmit(j))
             };
-            let u = sampler.get_2d(dim);
+            let u = sampler.get(effect, dim);
             let ray = (axis, u, above, mis);
             if let Some(r) = self.lobe(m, hit, ray, depth, sampler, counts) {
                 if above {
@@ -423,7 +423,7 @@ impl Integrator<'_> {
         let method = self.scene.settings.light_sampling;
         for (i, light) in self.scene.lights.iter().enumerate() {
             for j in 0..block.shadow {
-                let u = sampler.get_2d(block.light(i as u32, j));
+                let u = sampler.get(Effect::Light, block.light(i as u32, j));
                 let Some(s) = light.sample_by(method, hit.point, u) else {
                     continue;
                 };

@@ -15,7 +15,7 @@ use crate::color::Rgb;
 use crate::film::Film;
 use crate::integrator::{Integrator, RayCounts, DIM_LENS, DIM_PIXEL, DIM_TIME};
 use crate::math::Point2;
-use crate::sampling::SamplerSetup;
+use crate::sampling::{Effect, SamplerSetup};
 use crate::scene::{RenderSettings, Scene};
 use rayon::prelude::*;
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -164,7 +164,7 @@ impl RenderSession {
             .map_err(|_| "cannot allocate the pass buffer".to_string())?;
         pass_buffer.resize(pass_buffer.capacity(), Rgb::ZERO);
         Ok(Self {
-            sampler: SamplerSetup::new(s.sampler, s.samples, s.seed),
+            sampler: SamplerSetup::new(s.sampler, s.samples, s.seed).isolating(s.isolate),
             sample_time: scene.camera.has_motion() && scene.has_motion(),
             scene,
             bvh,
@@ -375,16 +375,16 @@ fn render_row(
     for (x, out) in row.iter_mut().enumerate() {
         let pixel = y as u64 * w as u64 + x as u64;
         let s = sampler.pixel(pixel, pass);
-        let u = s.get_2d(DIM_PIXEL);
+        let u = s.get(Effect::Pixel, DIM_PIXEL);
         let film_pos = Point2::new((x as f32 + u.x) / w as f32, (y as f32 + u.y) / h as f32);
         // A scene pays only for the effects it uses: no lens or time sample otherwise.
         let lens_u = if lens {
-            s.get_2d(DIM_LENS)
+            s.get(Effect::Lens, DIM_LENS)
         } else {
             Point2::splat(0.5)
         };
         let time = if sample_time {
-            camera.time(s.get_2d(DIM_TIME).x)
+            camera.time(s.get(Effect::Time, DIM_TIME).x)
         } else {
             camera.shutter[0]
         };

@@ -5,7 +5,7 @@
 //! render. Which changes invalidate the accumulated image is decided here, in one place
 //! ([`Settings::restart_needed`]), so the previewer and any other driver agree.
 
-use crate::sampling::SamplerKind;
+use crate::sampling::{Effect, SamplerKind};
 use crate::scene::file::MAX_COORDINATE;
 use crate::scene::{RenderSettings, Scene, MAX_DEPTH, MAX_SAMPLES};
 use serde::{Deserialize, Serialize};
@@ -101,6 +101,17 @@ pub struct Settings {
     /// sample target; 0 = render to the target. (Absent from older snapshots.)
     #[serde(default)]
     pub error_goal_percent: f32,
+    /// Which effect's noise to render alone (`pixel`, `lens`, `time`, `light`,
+    /// `reflection`, `transmission`), every other one frozen; `all` renders normally.
+    #[serde(default = "all_effects")]
+    pub noise_from: String,
+}
+
+/// The [`Settings::noise_from`] that renders every effect.
+pub const ALL_EFFECTS: &str = "all";
+
+fn all_effects() -> String {
+    ALL_EFFECTS.to_string()
 }
 
 impl Settings {
@@ -122,6 +133,7 @@ impl Settings {
             focus_distance: scene.camera.focus_distance,
             shutter_length: scene.camera.shutter[1] - scene.camera.shutter[0],
             error_goal_percent: 0.0,
+            noise_from: all_effects(),
         }
     }
 
@@ -165,6 +177,11 @@ impl Settings {
             focus_distance: Bound::FOCUS.clamp(self.focus_distance, base.focus_distance),
             shutter_length: Bound::LENGTH.clamp(self.shutter_length, base.shutter_length),
             error_goal_percent: Bound::ERROR_GOAL.clamp(self.error_goal_percent, 0.0),
+            noise_from: if Effect::from_name(&self.noise_from).is_some() {
+                self.noise_from.clone()
+            } else {
+                all_effects()
+            },
         }
     }
 
@@ -215,6 +232,14 @@ impl Settings {
         Bound::FOCUS.check(self.focus_distance, "focus_distance")?;
         Bound::LENGTH.check(self.shutter_length, "shutter_length")?;
         Bound::ERROR_GOAL.check(self.error_goal_percent, "error_goal_percent")?;
+        if self.noise_from != ALL_EFFECTS && Effect::from_name(&self.noise_from).is_none() {
+            let names: Vec<&str> = Effect::ALL.iter().map(|(_, n)| *n).collect();
+            return Err(format!(
+                "noise_from: unknown effect `{}`; known: all, {}",
+                self.noise_from,
+                names.join(", ")
+            ));
+        }
         Ok(self.clone())
     }
 
@@ -262,6 +287,7 @@ impl Settings {
         for (l, r) in scene.lights.iter_mut().zip(&s.light_radii) {
             l.radius = r * s.radius_scale;
         }
+        scene.settings.isolate = Effect::from_name(&s.noise_from);
         scene.camera.aperture = s.aperture;
         scene.camera.focus_distance = s.focus_distance;
         scene.camera.shutter[1] = scene.camera.shutter[0] + s.shutter_length;

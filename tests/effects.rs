@@ -259,3 +259,22 @@ fn a_sixteen_bit_ppm_texture_renders_its_exact_value() {
     }
     assert!((want[0] - 0.00611).abs() < 1e-4);
 }
+
+#[test]
+fn isolating_an_effect_the_scene_lacks_freezes_all_noise() {
+    // The edge scene has no lens: isolating the lens freezes the pixel and light samples
+    // too, so every pass repeats the last and the error estimate is exactly 0; isolating
+    // the light leaves the penumbra's noise, so the estimate is not.
+    let estimate = |effect| {
+        let mut scene = common::scene(common::EDGE_SCENE);
+        scene.settings.samples = 8;
+        scene.settings.isolate = Some(effect);
+        let mut s = penumbra::render::RenderSession::new(scene).unwrap();
+        while !s.is_done() {
+            s.run_pass(&|| false).unwrap();
+        }
+        s.estimated_rmse().unwrap()
+    };
+    assert_eq!(estimate(penumbra::sampling::Effect::Lens), 0.0);
+    assert!(estimate(penumbra::sampling::Effect::Light) > 1e-3);
+}

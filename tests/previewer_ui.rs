@@ -610,3 +610,26 @@ fn an_error_goal_set_in_the_window_stops_the_render_and_says_when() {
     let passes = h.state().frame().unwrap().stats.passes;
     assert!(passes < 100000);
 }
+
+#[test]
+fn e_shows_the_error_map_and_noise_from_isolates_an_effect() {
+    let path = scene_file("errormap", SCENE);
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.frame().is_some_and(|f| f.stats.passes == 6));
+    h.key_press(egui::Key::E);
+    h.step();
+    assert!(h.state().shows_error_map());
+    h.get_by_label("Error map").click();
+    h.step();
+    assert!(!h.state().shows_error_map(), "the button toggles back");
+    // Noise from the light alone: a restart, and the status line keeps its rays by kind.
+    let generation = h.state().generation();
+    h.state_mut().settings.noise_from = "light".into();
+    h.state_mut().settings_changed();
+    assert_eq!(h.state().generation(), generation + 1);
+    step_until(&mut h, |a| {
+        a.frame()
+            .is_some_and(|f| f.generation == generation + 1 && f.stats.passes == 6)
+    });
+    h.get_by_label_contains("Mrays/s: camera");
+}

@@ -33,6 +33,8 @@ pub struct Actions {
     pub open_recent: Option<usize>,
     /// Show or hide the shortcuts.
     pub help: bool,
+    /// Show the error heat map instead of the image, or back.
+    pub error_map: bool,
 }
 
 impl Actions {
@@ -48,6 +50,7 @@ impl Actions {
             actual_size: self.actual_size || b.actual_size,
             open_recent: self.open_recent.or(b.open_recent),
             help: self.help || b.help,
+            error_map: self.error_map || b.error_map,
         }
     }
 }
@@ -98,6 +101,12 @@ pub fn controls(
         actions.actual_size = ui.button("1:1").on_hover_text("1").clicked();
         actions.help = ui.button("Shortcuts").on_hover_text("F1").clicked();
     });
+    ui.horizontal(|ui| {
+        actions.error_map = ui
+            .button("Error map")
+            .on_hover_text("E: each pixel's estimated error as false colour (bright = 3x the image's RMSE), or the image again")
+            .clicked();
+    });
     ui.separator();
     // Sliders take the panel's width, less room for their labels.
     ui.spacing_mut().slider_width = (ui.available_width() - 190.0).max(80.0);
@@ -125,6 +134,17 @@ pub fn controls(
             .on_hover_text("Render until the estimated relative error is this low (or the target is reached); 0 = off");
         reset(ui, r, &mut settings.error_goal_percent, 0.0);
     });
+    ComboBox::from_label("Noise from")
+        .selected_text(settings.noise_from.clone())
+        .show_ui(ui, |ui| {
+            let all = crate::settings::ALL_EFFECTS;
+            ui.selectable_value(&mut settings.noise_from, all.to_string(), "all effects")
+                .on_hover_text("Render normally");
+            for (_, name) in crate::sampling::Effect::ALL {
+                ui.selectable_value(&mut settings.noise_from, name.to_string(), name)
+                    .on_hover_text("Freeze every other effect's samples: the noise, the chart and the error estimate are this effect's alone");
+            }
+        });
     ComboBox::from_label("Sampler")
         .selected_text(settings.sampler.clone())
         .show_ui(ui, |ui| {
@@ -264,8 +284,16 @@ pub fn status_text(frame: &Frame, paused: bool) -> String {
         0 => String::new(),
         n => format!(" · {n} NaN/infinite samples dropped"),
     };
+    let per_second = |n: u64| n as f64 / s.time.as_secs_f64().max(1e-9) / 1e6;
+    let kinds = format!(
+        "\nMrays/s: camera {:.2}, shadow {:.2}, reflection {:.2}, transmission {:.2}",
+        per_second(s.rays.camera),
+        per_second(s.rays.shadow),
+        per_second(s.rays.reflection),
+        per_second(s.rays.transmission)
+    );
     format!(
-        "pass {} / {} ({state}) · {} · {:.2} Mrays/s · {:.1} passes/s{eta}{dropped}",
+        "pass {} / {} ({state}) · {} · {:.2} Mrays/s · {:.1} passes/s{eta}{dropped}{kinds}",
         s.passes,
         frame.target,
         fmt_duration(s.time),

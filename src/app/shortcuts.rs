@@ -9,7 +9,7 @@ type Set = fn(&mut Actions);
 
 /// Every shortcut: modifiers, key, how the help names it, what it does, and whether it is a
 /// plain key (which a text field with focus takes for itself).
-const TABLE: [(Modifiers, Key, &str, &str, Set, bool); 8] = [
+const TABLE: [(Modifiers, Key, &str, &str, Set, bool); 9] = [
     (
         Modifiers::COMMAND,
         Key::O,
@@ -65,6 +65,14 @@ const TABLE: [(Modifiers, Key, &str, &str, Set, bool); 8] = [
         "1",
         "show image pixels 1:1",
         |a| a.actual_size = true,
+        true,
+    ),
+    (
+        Modifiers::NONE,
+        Key::E,
+        "E",
+        "the error heat map, or the image",
+        |a| a.error_map = true,
         true,
     ),
     (

@@ -142,6 +142,8 @@ pub struct Previewer {
     inspected: Option<String>,
     /// Whether the shortcuts window is open.
     help: bool,
+    /// Whether the view shows the error heat map.
+    error_map: bool,
     /// Error against time, for this render and the last few before it.
     chart: super::chart::ErrorChart,
     /// Scene files opened, newest first, and the file that keeps them, if any.
@@ -208,6 +210,7 @@ impl Previewer {
             no_system_dialog: None,
             inspected: None,
             help: false,
+            error_map: false,
             chart: Default::default(),
             recent: Vec::new(),
             recent_file: None,
@@ -638,8 +641,27 @@ impl Previewer {
                 );
             }
         }
-        let image =
-            egui::ColorImage::from_rgb([frame.width as usize, frame.height as usize], &frame.srgb);
+        self.upload(ctx, &frame);
+        self.chart
+            .update(&frame, self.running.as_ref().unwrap_or(&self.settings));
+        self.frame = Some(frame);
+    }
+
+    /// Puts `frame` on the texture: the image, or its error heat map.
+    fn upload(&mut self, ctx: &egui::Context, frame: &Frame) {
+        let size = [frame.width as usize, frame.height as usize];
+        let image = match (self.error_map, frame.pixel_error.is_empty()) {
+            (true, false) => {
+                let scale = 1.0 / (3.0 * frame.estimated_rmse.unwrap_or(1.0) as f32).max(1e-12);
+                let rgb: Vec<u8> = frame
+                    .pixel_error
+                    .iter()
+                    .flat_map(|e| heat(e * scale))
+                    .collect();
+                egui::ColorImage::from_rgb(size, &rgb)
+            }
+            _ => egui::ColorImage::from_rgb(size, &frame.srgb),
+        };
         // Magnified, pixels stay sharp squares, as an image inspector shows them.
         let options = TextureOptions {
             magnification: egui::TextureFilter::Nearest,
@@ -649,9 +671,20 @@ impl Previewer {
             Some(t) => t.set(image, options),
             None => self.texture = Some(ctx.load_texture("render", image, options)),
         }
-        self.chart
-            .update(&frame, self.running.as_ref().unwrap_or(&self.settings));
-        self.frame = Some(frame);
+    }
+
+    /// Whether the view shows the per-pixel error heat map instead of the image.
+    pub fn shows_error_map(&self) -> bool {
+        self.error_map
+    }
+
+    /// Shows the error heat map instead of the image, or back.
+    pub fn toggle_error_map(&mut self) {
+        self.error_map = !self.error_map;
+        if let (Some(frame), Some(ctx)) = (self.frame.take(), self.repaint.get().cloned()) {
+            self.upload(&ctx, &frame);
+            self.frame = Some(frame);
+        }
     }
 
     /// The live chart's curves.
@@ -850,6 +883,9 @@ impl Previewer {
         if a.help {
             self.help = !self.help;
         }
+        if a.error_map {
+            self.toggle_error_map();
+        }
         if a.restart {
             self.restart();
         }
@@ -900,6 +936,22 @@ fn snapshot_scene(png: &Path) -> Result<(PathBuf, crate::output::Snapshot), Stri
         })
 }
 
+/// A false colour for `t` in `[0, 1]` (clamped): black, purple, orange, pale yellow, like
+/// the inferno map, so more error reads brighter.
+fn heat(t: f32) -> [u8; 3] {
+    const STOPS: [[f32; 3]; 4] = [
+        [0.0, 0.0, 0.02],
+        [0.47, 0.11, 0.43],
+        [0.93, 0.41, 0.14],
+        [0.99, 0.99, 0.64],
+    ];
+    let t = if t.is_nan() { 0.0 } else { t.clamp(0.0, 1.0) } * 3.0;
+    let i = (t as usize).min(2);
+    let f = t - i as f32;
+    let (a, b) = (STOPS[i], STOPS[i + 1]);
+    [0, 1, 2].map(|c| ((a[c] + (b[c] - a[c]) * f) * 255.0).round() as u8)
+}
+
 /// The pixel at `at` (`[0, 1]^2` of the image): its coordinates, linear RGB and estimated
 /// error, as tev shows them.
 fn inspect(frame: &Frame, at: egui::Pos2) -> String {
@@ -929,4 +981,20 @@ fn empty_scene() -> Scene {
         Path::new("none.toml"),
     )
     .expect("the empty scene is valid")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::heat;
+
+    #[test]
+    fn the_heat_map_brightens_with_the_error_and_clamps() {
+        let lum = |c: [u8; 3]| 0.2126 * c[0] as f32 + 0.7152 * c[1] as f32 + 0.0722 * c[2] as f32;
+        let ramp: Vec<f32> = (0..=20).map(|i| lum(heat(i as f32 / 20.0))).collect();
+        assert!(ramp.windows(2).all(|w| w[1] > w[0]), "{ramp:?}");
+        assert_eq!(heat(0.0), [0, 0, 5]);
+        assert_eq!(heat(1.0), [252, 252, 163]);
+        assert_eq!(heat(7.0), heat(1.0));
+        assert_eq!(heat(f32::NAN), heat(0.0));
+    }
 }

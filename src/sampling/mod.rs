@@ -64,12 +64,54 @@ impl SamplerKind {
     }
 }
 
+/// The effects whose sample dimensions a render draws, for isolating one's noise.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Effect {
+    /// The pixel area (antialiasing).
+    Pixel,
+    /// The lens (depth of field).
+    Lens,
+    /// The shutter interval (motion blur).
+    Time,
+    /// The lights' areas (soft shadows).
+    Light,
+    /// The reflection lobes (glossy reflection).
+    Reflection,
+    /// The transmission lobes (translucency) and glass's choice of branch.
+    Transmission,
+}
+
+impl Effect {
+    /// Every effect with its name.
+    pub const ALL: [(Effect, &'static str); 6] = [
+        (Effect::Pixel, "pixel"),
+        (Effect::Lens, "lens"),
+        (Effect::Time, "time"),
+        (Effect::Light, "light"),
+        (Effect::Reflection, "reflection"),
+        (Effect::Transmission, "transmission"),
+    ];
+
+    /// The name.
+    pub fn name(self) -> &'static str {
+        crate::names::name_in(&Self::ALL, self)
+    }
+
+    /// The effect of this name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        crate::names::find_in(&Self::ALL, name)
+    }
+}
+
 /// What every pixel's sampler shares: the kind and each half's pattern.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SamplerSetup {
     kind: SamplerKind,
     /// The even passes' pattern, then the odd passes'.
     halves: [Half; 2],
+    /// Where set, every other effect's dimensions are frozen (see [`Self::isolating`]).
+    isolate: Option<Effect>,
+    seed: u64,
 }
 
 /// The pattern one half of the passes follows.
@@ -133,7 +175,18 @@ impl SamplerSetup {
         Self {
             kind,
             halves: [half(0), half(1)],
+            isolate: None,
+            seed,
         }
+    }
+
+    /// This setup with every effect's dimensions but `effect`'s frozen: each pixel keeps
+    /// one point per such dimension in every pass, so the image's remaining noise, and the
+    /// error estimate, are that one effect's alone (a diagnostic: the frozen effects are
+    /// not integrated). `None` draws every effect as usual.
+    pub fn isolating(mut self, effect: Option<Effect>) -> Self {
+        self.isolate = effect;
+        self
     }
 
     /// The sampler of one pixel (row-major index) in one pass.
@@ -146,6 +199,8 @@ impl SamplerSetup {
         let set_size = half.set_size();
         PixelSampler {
             kind: self.kind,
+            isolate: self.isolate,
+            frozen_key: hash_with(self.seed ^ 0xF0F0_F0F0, pixel),
             half,
             pixel_key,
             sample_key: hash_with(pixel_key, index as u64),
@@ -160,6 +215,9 @@ impl SamplerSetup {
 #[derive(Clone, Debug)]
 pub struct PixelSampler<'a> {
     kind: SamplerKind,
+    isolate: Option<Effect>,
+    /// Keys the frozen points: the pixel's, the same in every pass and half.
+    frozen_key: u64,
     half: &'a Half,
     pixel_key: u64,
     sample_key: u64,
@@ -170,6 +228,17 @@ pub struct PixelSampler<'a> {
 }
 
 impl PixelSampler<'_> {
+    /// The point of dimension `dim`, which serves `effect`: a fixed one per pixel where
+    /// another effect is isolated.
+    pub fn get(&self, effect: Effect, dim: u32) -> Point2 {
+        match self.isolate {
+            Some(only) if only != effect => {
+                Point2::from(unit_pair(hash_with(self.frozen_key, dim as u64)))
+            }
+            _ => self.get_2d(dim),
+        }
+    }
+
     /// The point of dimension `dim`, in `[0, 1)^2`.
     pub fn get_2d(&self, dim: u32) -> Point2 {
         match (self.kind, &self.half.pattern) {
@@ -241,6 +310,22 @@ mod tests {
     /// The points of one half (0: even passes, 1: odd) of a `samples`-pass render.
     fn half(points: &[Point2], h: usize) -> Vec<Point2> {
         points.iter().skip(h).step_by(2).copied().collect()
+    }
+
+    #[test]
+    fn an_isolated_effect_alone_varies_from_pass_to_pass() {
+        for (kind, _) in SamplerKind::ALL {
+            let setup = SamplerSetup::new(kind, 16, 7).isolating(Some(Effect::Light));
+            let at = |pass: u32, effect: Effect, dim: u32| setup.pixel(42, pass).get(effect, dim);
+            // The pixel dimension is frozen: one point in every pass, in both halves.
+            assert!((0..16).all(|p| at(p, Effect::Pixel, 0) == at(0, Effect::Pixel, 0)));
+            // The light's is drawn as without isolation.
+            let free = SamplerSetup::new(kind, 16, 7);
+            for p in 0..16 {
+                assert_eq!(at(p, Effect::Light, 3), free.pixel(42, p).get_2d(3));
+            }
+            assert_ne!(at(0, Effect::Light, 3), at(1, Effect::Light, 3));
+        }
     }
 
     #[test]

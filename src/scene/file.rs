@@ -633,6 +633,7 @@ impl Ctx<'_> {
         Ok(RenderSettings {
             light_sampling,
             glossy_lights,
+            isolate: None,
             width,
             height,
             samples: self.int(
