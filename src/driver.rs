@@ -222,10 +222,12 @@ const PREVIEW_DIVISORS: [u32; 2] = [8, 4];
 /// A preview smaller than this many pixels is not worth a frame.
 const MIN_PREVIEW_PIXELS: u64 = 1024;
 
-/// The shortest time between two frames published for the same job (while the previous
-/// one is still untaken): about a display's rate, so fast small passes do not make the
-/// UI resolve and upload images no one sees.
-const MIN_FRAME_INTERVAL: std::time::Duration = std::time::Duration::from_millis(16);
+/// The shortest time between two frames published for the same job: 20 a second. Each
+/// frame costs the window two repaints (egui paints again after a texture changes), and
+/// on Mesa's software GL a repaint of the 1180 x 720 previewer took tens of milliseconds
+/// of the CPU the render wants; a job's first frame, its previews and its last are never
+/// held back.
+const MIN_FRAME_INTERVAL: std::time::Duration = std::time::Duration::from_millis(50);
 
 /// The session of the newest job and the previews it still owes.
 struct Running {
@@ -340,7 +342,8 @@ fn run(shared: &Shared) {
 }
 
 /// Hands the newest image to the driver: the film's, or a `preview`'s. A frame for the
-/// same job is skipped while the last one is untaken and fresh, unless the render is done.
+/// same job within [`MIN_FRAME_INTERVAL`] of the last is skipped, unless the render is
+/// done.
 fn publish(
     shared: &Shared,
     r: &mut Running,
@@ -348,13 +351,10 @@ fn publish(
     exposure: f32,
 ) {
     let (s, generation) = (&r.session, r.generation);
-    let untaken = lock(&shared.latest)
-        .as_ref()
-        .is_some_and(|f| f.generation == generation);
     let fresh = r
         .published
         .is_some_and(|t| t.elapsed() < MIN_FRAME_INTERVAL);
-    if untaken && fresh && !s.is_done() && preview.is_none() {
+    if fresh && !s.is_done() && preview.is_none() {
         return;
     }
     r.published = Some(std::time::Instant::now());

@@ -17,9 +17,6 @@ use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::sync::{mpsc, Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant, SystemTime};
 
-/// A display's frame: the shortest time between two repaints for new images.
-const DISPLAY_FRAME: Duration = Duration::from_millis(16);
-
 /// How often the watched scene file is checked for changes.
 const RELOAD_POLL: Duration = Duration::from_millis(200);
 
@@ -127,6 +124,8 @@ pub struct Previewer {
     /// Smoothed CPU time per UI frame, ms: eframe's measure of its whole frame (layout and
     /// tessellation included) when in a window, else this code's own part.
     ui_ms: f32,
+    /// Frames drawn, and when the first was.
+    frames: (u64, Option<Instant>),
     /// eframe's CPU time of the previous frame, handed in before each frame.
     frame_cpu_ms: Option<f32>,
     snapshot: Option<SnapshotPlan>,
@@ -168,17 +167,11 @@ impl Previewer {
     pub fn new(threads: usize, snapshot: Option<SnapshotPlan>, exit: Arc<AtomicU8>) -> Self {
         let repaint: Arc<OnceLock<egui::Context>> = Arc::new(OnceLock::new());
         let notify = Arc::clone(&repaint);
-        let last = Mutex::new(None::<Instant>);
+        // The driver hands over at most one image per display frame (see its
+        // `MIN_FRAME_INTERVAL`), so each one may repaint at once.
         let worker = Worker::spawn(threads, move || {
-            let Some(ctx) = notify.get() else { return };
-            // At most one repaint per display frame, however fast passes finish.
-            let mut last = lock(&last);
-            match last.map(|t| DISPLAY_FRAME.saturating_sub(t.elapsed())) {
-                Some(wait) if !wait.is_zero() => ctx.request_repaint_after(wait),
-                _ => {
-                    *last = Some(Instant::now());
-                    ctx.request_repaint();
-                }
+            if let Some(ctx) = notify.get() {
+                ctx.request_repaint();
             }
         });
         let watcher = Watcher::spawn(Arc::clone(&repaint));
@@ -201,6 +194,7 @@ impl Previewer {
             restart_at: None,
             first_image: None,
             ui_ms: 0.0,
+            frames: (0, None),
             frame_cpu_ms: None,
             snapshot,
             exit,
@@ -630,7 +624,7 @@ impl Previewer {
         }
         if self.first_image.is_none() {
             self.first_image = self.restart_at.map(|t| t.elapsed());
-            if std::env::var_os("PENUMBRA_TIMING").is_some() {
+            if timing() {
                 eprintln!(
                     "penumbra: generation {}: first image after {:.1} ms at {}x{}; UI {:.2} ms/frame",
                     frame.generation,
@@ -713,6 +707,14 @@ impl Previewer {
     }
 
     fn finish(&mut self, code: u8) {
+        if let (true, (n, Some(first))) = (timing(), self.frames) {
+            let secs = first.elapsed().as_secs_f64();
+            eprintln!(
+                "penumbra: UI: {n} frames in {secs:.1} s ({:.1} a second), {:.2} ms each",
+                n as f64 / secs.max(1e-9),
+                self.ui_ms
+            );
+        }
         self.exit.store(code, Ordering::SeqCst);
         self.snapshot = None;
         if let Some(ctx) = self.repaint.get() {
@@ -750,6 +752,8 @@ impl Previewer {
             .frame_cpu_ms
             .take()
             .unwrap_or(start.elapsed().as_secs_f32() * 1000.0);
+        self.frames.0 += 1;
+        self.frames.1.get_or_insert(start);
         self.ui_ms = if self.ui_ms == 0.0 {
             ms
         } else {
@@ -934,6 +938,11 @@ fn snapshot_scene(png: &Path) -> Result<(PathBuf, crate::output::Snapshot), Stri
                 named.display()
             )
         })
+}
+
+/// Whether `PENUMBRA_TIMING` asks for the first-image and UI-cost lines on stderr.
+fn timing() -> bool {
+    std::env::var_os("PENUMBRA_TIMING").is_some()
 }
 
 /// A false colour for `t` in `[0, 1]` (clamped): black, purple, orange, pale yellow, like
