@@ -305,11 +305,12 @@ fn run(shared: &Shared) {
         }
         if let Some(goal) = goal {
             r.session.set_error_goal(goal);
-            // The status line says whether the new goal is met.
-            if r.session.film().passes() > 0 {
-                r.published = None;
-                publish(shared, r, None, exposure);
-            }
+        }
+        // The status line shows the new target or goal, and whether it is met, even when
+        // no pass follows (a target lowered below the passes done).
+        if (target.is_some() || goal.is_some()) && r.session.film().passes() > 0 {
+            r.published = None;
+            publish(shared, r, None, exposure);
         }
         let generation = r.generation;
         if retonemap && r.session.film().passes() > 0 {

@@ -633,3 +633,20 @@ fn e_shows_the_error_map_and_noise_from_isolates_an_effect() {
     });
     h.get_by_label_contains("Mrays/s: camera");
 }
+
+#[test]
+fn a_lowered_target_and_a_change_while_paused_show_in_the_status() {
+    let path = scene_file("target", SCENE);
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.frame().is_some_and(|f| f.stats.passes == 6));
+    h.state_mut().settings.samples = 3;
+    h.state_mut().settings_changed();
+    step_until(&mut h, |a| a.frame().is_some_and(|f| f.target == 3));
+    h.get_by_label_contains("pass 6 / 3 (done)");
+    h.key_press(egui::Key::Space);
+    h.step();
+    h.state_mut().settings.light_radii[0] = 0.3;
+    h.state_mut().settings_changed();
+    h.step();
+    h.get_by_label("paused: the image shows the settings before the last change");
+}

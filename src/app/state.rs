@@ -792,6 +792,9 @@ impl Previewer {
     fn status_ui(&self, ui: &mut egui::Ui) {
         if let Some(frame) = &self.frame {
             ui.label(panels::status_text(frame, self.worker.is_paused()));
+            if self.worker.is_paused() && frame.generation != self.generation {
+                ui.label("paused: the image shows the settings before the last change");
+            }
             let rmse = frame.estimated_rmse.map_or(String::new(), |e| {
                 let relative = frame
                     .relative_error
