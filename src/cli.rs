@@ -14,9 +14,10 @@ use crate::integrator::GlossyLights;
 use crate::light::LightSampling;
 use crate::memory::{Estimate, Limit};
 use crate::output::{read_snapshot, write_image, Image, ImageFormat, Provenance, Snapshot};
+use crate::ranges::Count;
 use crate::render::{RenderSession, SessionStats};
 use crate::sampling::SamplerKind;
-use crate::scene::{self, RenderSettings, MAX_SAMPLES};
+use crate::scene::{self, RenderSettings};
 use crate::settings::Settings;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -32,10 +33,6 @@ pub struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
 }
-
-/// The most worker threads a command may ask for: far past any core count, short of the
-/// seconds it takes to start tens of thousands.
-pub const MAX_THREADS: i64 = 256;
 
 /// The scene the previewer opens when none is named.
 pub const DEMO_SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/demo.toml");
@@ -61,13 +58,13 @@ struct ViewArgs {
     /// The scene file to open (default: the bundled demo).
     scene: Option<PathBuf>,
     /// Render this many passes, save the image to --snapshot, and exit.
-    #[arg(long, requires = "snapshot", value_parser = clap::value_parser!(u32).range(1..=MAX_SAMPLES as i64))]
+    #[arg(long, requires = "snapshot", value_parser = clap::value_parser!(u32).range(Count::SAMPLES.flag_range()))]
     snapshot_after: Option<u32>,
     /// Where --snapshot-after saves the image (PNG).
     #[arg(long, requires = "snapshot_after")]
     snapshot: Option<PathBuf>,
     /// Worker threads (default: one per core), at most 256.
-    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=MAX_THREADS))]
+    #[arg(long, value_parser = clap::value_parser!(u16).range(Count::THREADS.flag_range()))]
     threads: Option<u16>,
 }
 
@@ -80,7 +77,7 @@ struct RenderArgs {
     #[arg(short, long)]
     output: Option<PathBuf>,
     /// Samples per pixel (overrides [render] samples).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=MAX_SAMPLES as i64))]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(Count::SAMPLES.flag_range()))]
     samples: Option<u32>,
     /// Sample pattern (overrides [render] sampler).
     #[arg(long, value_parser = sampler_name)]
@@ -89,7 +86,7 @@ struct RenderArgs {
     #[arg(long)]
     seed: Option<u64>,
     /// Worker threads (default: one per core), at most 256.
-    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=MAX_THREADS))]
+    #[arg(long, value_parser = clap::value_parser!(u16).range(Count::THREADS.flag_range()))]
     threads: Option<u16>,
     /// Refuse, before rendering, a render whose memory estimate is over this size (4G,
     /// 512M, bytes). The address-space and cgroup limits and the machine's memory always
@@ -145,7 +142,7 @@ struct SlurmArgs {
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=crate::slurm::MAX_TASKS as i64))]
     tasks: u32,
     /// Samples per pixel (overrides [render] samples).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=MAX_SAMPLES as i64))]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(Count::SAMPLES.flag_range()))]
     samples: Option<u32>,
     /// The merged image (.png, .exr, .pfm), written by the merge job.
     #[arg(short, long)]
@@ -157,7 +154,7 @@ struct SlurmArgs {
     #[arg(long)]
     time: Option<String>,
     /// Cores for each task (sbatch --cpus-per-task); the task renders on as many threads.
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=MAX_THREADS))]
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(Count::THREADS.flag_range()))]
     cpus_per_task: u16,
     /// The folder for the job scripts, the parts and the logs. Default: beside the image,
     /// named after it with .slurm.
@@ -198,7 +195,7 @@ struct ChartArgs {
     #[arg(long, value_enum, default_value_t = Compare::Samplers)]
     compare: Compare,
     /// Worker threads (default: one per core), at most 256.
-    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=MAX_THREADS))]
+    #[arg(long, value_parser = clap::value_parser!(u16).range(Count::THREADS.flag_range()))]
     threads: Option<u16>,
     /// Image width in pixels (overrides [render] width).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]

@@ -32,6 +32,7 @@ pub mod metric;
 pub mod names;
 pub mod output;
 pub mod plot;
+pub mod ranges;
 pub mod render;
 pub mod sampling;
 pub mod scene;

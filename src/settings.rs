@@ -5,68 +5,14 @@
 //! render. Which changes invalidate the accumulated image is decided here, in one place
 //! ([`Settings::restart_needed`]), so the previewer and any other driver agree.
 
+use crate::ranges::Count;
 use crate::sampling::{Effect, SamplerKind};
-use crate::scene::file::MAX_COORDINATE;
-use crate::scene::{RenderSettings, Scene, MAX_DEPTH, MAX_SAMPLES};
+use crate::scene::{RenderSettings, Scene};
 use serde::{Deserialize, Serialize};
-use std::f32::consts::FRAC_PI_2;
 
 /// Resolution scales offered for quick exploration.
 pub const RESOLUTION_SCALES: [f32; 3] = [0.25, 0.5, 1.0];
-/// Largest multiplier of the global spread and radius sliders.
-pub const MAX_MULTIPLIER: f32 = 4.0;
-/// Exposure range, in stops either side of 0.
-pub const MAX_EXPOSURE_STOPS: f32 = 8.0;
-
-/// The closed range of one parameter, shared by clamping (sliders) and checking (a
-/// snapshot's settings, which must obey exactly the scene file's bounds).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Bound {
-    /// Smallest value.
-    pub min: f32,
-    /// Largest value.
-    pub max: f32,
-}
-
-impl Bound {
-    /// Reflection spread, radians: as in `materials.NAME.spread`.
-    pub const SPREAD: Bound = Bound::new(0.0, FRAC_PI_2);
-    /// Light radius, aperture, shutter length, scene units: as the scene file's lengths.
-    pub const LENGTH: Bound = Bound::new(0.0, MAX_COORDINATE);
-    /// Focus distance: in front of the lens.
-    pub const FOCUS: Bound = Bound::new(1e-4, MAX_COORDINATE);
-    /// The spread and radius multipliers.
-    pub const MULTIPLIER: Bound = Bound::new(0.0, MAX_MULTIPLIER);
-    /// Exposure, stops.
-    pub const EXPOSURE: Bound = Bound::new(-MAX_EXPOSURE_STOPS, MAX_EXPOSURE_STOPS);
-    /// An error goal in percent (0 = none).
-    pub const ERROR_GOAL: Bound = Bound::new(0.0, 100.0);
-
-    const fn new(min: f32, max: f32) -> Self {
-        Self { min, max }
-    }
-
-    /// `v` forced into the range, NaN to `default`.
-    pub fn clamp(self, v: f32, default: f32) -> f32 {
-        if v.is_nan() {
-            default
-        } else {
-            v.clamp(self.min, self.max)
-        }
-    }
-
-    /// `v`, or an error naming `field` and the range.
-    pub fn check(self, v: f32, field: &str) -> Result<f32, String> {
-        if v >= self.min && v <= self.max {
-            Ok(v)
-        } else {
-            Err(format!(
-                "{field}: must be in [{:e}, {:e}], got {v:e}",
-                self.min, self.max
-            ))
-        }
-    }
-}
+pub use crate::ranges::{Bound, MAX_EXPOSURE_STOPS, MAX_MULTIPLIER};
 
 /// Everything the previewer's controls set.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -158,11 +104,11 @@ impl Settings {
             })
             .unwrap_or(1.0);
         Self {
-            samples: self.samples.clamp(1, MAX_SAMPLES),
+            samples: self.samples.clamp(Count::SAMPLES.min, Count::SAMPLES.max),
             sampler: SamplerKind::from_name(&self.sampler)
                 .map_or(base.sampler, |k| k.name().to_string()),
             seed: self.seed,
-            max_depth: self.max_depth.min(MAX_DEPTH),
+            max_depth: self.max_depth.min(Count::DEPTH.max),
             resolution_scale: if self.resolution_scale.is_nan() {
                 1.0
             } else {
@@ -198,16 +144,17 @@ impl Settings {
                 self.light_radii.len()
             ));
         }
-        if !(1..=MAX_SAMPLES).contains(&self.samples) {
+        let (samples, depth) = (Count::SAMPLES, Count::DEPTH);
+        if !(samples.min..=samples.max).contains(&self.samples) {
             return Err(format!(
-                "samples: must be in [1, {MAX_SAMPLES}], got {}",
-                self.samples
+                "samples: must be in [{}, {}], got {}",
+                samples.min, samples.max, self.samples
             ));
         }
-        if self.max_depth > MAX_DEPTH {
+        if self.max_depth > depth.max {
             return Err(format!(
-                "max_depth: must be in [0, {MAX_DEPTH}], got {}",
-                self.max_depth
+                "max_depth: must be in [0, {}], got {}",
+                depth.max, self.max_depth
             ));
         }
         if SamplerKind::from_name(&self.sampler).is_none() {
@@ -282,7 +229,7 @@ impl Settings {
             ..base.settings
         };
         for (m, spread) in scene.materials.iter_mut().zip(&s.spreads) {
-            m.spread = (spread * s.spread_scale).min(FRAC_PI_2);
+            m.spread = (spread * s.spread_scale).min(Bound::SPREAD.max);
         }
         for (l, r) in scene.lights.iter_mut().zip(&s.light_radii) {
             l.radius = r * s.radius_scale;
@@ -440,7 +387,7 @@ material = "chrome"
         let c = s.clamped(&base);
         assert_eq!(c.samples, 1);
         assert_eq!(c.sampler, "jittered");
-        assert_eq!(c.max_depth, MAX_DEPTH);
+        assert_eq!(c.max_depth, crate::scene::MAX_DEPTH);
         assert_eq!(c.resolution_scale, 1.0);
         assert_eq!(c.exposure_stops, MAX_EXPOSURE_STOPS);
         assert_eq!(

@@ -5,11 +5,11 @@
 //! before and after and decides whether the change restarts the render.
 
 use crate::driver::Frame;
+use crate::ranges::{Bound, Count};
 use crate::sampling::SamplerKind;
-use crate::scene::{Scene, MAX_DEPTH};
-use crate::settings::{Bound, Settings, MAX_EXPOSURE_STOPS, MAX_MULTIPLIER, RESOLUTION_SCALES};
+use crate::scene::Scene;
+use crate::settings::{Settings, RESOLUTION_SCALES};
 use egui::{ComboBox, Slider, SliderClamping};
-use std::f32::consts::FRAC_PI_2;
 use std::time::Duration;
 
 /// Buttons the panel offers, reported back to the caller.
@@ -114,7 +114,7 @@ pub fn controls(
     ui.label(egui::RichText::new("Double-click a slider to reset it to the file's value.").weak());
     ui.heading("Sampling");
     let r = ui.add(
-        slider(&mut settings.samples, 1..=4096)
+        slider(&mut settings.samples, Count::SAMPLES.min..=4096)
             .logarithmic(true)
             .text("Samples per pixel"),
     );
@@ -161,7 +161,13 @@ pub fn controls(
         )
         .labelled_by(label.id);
     });
-    let r = ui.add(slider(&mut settings.max_depth, 0..=MAX_DEPTH.min(16)).text("Max depth"));
+    let r = ui.add(
+        slider(
+            &mut settings.max_depth,
+            Count::DEPTH.min..=Count::DEPTH.max.min(16),
+        )
+        .text("Max depth"),
+    );
     reset(ui, r, &mut settings.max_depth, file.max_depth);
     ComboBox::from_label("Resolution")
         .selected_text(scale_label(settings.resolution_scale))
@@ -171,28 +177,24 @@ pub fn controls(
             }
         });
     let r = ui.add(
-        slider(
-            &mut settings.exposure_stops,
-            -MAX_EXPOSURE_STOPS..=MAX_EXPOSURE_STOPS,
-        )
-        .text("Exposure (stops)"),
+        slider(&mut settings.exposure_stops, Bound::EXPOSURE.range()).text("Exposure (stops)"),
     );
     reset(ui, r, &mut settings.exposure_stops, 0.0);
     ui.separator();
     ui.heading("Glossy reflection and translucency");
-    let r = ui.add(slider(&mut settings.spread_scale, 0.0..=MAX_MULTIPLIER).text("Spread ×"));
+    let r = ui.add(slider(&mut settings.spread_scale, Bound::MULTIPLIER.range()).text("Spread ×"));
     reset(ui, r, &mut settings.spread_scale, 1.0);
     // Every material with a lobe: reflection, or transmission (frosted glass).
     for (i, m) in scene.materials.iter().enumerate() {
         if m.reflect > 0.0 || m.transmit > 0.0 {
             let label = format!("Spread {} (rad)", scene.material_names[i]);
-            let r = ui.add(slider(&mut settings.spreads[i], 0.0..=FRAC_PI_2).text(label));
+            let r = ui.add(slider(&mut settings.spreads[i], Bound::SPREAD.range()).text(label));
             reset(ui, r, &mut settings.spreads[i], file.spreads[i]);
         }
     }
     ui.separator();
     ui.heading("Lights");
-    let r = ui.add(slider(&mut settings.radius_scale, 0.0..=MAX_MULTIPLIER).text("Radius ×"));
+    let r = ui.add(slider(&mut settings.radius_scale, Bound::MULTIPLIER.range()).text("Radius ×"));
     reset(ui, r, &mut settings.radius_scale, 1.0);
     for (i, light) in scene.lights.iter().enumerate() {
         // Up to twice the file's radius, or a tenth of the light's distance to the camera

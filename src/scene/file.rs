@@ -34,7 +34,7 @@
 //! [[triangles]]            # vertices = [[x,y,z] x 3], counter-clockwise front; material
 //! ```
 
-use super::{MaterialId, RenderSettings, Scene, Source, MAX_DEPTH, MAX_RAYS_PER_HIT, MAX_SAMPLES};
+use super::{MaterialId, RenderSettings, Scene, Source};
 use crate::camera::Camera;
 use crate::color::Rgb;
 use crate::geometry::{mesh, Primitive, Shape, Sphere, Triangle, TriangleAttributes};
@@ -42,6 +42,7 @@ use crate::integrator::GlossyLights;
 use crate::light::{LightSampling, SphereLight};
 use crate::material::{Material, TextureId};
 use crate::math::{Dir3, Point2, Point3};
+use crate::ranges::{Bound, Count};
 use crate::sampling::SamplerKind;
 use crate::texture::Texture;
 use serde::Deserialize;
@@ -416,7 +417,7 @@ impl Ctx<'_> {
     ) -> Result<(), SceneError> {
         let sphere = Sphere {
             center: self.point(&s.center, &format!("{field}.center"))?,
-            radius: self.at_least(&s.radius, 0.0, MAX_COORDINATE, &format!("{field}.radius"))?,
+            radius: self.bounded(&s.radius, Bound::LENGTH, &format!("{field}.radius"))?,
         };
         let material = self.material_id(names, &s.material, field)?;
         let velocity = self.velocity(s.velocity.as_ref(), field)?;
@@ -636,35 +637,21 @@ impl Ctx<'_> {
             isolate: None,
             width,
             height,
-            samples: self.int(
-                r.samples.as_ref(),
-                16,
-                1,
-                MAX_SAMPLES as i64,
-                "render.samples",
-            )? as u32,
+            samples: self.count(r.samples.as_ref(), 16, Count::SAMPLES, "render.samples")?,
             sampler,
-            max_depth: self.int(
-                r.max_depth.as_ref(),
-                5,
-                0,
-                MAX_DEPTH as i64,
-                "render.max_depth",
-            )? as u32,
-            reflection_rays: self.int(
+            max_depth: self.count(r.max_depth.as_ref(), 5, Count::DEPTH, "render.max_depth")?,
+            reflection_rays: self.count(
                 r.reflection_rays.as_ref(),
                 1,
-                1,
-                MAX_RAYS_PER_HIT as i64,
+                Count::RAYS_PER_HIT,
                 "render.reflection_rays",
-            )? as u32,
-            shadow_rays: self.int(
+            )?,
+            shadow_rays: self.count(
                 r.shadow_rays.as_ref(),
                 1,
-                1,
-                MAX_RAYS_PER_HIT as i64,
+                Count::RAYS_PER_HIT,
                 "render.shadow_rays",
-            )? as u32,
+            )?,
             background: self.color(r.background.as_ref(), 0.0, f32::MAX, "render.background")?,
             ambient: self.color(r.ambient.as_ref(), 0.0, f32::MAX, "render.ambient")?,
             seed: self.int(r.seed.as_ref(), 0, 0, i64::MAX, "render.seed")? as u64,
@@ -718,7 +705,7 @@ impl Ctx<'_> {
         };
         let mut camera = Camera::new(eye, look_at, up, fov);
         if let Some(a) = &cam.aperture {
-            camera.aperture = self.at_least(a, 0.0, MAX_COORDINATE, "camera.aperture")?;
+            camera.aperture = self.bounded(a, Bound::LENGTH, "camera.aperture")?;
         }
         if let Some(f) = &cam.focus_distance {
             camera.focus_distance =
@@ -775,12 +762,7 @@ impl Ctx<'_> {
         }
         let spread = match &m.spread {
             None => 0.0,
-            Some(s) => self.at_least(
-                s,
-                0.0,
-                std::f32::consts::FRAC_PI_2,
-                &format!("{field}.spread"),
-            )?,
+            Some(s) => self.bounded(s, Bound::SPREAD, &format!("{field}.spread"))?,
         };
         let ior = match &m.ior {
             None => 1.5,
@@ -813,7 +795,7 @@ impl Ctx<'_> {
         let field = format!("lights[{i}]");
         let radius = match &l.radius {
             None => 0.0,
-            Some(r) => self.at_least(r, 0.0, MAX_COORDINATE, &format!("{field}.radius"))?,
+            Some(r) => self.bounded(r, Bound::LENGTH, &format!("{field}.radius"))?,
         };
         let color = self.color(l.color.as_ref(), 1.0, f32::MAX, &format!("{field}.color"))?;
         let intensity =
@@ -882,6 +864,23 @@ impl Ctx<'_> {
             ));
         }
         Ok(x)
+    }
+
+    /// A count within one of the [`Count`] ranges, or `default` when absent.
+    fn count(
+        &self,
+        v: Option<&Int>,
+        default: u32,
+        range: Count,
+        field: &str,
+    ) -> Result<u32, SceneError> {
+        let (min, max) = (range.min as i64, range.max as i64);
+        Ok(self.int(v, default as i64, min, max, field)? as u32)
+    }
+
+    /// A number within one of the [`Bound`] ranges.
+    fn bounded(&self, v: &Num, range: Bound, field: &str) -> Result<f32, SceneError> {
+        self.at_least(v, range.min, range.max, field)
     }
 
     fn at_least(&self, v: &Num, min: f32, max: f32, field: &str) -> Result<f32, SceneError> {
