@@ -439,3 +439,60 @@ fn the_kubernetes_manifest_renders_and_merges_what_one_render_does() {
         "the merged image differs"
     );
 }
+
+#[test]
+fn slurm_dry_run_prints_both_scripts_and_writes_nothing() {
+    let d = dir("slurm-dry");
+    let out = ok(
+        &[
+            "slurm",
+            "scene.toml",
+            "--tasks",
+            "3",
+            "-o",
+            "final.exr",
+            "--dry-run",
+        ],
+        &d,
+    );
+    let folder = d.join("final.slurm");
+    assert!(
+        out.contains(&format!("# {}/render.sbatch", folder.display())),
+        "{out}"
+    );
+    assert!(out.contains("#SBATCH --array=0-2"), "{out}");
+    assert!(out.contains("--part \"$SLURM_ARRAY_TASK_ID/3\""), "{out}");
+    assert!(
+        out.contains(&format!("# {}/merge.sbatch", folder.display())),
+        "{out}"
+    );
+    assert!(out.contains("part-0002.pfilm"), "{out}");
+    assert!(!folder.exists(), "a dry run writes nothing");
+    // More tasks than passes, and no sbatch to submit to, are refused with a reason.
+    let (o, _, err) = penumbra(
+        &[
+            "slurm",
+            "scene.toml",
+            "--tasks",
+            "22",
+            "-o",
+            "f.png",
+            "--dry-run",
+        ],
+        &d,
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(err.contains("more tasks than the 21 passes"), "{err}");
+    let (o, _, err) = Command::new(env!("CARGO_BIN_EXE_penumbra"))
+        .args(["slurm", "scene.toml", "--tasks", "2", "-o", "f.png"])
+        .current_dir(&d)
+        .env("PATH", "/nonexistent")
+        .output()
+        .map(|o| {
+            let e = String::from_utf8_lossy(&o.stderr).into_owned();
+            (o, String::new(), e)
+        })
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("cannot run sbatch"), "{err}");
+}
