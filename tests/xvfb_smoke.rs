@@ -8,14 +8,16 @@ use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// A private X server, killed on drop.
-struct Xvfb(Child);
+/// A private X server, stopped on drop, with the reading end of the pipe it said it was
+/// ready on: kept open, so the server never writes into a closed pipe.
+struct Xvfb(
+    Child,
+    #[allow(dead_code)] BufReader<std::process::ChildStdout>,
+);
 
 impl Drop for Xvfb {
     fn drop(&mut self) {
-        // SIGTERM, so the server removes its socket and lock: killed outright, it left
-        // them for the next server on the same display number, whose clients then failed
-        // to connect now and then.
+        // SIGTERM, so the server removes its socket and lock file rather than leaving them.
         let pid = self.0.id().to_string();
         let terminated = Command::new("kill").args(["-TERM", &pid]).status();
         if !terminated.is_ok_and(|s| s.success()) {
@@ -41,6 +43,9 @@ fn display() -> (String, Option<Xvfb>) {
         }
     }
     let mut child = Command::new("Xvfb")
+        // No reset when the last client leaves: xdotool's short connections before the
+        // window's would otherwise make the server reset under the window connecting.
+        .arg("-noreset")
         .args([
             "-displayfd",
             "1",
@@ -55,10 +60,9 @@ fn display() -> (String, Option<Xvfb>) {
         .spawn()
         .expect("no DISPLAY and no Xvfb on PATH: install the xvfb package to run this test");
     let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    (format!(":{}", line.trim()), Some(Xvfb(child)))
+    let mut ready = BufReader::new(child.stdout.take().unwrap());
+    ready.read_line(&mut line).unwrap();
+    (format!(":{}", line.trim()), Some(Xvfb(child, ready)))
 }
 
 #[test]
