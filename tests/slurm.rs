@@ -32,7 +32,7 @@ impl Drop for Cluster {
         // Running jobs outlive slurmd: cancel them while the daemons are up.
         let _ = self
             .command("scancel")
-            .arg("--user=root")
+            .arg(format!("--user={}", user()))
             .arg("--full")
             .status();
         for (_, child) in self.daemons.iter_mut().rev() {
@@ -48,6 +48,12 @@ fn installed(tool: &str) -> bool {
         .arg(format!("command -v {tool}"))
         .output()
         .is_ok_and(|o| o.status.success())
+}
+
+/// The user running the test.
+fn user() -> String {
+    let out = Command::new("id").arg("-un").output().unwrap();
+    String::from_utf8_lossy(&out.stdout).trim().to_string()
 }
 
 /// A TCP port nobody listens on just now.
@@ -138,8 +144,9 @@ impl Cluster {
             format!("SlurmctldHost={host}(127.0.0.1)"),
             format!("SlurmctldPort={}", free_port()),
             format!("SlurmdPort={}", free_port()),
-            "SlurmUser=root".into(),
-            "SlurmdUser=root".into(),
+            // The daemons run as whoever runs the test (root in CI, anyone by hand).
+            format!("SlurmUser={}", user()),
+            format!("SlurmdUser={}", user()),
             "AuthType=auth/munge".into(),
             "CredType=cred/munge".into(),
             format!("AuthInfo=socket={}", socket.display()),
