@@ -6,6 +6,10 @@
 //! Starting a job bumps the shared generation, which the running pass checks before every
 //! row, so a stale pass is abandoned within one row's time and leaves the film untouched.
 //! Only the newest unstarted job is kept, so any burst of changes costs one restart.
+//!
+//! Two renders can run side by side in two [`Lane`]s (the previewer's A/B comparison):
+//! the worker interleaves their passes, always running the lane with less render time so
+//! far, so both get equal time, and each keeps its own film, estimate and history.
 
 use crate::bvh::Bvh;
 use crate::color::{to_srgb8, Rgb};
@@ -15,10 +19,39 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 
+/// One of the two renders the worker can run side by side.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Lane {
+    /// The main render (the only one outside a comparison).
+    #[default]
+    A,
+    /// The second side of an A/B comparison.
+    B,
+}
+
+impl Lane {
+    /// Both lanes, in order.
+    pub const ALL: [Lane; 2] = [Lane::A, Lane::B];
+
+    fn index(self) -> usize {
+        self as usize
+    }
+
+    /// "A" or "B".
+    pub fn name(self) -> &'static str {
+        match self {
+            Lane::A => "A",
+            Lane::B => "B",
+        }
+    }
+}
+
 /// A render to start: the scene to render and the hierarchy over its primitives.
 pub struct Job {
     /// Tags every frame this job produces.
     pub generation: u64,
+    /// The lane it renders in, replacing that lane's job.
+    pub lane: Lane,
     /// The scene, with the previewer's settings applied.
     pub scene: Scene,
     /// Hierarchy over `scene.primitives`, shared across jobs with the same geometry, or
@@ -37,6 +70,8 @@ pub struct Job {
 pub struct Frame {
     /// The job it belongs to.
     pub generation: u64,
+    /// The lane that job renders in.
+    pub lane: Lane,
     /// Width in pixels.
     pub width: u32,
     /// Height in pixels.
@@ -71,14 +106,32 @@ pub struct Frame {
     pub bvh: Arc<Bvh>,
 }
 
-/// What the driver asks of the worker, guarded by one mutex.
-struct Control {
+/// What the driver asks of one lane.
+#[derive(Default)]
+struct LaneControl {
     job: Option<Job>,
     target: Option<u32>,
     /// A new error goal for the running job.
     error_goal: Option<Option<f64>>,
     exposure: f32,
     retonemap: bool,
+    /// Drop the lane's render.
+    stop: bool,
+}
+
+impl LaneControl {
+    fn asked(&self) -> bool {
+        self.job.is_some()
+            || self.target.is_some()
+            || self.error_goal.is_some()
+            || self.retonemap
+            || self.stop
+    }
+}
+
+/// What the driver asks of the worker, guarded by one mutex.
+struct Control {
+    lanes: [LaneControl; 2],
     quit: bool,
     error: Option<String>,
 }
@@ -86,10 +139,11 @@ struct Control {
 struct Shared {
     control: Mutex<Control>,
     wake: Condvar,
-    generation: AtomicU64,
+    /// The generation each lane should be rendering.
+    generations: [AtomicU64; 2],
     paused: AtomicBool,
     busy: AtomicBool,
-    latest: Mutex<Option<Frame>>,
+    latest: Mutex<[Option<Frame>; 2]>,
     notify: Box<dyn Fn() + Send + Sync>,
 }
 
@@ -105,19 +159,15 @@ impl Worker {
     pub fn spawn(threads: usize, notify: impl Fn() + Send + Sync + 'static) -> Self {
         let shared = Arc::new(Shared {
             control: Mutex::new(Control {
-                job: None,
-                target: None,
-                error_goal: None,
-                exposure: 1.0,
-                retonemap: false,
+                lanes: Default::default(),
                 quit: false,
                 error: None,
             }),
             wake: Condvar::new(),
-            generation: AtomicU64::new(0),
+            generations: Default::default(),
             paused: AtomicBool::new(false),
             busy: AtomicBool::new(false),
-            latest: Mutex::new(None),
+            latest: Mutex::new(Default::default()),
             notify: Box::new(notify),
         });
         let pool = rayon::ThreadPoolBuilder::new()
@@ -136,37 +186,53 @@ impl Worker {
         }
     }
 
-    /// Replaces whatever is rendering with `job`; the running pass is abandoned.
+    /// Replaces whatever is rendering in the job's lane with `job`; a pass of that lane in
+    /// flight is abandoned.
     pub fn start(&self, job: Job) {
+        let i = job.lane.index();
         let mut c = lock(&self.shared.control);
-        self.shared
-            .generation
-            .store(job.generation, Ordering::SeqCst);
-        c.exposure = job.exposure;
-        c.target = None;
-        c.error_goal = None;
-        c.job = Some(job);
+        self.shared.generations[i].store(job.generation, Ordering::SeqCst);
+        c.lanes[i] = LaneControl {
+            exposure: job.exposure,
+            job: Some(job),
+            ..LaneControl::default()
+        };
         self.shared.wake.notify_all();
     }
 
-    /// Changes the sample target of the running job without restarting it.
-    pub fn set_target(&self, samples: u32) {
-        lock(&self.shared.control).target = Some(samples);
-        self.shared.wake.notify_all();
-    }
-
-    /// Changes the error goal of the running job without restarting it.
-    pub fn set_error_goal(&self, goal: Option<f64>) {
-        lock(&self.shared.control).error_goal = Some(goal);
-        self.shared.wake.notify_all();
-    }
-
-    /// Re-encodes the current image with a new exposure; the render is not touched.
-    pub fn set_exposure(&self, exposure: f32) {
+    /// Ends the render in `lane` and frees its film.
+    pub fn stop(&self, lane: Lane) {
         let mut c = lock(&self.shared.control);
-        c.exposure = exposure;
-        c.retonemap = true;
+        self.shared.generations[lane.index()].fetch_add(1, Ordering::SeqCst);
+        c.lanes[lane.index()] = LaneControl {
+            stop: true,
+            ..LaneControl::default()
+        };
+        lock(&self.shared.latest)[lane.index()] = None;
         self.shared.wake.notify_all();
+    }
+
+    fn ask(&self, lane: Lane, what: impl FnOnce(&mut LaneControl)) {
+        what(&mut lock(&self.shared.control).lanes[lane.index()]);
+        self.shared.wake.notify_all();
+    }
+
+    /// Changes the sample target of the job in `lane` without restarting it.
+    pub fn set_target(&self, lane: Lane, samples: u32) {
+        self.ask(lane, |c| c.target = Some(samples));
+    }
+
+    /// Changes the error goal of the job in `lane` without restarting it.
+    pub fn set_error_goal(&self, lane: Lane, goal: Option<f64>) {
+        self.ask(lane, |c| c.error_goal = Some(goal));
+    }
+
+    /// Re-encodes the image of `lane` with a new exposure; the render is not touched.
+    pub fn set_exposure(&self, lane: Lane, exposure: f32) {
+        self.ask(lane, |c| {
+            c.exposure = exposure;
+            c.retonemap = true;
+        });
     }
 
     /// Pauses (abandoning the pass in flight) or resumes.
@@ -186,9 +252,9 @@ impl Worker {
         self.shared.busy.load(Ordering::SeqCst)
     }
 
-    /// The newest finished frame since the last call, if any.
-    pub fn take_frame(&self) -> Option<Frame> {
-        lock(&self.shared.latest).take()
+    /// The newest finished frame of `lane` since the last call, if any.
+    pub fn take_frame(&self, lane: Lane) -> Option<Frame> {
+        lock(&self.shared.latest)[lane.index()].take()
     }
 
     /// A job the worker could not start (for example, out of memory for the film).
@@ -200,7 +266,9 @@ impl Worker {
 impl Drop for Worker {
     fn drop(&mut self) {
         lock(&self.shared.control).quit = true;
-        self.shared.generation.fetch_add(1, Ordering::SeqCst);
+        for g in &self.shared.generations {
+            g.fetch_add(1, Ordering::SeqCst);
+        }
         self.shared.wake.notify_all();
         if let Some(t) = self.thread.take() {
             let _ = t.join();
@@ -232,13 +300,14 @@ const MIN_FRAME_INTERVAL: std::time::Duration = std::time::Duration::from_millis
 /// The session of the newest job and the previews it still owes.
 struct Running {
     generation: u64,
+    lane: Lane,
     session: RenderSession,
     previews: Vec<(u32, u32)>,
     published: Option<std::time::Instant>,
 }
 
 impl Running {
-    fn new(generation: u64, session: RenderSession) -> Self {
+    fn new(generation: u64, lane: Lane, session: RenderSession) -> Self {
         let s = session.scene().settings;
         let previews = PREVIEW_DIVISORS
             .iter()
@@ -248,6 +317,7 @@ impl Running {
             .collect();
         Self {
             generation,
+            lane,
             session,
             previews,
             published: None,
@@ -255,17 +325,17 @@ impl Running {
     }
 }
 
-/// The worker loop: wait for something to do, do one step of it, publish.
+/// The worker loop: wait for something to do, take what was asked of each lane, render
+/// one step of the lane whose turn it is, publish.
 fn run(shared: &Shared) {
-    let mut session: Option<Running> = None;
+    let mut lanes: [Option<Running>; 2] = Default::default();
     loop {
-        let (job, (target, goal), retonemap, exposure) = {
+        let asks = {
             let mut c = lock(&shared.control);
             loop {
-                let idle = session.as_ref().is_none_or(|r| r.session.is_done())
+                let idle = lanes.iter().flatten().all(|r| r.session.is_done())
                     || shared.paused.load(Ordering::SeqCst);
-                let asked = c.job.is_some() || c.target.is_some() || c.error_goal.is_some();
-                if c.quit || asked || c.retonemap || !idle {
+                if c.quit || c.lanes.iter().any(LaneControl::asked) || !idle {
                     break;
                 }
                 c = shared.wake.wait(c).unwrap_or_else(|e| e.into_inner());
@@ -273,72 +343,96 @@ fn run(shared: &Shared) {
             if c.quit {
                 return;
             }
-            (
-                c.job.take(),
-                (c.target.take(), c.error_goal.take()),
-                std::mem::take(&mut c.retonemap),
-                c.exposure,
-            )
+            c.lanes.each_mut().map(|l| LaneControl {
+                job: l.job.take(),
+                target: l.target.take(),
+                error_goal: l.error_goal.take(),
+                exposure: l.exposure,
+                retonemap: std::mem::take(&mut l.retonemap),
+                stop: std::mem::take(&mut l.stop),
+            })
         };
-        if let Some(job) = job {
-            // Drop the old session first, so two films never coexist. A job that arrives
-            // during a long build is picked up right after: the first pass of this one sees
-            // the newer generation and stops at once.
-            session = None;
-            let shutter = job.scene.camera.shutter;
-            let bvh = job
-                .bvh
-                .unwrap_or_else(|| Arc::new(Bvh::build(&job.scene.primitives, shutter)));
-            match RenderSession::with_bvh(job.scene, bvh) {
-                Ok(mut s) => {
-                    s.set_error_goal(job.error_goal);
-                    session = Some(Running::new(job.generation, s));
-                }
-                Err(e) => lock(&shared.control).error = Some(e),
+        for (lane, ask) in Lane::ALL.into_iter().zip(asks) {
+            take_asks(shared, lane, &mut lanes[lane.index()], ask);
+        }
+        if shared.paused.load(Ordering::SeqCst) {
+            continue;
+        }
+        if let Some(r) = next_turn(&mut lanes) {
+            step(shared, r);
+        }
+    }
+}
+
+/// Acts on what was asked of one lane: a new job, a new target or goal, a new exposure.
+fn take_asks(shared: &Shared, lane: Lane, running: &mut Option<Running>, ask: LaneControl) {
+    if ask.stop {
+        *running = None;
+    }
+    if let Some(job) = ask.job {
+        // Drop the old session first, so two films of one lane never coexist. A job that
+        // arrives during a long build is picked up right after: the first pass of this one
+        // sees the newer generation and stops at once.
+        *running = None;
+        let shutter = job.scene.camera.shutter;
+        let bvh = job
+            .bvh
+            .unwrap_or_else(|| Arc::new(Bvh::build(&job.scene.primitives, shutter)));
+        match RenderSession::with_bvh(job.scene, bvh) {
+            Ok(mut s) => {
+                s.set_error_goal(job.error_goal);
+                *running = Some(Running::new(job.generation, lane, s));
             }
+            Err(e) => lock(&shared.control).error = Some(e),
         }
-        let Some(r) = session.as_mut() else {
-            continue;
-        };
-        if let Some(target) = target {
-            r.session.set_target(target);
-        }
-        if let Some(goal) = goal {
-            r.session.set_error_goal(goal);
-        }
-        // The status line shows the new target or goal, and whether it is met, even when
-        // no pass follows (a target lowered below the passes done).
-        if (target.is_some() || goal.is_some()) && r.session.film().passes() > 0 {
-            r.published = None;
-            publish(shared, r, None, exposure);
-        }
-        let generation = r.generation;
-        if retonemap && r.session.film().passes() > 0 {
-            r.published = None;
-            publish(shared, r, None, exposure);
-        }
-        if r.session.is_done() || shared.paused.load(Ordering::SeqCst) {
-            continue;
-        }
-        shared.busy.store(true, Ordering::SeqCst);
-        let stop = || {
-            shared.generation.load(Ordering::Relaxed) != generation
-                || shared.paused.load(Ordering::Relaxed)
-        };
-        // A preview still owed comes before the first pass; a cancelled one is not owed.
-        let preview = r.previews.pop().filter(|_| r.session.film().passes() == 0);
-        let finished = match preview {
-            Some(size) => r
-                .session
-                .preview(size, &stop)
-                .map(|(pixels, _)| Some((size, pixels))),
-            None => r.session.run_pass(&stop).map(|_| None),
-        };
-        shared.busy.store(false, Ordering::SeqCst);
-        if let Some(preview) = finished {
-            let exposure = lock(&shared.control).exposure;
-            publish(shared, r, preview, exposure);
-        }
+    }
+    let Some(r) = running.as_mut() else { return };
+    if let Some(target) = ask.target {
+        r.session.set_target(target);
+    }
+    if let Some(goal) = ask.error_goal {
+        r.session.set_error_goal(goal);
+    }
+    // The status line shows the new target or goal, and whether it is met, even when no
+    // pass follows (a target lowered below the passes done); a new exposure shows at once.
+    let changed = ask.target.is_some() || ask.error_goal.is_some() || ask.retonemap;
+    if changed && r.session.film().passes() > 0 {
+        r.published = None;
+        publish(shared, r, None, ask.exposure);
+    }
+}
+
+/// The render whose turn it is: one still owing a preview, else the unfinished one with
+/// less render time so far, so the two sides of a comparison get equal time.
+fn next_turn(lanes: &mut [Option<Running>; 2]) -> Option<&mut Running> {
+    let owes_preview = |r: &Running| !r.previews.is_empty() && r.session.film().passes() == 0;
+    lanes
+        .iter_mut()
+        .flatten()
+        .filter(|r| !r.session.is_done())
+        .min_by_key(|r| (!owes_preview(r), r.session.stats().time))
+}
+
+/// Renders the next preview or pass of `r` and publishes it, unless it was cancelled.
+fn step(shared: &Shared, r: &mut Running) {
+    shared.busy.store(true, Ordering::SeqCst);
+    let generation = &shared.generations[r.lane.index()];
+    let stop = || {
+        generation.load(Ordering::Relaxed) != r.generation || shared.paused.load(Ordering::Relaxed)
+    };
+    // A preview still owed comes before the first pass; a cancelled one is not owed.
+    let preview = r.previews.pop().filter(|_| r.session.film().passes() == 0);
+    let finished = match preview {
+        Some(size) => r
+            .session
+            .preview(size, &stop)
+            .map(|(pixels, _)| Some((size, pixels))),
+        None => r.session.run_pass(&stop).map(|_| None),
+    };
+    shared.busy.store(false, Ordering::SeqCst);
+    if let Some(preview) = finished {
+        let exposure = lock(&shared.control).lanes[r.lane.index()].exposure;
+        publish(shared, r, preview, exposure);
     }
 }
 
@@ -351,7 +445,7 @@ fn publish(
     preview: Option<((u32, u32), Vec<Rgb>)>,
     exposure: f32,
 ) {
-    let (s, generation) = (&r.session, r.generation);
+    let (s, generation, lane) = (&r.session, r.generation, r.lane);
     let fresh = r
         .published
         .is_some_and(|t| t.elapsed() < MIN_FRAME_INTERVAL);
@@ -369,6 +463,7 @@ fn publish(
     let srgb = linear.iter().flat_map(|&c| to_srgb8(c, exposure)).collect();
     let frame = Frame {
         generation,
+        lane,
         width,
         height,
         full_size,
@@ -389,6 +484,9 @@ fn publish(
         history: s.history().clone(),
         bvh: Arc::clone(s.bvh()),
     };
-    *lock(&shared.latest) = Some(frame);
+    // A frame of a lane stopped or restarted meanwhile is not handed over.
+    if shared.generations[lane.index()].load(Ordering::SeqCst) == generation {
+        lock(&shared.latest)[lane.index()] = Some(frame);
+    }
     (shared.notify)();
 }

@@ -4,6 +4,7 @@
 //! Scene block:
 //! ```toml
 //! [[lights]]
+//! name = "key"        # optional; the previewer keeps a user's radius by it on reload
 //! center = [2.0, 5.0, 3.0]
 //! radius = 0.5        # scene units; 0 = point light
 //! color = [1.0, 1.0, 1.0]

@@ -253,24 +253,22 @@ impl Settings {
         strip(self) != strip(new)
     }
 
-    /// Each spread of `new_base`'s materials, following each material by name: the user's
-    /// value where the material was there before with the spread the file still gives it,
-    /// else the file's. By position, a material added to the file would hand the user's
-    /// spread to whichever material took its place.
-    fn spreads_by_name(
-        &self,
-        old_base: &Scene,
-        new_base: &Scene,
-        old: &[f32],
-        new: &[f32],
+    /// Each value of a list of named things (materials' spreads, lights' radii) after the
+    /// file changed, following each thing by name: the `user`'s value where the thing was
+    /// there before with the value the file still gives it, else the file's `new` one. By
+    /// position, a thing added to the file would hand the user's value to whichever thing
+    /// took its place.
+    fn by_name(
+        (old_names, new_names): (&[String], &[String]),
+        (old, new): (&[f32], &[f32]),
+        user: &[f32],
     ) -> Vec<f32> {
-        new_base
-            .material_names
+        new_names
             .iter()
             .zip(new)
             .map(|(name, &n)| {
-                let was = old_base.material_names.iter().position(|m| m == name);
-                match was.and_then(|j| Some((old.get(j)?, self.spreads.get(j)?))) {
+                let was = old_names.iter().position(|m| m == name);
+                match was.and_then(|j| Some((old.get(j)?, user.get(j)?))) {
                     Some((&o, &user)) if o == n => user,
                     _ => n,
                 }
@@ -283,12 +281,6 @@ impl Settings {
     pub fn rebase(&self, old_base: &Scene, new_base: &Scene) -> Self {
         let (old, new) = (Self::from_scene(old_base), Self::from_scene(new_base));
         let pick = |user: f32, o: Option<&f32>, n: f32| if o == Some(&n) { user } else { n };
-        let list = |user: &[f32], old: &[f32], new: &[f32]| -> Vec<f32> {
-            new.iter()
-                .enumerate()
-                .map(|(i, &n)| pick(user.get(i).copied().unwrap_or(n), old.get(i), n))
-                .collect()
-        };
         Self {
             samples: if old.samples == new.samples {
                 self.samples
@@ -310,8 +302,16 @@ impl Settings {
             } else {
                 new.max_depth
             },
-            spreads: self.spreads_by_name(old_base, new_base, &old.spreads, &new.spreads),
-            light_radii: list(&self.light_radii, &old.light_radii, &new.light_radii),
+            spreads: Self::by_name(
+                (&old_base.material_names, &new_base.material_names),
+                (&old.spreads, &new.spreads),
+                &self.spreads,
+            ),
+            light_radii: Self::by_name(
+                (&old_base.light_names, &new_base.light_names),
+                (&old.light_radii, &new.light_radii),
+                &self.light_radii,
+            ),
             aperture: pick(self.aperture, Some(&old.aperture), new.aperture),
             focus_distance: pick(
                 self.focus_distance,
@@ -467,5 +467,21 @@ material = "chrome"
             r.spreads[i]
         };
         assert_eq!((spread("brass"), spread("chrome")), (0.05, 0.3));
+    }
+
+    #[test]
+    fn rebase_follows_each_named_light_by_name() {
+        // A light added to the file ahead of `key` must not take the user's radius of
+        // `key`; the unnamed light added is named by its position, "1".
+        let named = SRC.replace("[[lights]]\n", "[[lights]]\nname = \"key\"\n");
+        let old = scene(&named);
+        let added =
+            "[[lights]]\ncenter = [3, 5, 0]\nradius = 0.9\nintensity = 10\n[[lights]]\nname";
+        let new = scene(&named.replacen("[[lights]]\nname", added, 1));
+        assert_eq!(new.light_names, ["1", "key"]);
+        let mut user = Settings::from_scene(&old);
+        user.light_radii[0] = 0.2;
+        let r = user.rebase(&old, &new);
+        assert_eq!(r.light_radii, [0.9, 0.2]);
     }
 }

@@ -650,3 +650,100 @@ fn a_lowered_target_and_a_change_while_paused_show_in_the_status() {
     h.step();
     h.get_by_label("paused: the image shows the settings before the last change");
 }
+
+#[test]
+fn b_compares_two_settings_side_by_side_at_equal_time() {
+    use penumbra::driver::Lane;
+    let path = scene_file("compare", &SCENE.replace("samples = 6", "samples = 8"));
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.frame().is_some_and(|f| f.stats.passes == 8));
+    h.key_press(egui::Key::B);
+    h.step();
+    assert!(h.state().comparing());
+    assert_eq!(h.state().edited_side(), Lane::B, "the controls edit B");
+    // B gets a smaller light; A keeps the file's. Both render again from pass 0.
+    h.get_by_role_and_label(Role::Slider, "Light 1 radius")
+        .set_value_accesskit(0.1);
+    h.step();
+    assert_eq!(h.state().side_settings(Lane::A).unwrap().light_radii, [0.5]);
+    assert_eq!(h.state().side_settings(Lane::B).unwrap().light_radii, [0.1]);
+    let b_generation = h.state().generation();
+    step_until(&mut h, |a| {
+        let done = |l| a.side_frame(l).is_some_and(|f| f.stats.passes == 8);
+        done(Lane::A) && done(Lane::B) && a.frame().unwrap().generation == b_generation
+    });
+    let (a, b) = (
+        h.state().side_frame(Lane::A).unwrap(),
+        h.state().side_frame(Lane::B).unwrap(),
+    );
+    assert_ne!(a.linear, b.linear, "the sides render their own settings");
+    // Each side has its own line in the status and its own curve in the chart.
+    h.get_by_label_contains("A: pass 8 / 8");
+    h.get_by_label_contains("B: pass 8 / 8");
+    assert_eq!(h.state().chart().current_points(), 7);
+    // The pointer over the right half inspects B, over the left half A.
+    h.hover_at(egui::pos2(900.0, 330.0));
+    h.step();
+    h.step();
+    h.get_by_label_contains("B: pixel (");
+    // D shows the difference with its RMS; X edits A again; B ends the comparison.
+    h.key_press(egui::Key::D);
+    h.step();
+    assert!(h.state().shows_difference());
+    h.get_by_label_contains("difference A − B: RMS ");
+    h.key_press(egui::Key::X);
+    h.step();
+    assert_eq!(h.state().edited_side(), Lane::A);
+    assert_eq!(h.state().settings.light_radii, [0.5]);
+    h.get_by_label("A/B compare").click();
+    h.step();
+    assert!(!h.state().comparing() && !h.state().shows_difference());
+    assert!(h.state().side_frame(Lane::B).is_none());
+    assert_eq!(h.state().edited_side(), Lane::A);
+}
+
+#[test]
+fn the_divider_follows_a_drag_and_stays_on_the_image() {
+    let path = scene_file("divider", SCENE);
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.frame().is_some_and(|f| f.stats.passes == 6));
+    h.state_mut().toggle_compare();
+    step_until(&mut h, |a| {
+        a.side_frame(penumbra::driver::Lane::B)
+            .is_some_and(|f| !f.preview)
+    });
+    assert_eq!(h.state().divider(), 0.5);
+    let drag = |h: &mut Harness<'static, Previewer>, by: f32| {
+        let from = h.get_by_label("A/B divider").rect().center();
+        h.hover_at(from);
+        h.step();
+        h.drag_at(from);
+        h.step();
+        for i in 1..=4 {
+            h.hover_at(from + egui::vec2(by * i as f32 / 4.0, 0.0));
+            h.step();
+        }
+        h.drop_at(from + egui::vec2(by, 0.0));
+        h.step();
+    };
+    let generation = h.state().generation();
+    drag(&mut h, -100.0);
+    let moved = h.state().divider();
+    assert!(moved < 0.45 && moved > 0.05, "divider at {moved}");
+    assert_eq!(
+        h.state().generation(),
+        generation,
+        "moving the divider restarts nothing"
+    );
+    assert!(
+        h.state().settings.focus_distance
+            == h.state()
+                .side_settings(penumbra::driver::Lane::A)
+                .unwrap()
+                .focus_distance,
+        "nor focuses"
+    );
+    // Far past the image's left edge, it stops at the edge.
+    drag(&mut h, -2000.0);
+    assert_eq!(h.state().divider(), 0.0);
+}

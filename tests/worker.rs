@@ -3,7 +3,7 @@
 
 mod common;
 use penumbra::bvh::Bvh;
-use penumbra::driver::{Frame, Job, Worker};
+use penumbra::driver::{Frame, Job, Lane, Worker};
 use penumbra::render::RenderSession;
 use penumbra::scene::Scene;
 use std::sync::Arc;
@@ -22,6 +22,7 @@ fn slow_scene(radius: f32, samples: u32) -> Scene {
 fn job(generation: u64, scene: Scene, bvh: &Arc<Bvh>) -> Job {
     Job {
         generation,
+        lane: Lane::A,
         scene,
         bvh: Some(Arc::clone(bvh)),
         exposure: 1.0,
@@ -31,9 +32,14 @@ fn job(generation: u64, scene: Scene, bvh: &Arc<Bvh>) -> Job {
 
 /// Waits (up to 20 s) for a frame satisfying `done`, returning it.
 fn wait_for(worker: &Worker, done: impl Fn(&Frame) -> bool) -> Frame {
+    wait_in(worker, Lane::A, done)
+}
+
+/// The same for a frame of `lane`.
+fn wait_in(worker: &Worker, lane: Lane, done: impl Fn(&Frame) -> bool) -> Frame {
     let start = Instant::now();
     loop {
-        if let Some(f) = worker.take_frame() {
+        if let Some(f) = worker.take_frame(lane) {
             if done(&f) {
                 return f;
             }
@@ -85,10 +91,10 @@ fn pause_stops_the_pass_count_and_resume_continues() {
     wait_for(&worker, |f| f.stats.passes >= 2);
     worker.set_paused(true);
     std::thread::sleep(Duration::from_millis(200));
-    let _ = worker.take_frame(); // the pass that may have finished as the pause came in
+    let _ = worker.take_frame(Lane::A); // the pass that may have finished as the pause came in
     std::thread::sleep(Duration::from_millis(400));
     assert!(
-        worker.take_frame().is_none(),
+        worker.take_frame(Lane::A).is_none(),
         "no pass may finish while paused"
     );
     assert!(!worker.is_busy());
@@ -108,7 +114,7 @@ fn a_thousand_rapid_changes_neither_deadlock_nor_leak() {
         worker.start(job(generation, s, &bvh));
         if generation % 100 == 0 {
             worker.set_paused(generation % 200 == 0);
-            worker.set_exposure(generation as f32 / 1000.0);
+            worker.set_exposure(Lane::A, generation as f32 / 1000.0);
         }
     }
     worker.set_paused(false);
@@ -116,7 +122,7 @@ fn a_thousand_rapid_changes_neither_deadlock_nor_leak() {
     assert_eq!(last.target, 2);
     drop(last);
     assert!(
-        worker.take_frame().is_none(),
+        worker.take_frame(Lane::A).is_none(),
         "nothing newer than the last pass"
     );
     // Only the test and the finished session hold the hierarchy: no job was left behind.
@@ -136,7 +142,7 @@ fn raising_the_target_continues_instead_of_restarting() {
     let worker = Worker::spawn(2, || {});
     worker.start(job(1, scene, &bvh));
     wait_for(&worker, |f| f.stats.passes == 3);
-    worker.set_target(6);
+    worker.set_target(Lane::A, 6);
     let f = wait_for(&worker, |f| f.stats.passes == 6);
     assert_eq!((f.generation, f.target), (1, 6));
 }
@@ -228,4 +234,71 @@ fn an_error_goal_stops_the_render_once_the_estimate_meets_it() {
     // A lower goal carries on from there.
     s.set_error_goal(Some(0.03));
     assert!(!s.is_done());
+}
+
+#[test]
+fn two_lanes_interleave_at_equal_time_and_each_matches_its_own_render() {
+    // A with a large light, B with a small one (B's passes cost about the same): both
+    // render in turns, the one with less time so far first, so when both are done their
+    // times differ by about a pass, and each image is its own clean render bit for bit.
+    let (a, b) = (slow_scene(0.8, 6), slow_scene(0.1, 6));
+    let bvh = Arc::new(Bvh::build(&a.primitives, a.camera.shutter));
+    let worker = Worker::spawn(2, || {});
+    worker.start(job(1, a.clone(), &bvh));
+    worker.start(Job {
+        lane: Lane::B,
+        ..job(2, b.clone(), &bvh)
+    });
+    // Halfway, neither side is far ahead: the lane behind in time always goes first.
+    let half = wait_in(&worker, Lane::A, |f| f.stats.passes >= 3);
+    let b_half = wait_in(&worker, Lane::B, |f| f.stats.passes >= 2);
+    assert!(
+        b_half.stats.passes <= half.stats.passes + 2,
+        "B {} passes while A had {}",
+        b_half.stats.passes,
+        half.stats.passes
+    );
+    let fa = wait_in(&worker, Lane::A, |f| f.stats.passes == 6);
+    let fb = wait_in(&worker, Lane::B, |f| f.stats.passes == 6);
+    assert_eq!(
+        (fa.lane, fa.generation, fb.lane, fb.generation),
+        (Lane::A, 1, Lane::B, 2)
+    );
+    for (frame, scene) in [(&fa, a), (&fb, b)] {
+        let mut clean = RenderSession::with_bvh(scene, Arc::clone(&bvh)).unwrap();
+        while !clean.is_done() {
+            clean.run_pass(&|| false).unwrap();
+        }
+        assert_eq!(bits(&frame.linear), bits(&clean.film().resolve()));
+    }
+    assert_ne!(bits(&fa.linear), bits(&fb.linear), "the sides differ");
+    // Stopping B leaves A alone and hands over nothing more from B.
+    worker.stop(Lane::B);
+    worker.set_target(Lane::A, 7);
+    wait_in(&worker, Lane::A, |f| f.stats.passes == 7);
+    assert!(worker.take_frame(Lane::B).is_none());
+}
+
+#[test]
+fn the_lane_behind_in_render_time_renders_next() {
+    // B starts after A has rendered 4 passes: B then runs alone until its time catches up,
+    // so A gains at most a pass or two while B renders its first 4.
+    let (a, b) = (slow_scene(0.8, 10_000), slow_scene(0.8, 10_000));
+    let bvh = Arc::new(Bvh::build(&a.primitives, a.camera.shutter));
+    let worker = Worker::spawn(2, || {});
+    worker.start(job(1, a, &bvh));
+    let before = wait_in(&worker, Lane::A, |f| f.stats.passes >= 4);
+    worker.start(Job {
+        lane: Lane::B,
+        ..job(2, b, &bvh)
+    });
+    wait_in(&worker, Lane::B, |f| f.stats.passes >= 4);
+    worker.set_paused(true);
+    // The history is shared with the session and holds every pass, published or not.
+    let after = before.history.records().len() as u32;
+    assert!(
+        after <= before.stats.passes + 2,
+        "A went from {} to {after} passes while B caught up",
+        before.stats.passes,
+    );
 }

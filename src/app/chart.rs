@@ -79,8 +79,9 @@ impl ErrorChart {
         self.current.as_ref().map_or(0, |c| c.points.len())
     }
 
-    /// Draws the chart.
-    pub fn show(&self, ui: &mut egui::Ui) {
+    /// Draws the chart, the current curve named `name`; `beside` adds another chart's
+    /// current curve (the other side of an A/B comparison) under its own name.
+    pub fn show(&self, ui: &mut egui::Ui, name: &str, beside: Option<(&str, &ErrorChart)>) {
         let power = |v: f64| format!("{:.3}", 10f64.powf(v));
         let percent = |v: f64| format!("{:.2}%", 100.0 * 10f64.powf(v));
         Plot::new("error against time")
@@ -108,9 +109,12 @@ impl ErrorChart {
                     let line = Line::new(label.clone(), PlotPoints::from(c.points.clone()));
                     plot.line(line.style(LineStyle::dashed_loose()));
                 }
-                if let Some(c) = &self.current {
-                    let line = Line::new("now", PlotPoints::from(c.points.clone()));
-                    plot.line(line.width(2.0));
+                let currents = [Some((name, self)), beside].into_iter().flatten();
+                for (name, chart) in currents {
+                    if let Some(c) = &chart.current {
+                        let line = Line::new(name, PlotPoints::from(c.points.clone()));
+                        plot.line(line.width(2.0));
+                    }
                 }
             });
     }

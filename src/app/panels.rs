@@ -4,7 +4,7 @@
 //! Every control writes straight into the `Settings` value it is given; the caller compares
 //! before and after and decides whether the change restarts the render.
 
-use crate::driver::Frame;
+use crate::driver::{Frame, Lane};
 use crate::ranges::{Bound, Count};
 use crate::sampling::SamplerKind;
 use crate::scene::Scene;
@@ -35,6 +35,12 @@ pub struct Actions {
     pub help: bool,
     /// Show the error heat map instead of the image, or back.
     pub error_map: bool,
+    /// Start or end an A/B comparison.
+    pub compare: bool,
+    /// Make the controls edit the other side of the comparison.
+    pub switch_side: bool,
+    /// Show the difference of the two sides, or the sides again.
+    pub difference: bool,
 }
 
 impl Actions {
@@ -51,6 +57,9 @@ impl Actions {
             open_recent: self.open_recent.or(b.open_recent),
             help: self.help || b.help,
             error_map: self.error_map || b.error_map,
+            compare: self.compare || b.compare,
+            switch_side: self.switch_side || b.switch_side,
+            difference: self.difference || b.difference,
         }
     }
 }
@@ -74,12 +83,13 @@ pub fn open_buttons(ui: &mut egui::Ui, recent: &[std::path::PathBuf], label: &st
     actions
 }
 
-/// Draws the file and render controls for `scene` into `ui`, editing `settings`.
+/// Draws the file and render controls for `scene` into `ui`, editing `settings` (in an
+/// A/B comparison, `comparing` names the side they edit).
 pub fn controls(
     ui: &mut egui::Ui,
     settings: &mut Settings,
     scene: &Scene,
-    (paused, recent): (bool, &[std::path::PathBuf]),
+    (paused, recent, comparing): (bool, &[std::path::PathBuf], Option<Lane>),
 ) -> Actions {
     let mut actions = Actions::default();
     ui.horizontal(|ui| {
@@ -106,7 +116,24 @@ pub fn controls(
             .button("Error map")
             .on_hover_text("E: each pixel's estimated error as false colour (bright = 3x the image's RMSE), or the image again")
             .clicked();
+        actions.compare = ui
+            .selectable_label(comparing.is_some(), "A/B compare")
+            .on_hover_text("B: render a second side with settings of its own beside this one, at equal time; again to end it")
+            .clicked();
     });
+    if let Some(edited) = comparing {
+        ui.horizontal(|ui| {
+            ui.label("Controls edit");
+            for lane in Lane::ALL {
+                let chosen = ui.selectable_label(edited == lane, lane.name()).on_hover_text("X");
+                actions.switch_side |= chosen.clicked() && edited != lane;
+            }
+            actions.difference = ui
+                .button("Difference")
+                .on_hover_text("D: |A − B| per pixel as false colour (bright = 3x the noise of both), or the sides again")
+                .clicked();
+        });
+    }
     ui.separator();
     // Sliders take the panel's width, less room for their labels.
     ui.spacing_mut().slider_width = (ui.available_width() - 190.0).max(80.0);
@@ -202,7 +229,8 @@ pub fn controls(
         let reach = (light.center - scene.camera.eye).length();
         let max = (2.0 * light.radius).max(0.1 * reach).max(1e-3);
         let r = ui.add(
-            slider(&mut settings.light_radii[i], 0.0..=max).text(format!("Light {} radius", i + 1)),
+            slider(&mut settings.light_radii[i], 0.0..=max)
+                .text(format!("Light {} radius", scene.light_names[i])),
         );
         reset(ui, r, &mut settings.light_radii[i], file.light_radii[i]);
     }

@@ -9,7 +9,7 @@ type Set = fn(&mut Actions);
 
 /// Every shortcut: modifiers, key, how the help names it, what it does, and whether it is a
 /// plain key (which a text field with focus takes for itself).
-const TABLE: [(Modifiers, Key, &str, &str, Set, bool); 9] = [
+const TABLE: [(Modifiers, Key, &str, &str, Set, bool); 12] = [
     (
         Modifiers::COMMAND,
         Key::O,
@@ -77,6 +77,30 @@ const TABLE: [(Modifiers, Key, &str, &str, Set, bool); 9] = [
     ),
     (
         Modifiers::NONE,
+        Key::B,
+        "B",
+        "start or end an A/B comparison",
+        |a| a.compare = true,
+        true,
+    ),
+    (
+        Modifiers::NONE,
+        Key::X,
+        "X",
+        "in a comparison, edit the other side",
+        |a| a.switch_side = true,
+        true,
+    ),
+    (
+        Modifiers::NONE,
+        Key::D,
+        "D",
+        "in a comparison, the difference of A and B, or the sides",
+        |a| a.difference = true,
+        true,
+    ),
+    (
+        Modifiers::NONE,
         Key::F1,
         "F1",
         "show or hide these shortcuts",
@@ -116,6 +140,7 @@ pub fn help_window(ctx: &egui::Context, open: &mut bool) {
                     ("Enter", "apply a typed value"),
                     ("wheel", "zoom around the cursor"),
                     ("drag", "pan"),
+                    ("drag the divider", "move the line between A and B"),
                     ("click", "focus on the surface under the cursor"),
                     (
                         "double-click a slider",

@@ -1,12 +1,17 @@
 //! The previewer's state and its behaviour: which scene is open, what the controls say,
 //! what the worker is rendering, and the newest image; opening, reloading on change,
-//! restarting only when the image's meaning changes, and saving snapshots.
+//! restarting only when the image's meaning changes, and saving snapshots; and the A/B
+//! comparison, two renders of the scene side by side with settings of their own.
+//!
+//! A comparison keeps two [`Side`]s; the one the controls edit is always `side` (with
+//! `settings`), the other waits in `other`, and switching sides swaps the two, so every
+//! behaviour of one render serves either side unchanged.
 
 use super::dialogs::{self, Answer, PathDialog, Purpose};
 use super::panels::{self, Actions};
 use super::view::ImageView;
 use crate::bvh::Bvh;
-use crate::driver::{Frame, Job, Worker};
+use crate::driver::{Frame, Job, Lane, Worker};
 use crate::math::Point2;
 use crate::output::{render_metadata, write_image, Image};
 use crate::scene::{self, Scene, SceneError};
@@ -100,6 +105,42 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// One render on display: the settings it runs with, its lane in the worker, the newest
+/// frame and texture, and its chart.
+struct Side {
+    lane: Lane,
+    running: Option<Settings>,
+    /// The generation of the job this side last started.
+    generation: u64,
+    frame: Option<Frame>,
+    texture: Option<TextureHandle>,
+    restart_at: Option<Instant>,
+    first_image: Option<Duration>,
+    /// Error against time, for this render and the last few before it.
+    chart: super::chart::ErrorChart,
+}
+
+impl Side {
+    fn new(lane: Lane) -> Self {
+        Self {
+            lane,
+            running: None,
+            generation: 0,
+            frame: None,
+            texture: None,
+            restart_at: None,
+            first_image: None,
+            chart: Default::default(),
+        }
+    }
+}
+
+/// The side of a comparison the controls do not edit now, with its settings.
+struct Other {
+    settings: Settings,
+    side: Side,
+}
+
 /// The previewer.
 pub struct Previewer {
     scene_path: Option<PathBuf>,
@@ -107,20 +148,25 @@ pub struct Previewer {
     bvh: Option<Arc<Bvh>>,
     /// The shutter interval of the last job: the one `bvh` bounds moving primitives over.
     bvh_shutter: [f32; 2],
-    /// The controls' values.
+    /// The controls' values (in a comparison, those of the side they edit).
     pub settings: Settings,
-    running: Option<Settings>,
+    /// The render the controls drive.
+    side: Side,
+    /// The other side of an A/B comparison, while one is on.
+    other: Option<Other>,
+    /// Where the A/B divider stands, as a fraction of the image's width from the left.
+    divider: f32,
+    /// Whether the view shows the difference of the two sides.
+    difference: bool,
+    difference_texture: Option<TextureHandle>,
+    /// The generation of the newest job started, on either side.
     generation: u64,
     worker: Worker,
     repaint: Arc<OnceLock<egui::Context>>,
-    frame: Option<Frame>,
-    texture: Option<TextureHandle>,
     error: Option<String>,
     notice: Option<String>,
     watcher: Watcher,
     view: ImageView,
-    restart_at: Option<Instant>,
-    first_image: Option<Duration>,
     /// Smoothed CPU time per UI frame, ms: eframe's measure of its whole frame (layout and
     /// tessellation included) when in a window, else this code's own part.
     ui_ms: f32,
@@ -143,8 +189,6 @@ pub struct Previewer {
     help: bool,
     /// Whether the view shows the error heat map.
     error_map: bool,
-    /// Error against time, for this render and the last few before it.
-    chart: super::chart::ErrorChart,
     /// Scene files opened, newest first, and the file that keeps them, if any.
     recent: Vec<PathBuf>,
     recent_file: Option<PathBuf>,
@@ -181,18 +225,18 @@ impl Previewer {
             bvh: None,
             bvh_shutter: [0.0; 2],
             settings: Settings::from_scene(&empty_scene()),
-            running: None,
+            side: Side::new(Lane::A),
+            other: None,
+            divider: 0.5,
+            difference: false,
+            difference_texture: None,
             generation: 0,
             worker,
             repaint,
-            frame: None,
-            texture: None,
             error: None,
             notice: None,
             watcher,
             view: ImageView::default(),
-            restart_at: None,
-            first_image: None,
             ui_ms: 0.0,
             frames: (0, None),
             frame_cpu_ms: None,
@@ -205,7 +249,6 @@ impl Previewer {
             inspected: None,
             help: false,
             error_map: false,
-            chart: Default::default(),
             recent: Vec::new(),
             recent_file: None,
         }
@@ -325,9 +368,9 @@ impl Previewer {
         self.generation
     }
 
-    /// The newest image shown, if any.
+    /// The newest image shown (in a comparison, the edited side's), if any.
     pub fn frame(&self) -> Option<&Frame> {
-        self.frame.as_ref()
+        self.side.frame.as_ref()
     }
 
     /// The scene error on display, if the last load failed.
@@ -410,6 +453,10 @@ impl Previewer {
                     (Some(old), true) => self.settings.rebase(old, &scene),
                     _ => Settings::from_scene(&scene),
                 };
+                match (&self.base, &mut self.other, same_file) {
+                    (Some(old), Some(o), true) => o.settings = o.settings.rebase(old, &scene),
+                    _ => self.end_compare(),
+                }
                 let mut notices: Vec<String> = scene.warnings.clone();
                 if let Some(r) = self.restoring.take().filter(|r| r.scene == path) {
                     notices.insert(0, self.restore(&r, &scene));
@@ -436,6 +483,7 @@ impl Previewer {
                     ctx.send_viewport_cmd(egui::ViewportCommand::Title(title));
                 }
                 self.restart();
+                self.with_other(Self::restart);
             }
             Err(e) => {
                 self.error = Some(e.to_string());
@@ -483,14 +531,16 @@ impl Previewer {
         self.generation += 1;
         self.worker.start(Job {
             generation: self.generation,
+            lane: self.side.lane,
             scene,
             bvh,
             exposure: self.settings.exposure(),
             error_goal: self.settings.error_goal(),
         });
-        self.running = Some(self.settings.clone());
-        self.restart_at = Some(Instant::now());
-        self.first_image = None;
+        self.side.generation = self.generation;
+        self.side.running = Some(self.settings.clone());
+        self.side.restart_at = Some(Instant::now());
+        self.side.first_image = None;
     }
 
     /// Tells the worker what changed in the settings since the render started: a restart
@@ -498,23 +548,24 @@ impl Previewer {
     pub fn settings_changed(&mut self) {
         let Some(base) = &self.base else { return };
         self.settings = self.settings.clamped(base);
-        let Some(running) = self.running.clone() else {
+        let Some(running) = self.side.running.clone() else {
             return;
         };
         if running.restart_needed(&self.settings) {
             self.restart();
             return;
         }
+        let lane = self.side.lane;
         if running.samples != self.settings.samples {
-            self.worker.set_target(self.settings.samples);
+            self.worker.set_target(lane, self.settings.samples);
         }
         if running.error_goal_percent != self.settings.error_goal_percent {
-            self.worker.set_error_goal(self.settings.error_goal());
+            self.worker.set_error_goal(lane, self.settings.error_goal());
         }
         if running.exposure_stops != self.settings.exposure_stops {
-            self.worker.set_exposure(self.settings.exposure());
+            self.worker.set_exposure(lane, self.settings.exposure());
         }
-        self.running = Some(self.settings.clone());
+        self.side.running = Some(self.settings.clone());
     }
 
     /// Whether the render is paused.
@@ -530,7 +581,7 @@ impl Previewer {
     /// Writes the image on display to `path` as PNG (or EXR/PFM by extension, unexposed),
     /// with everything needed to reproduce it in text chunks.
     pub fn save_snapshot(&self, path: &Path) -> Result<(), String> {
-        let (Some(frame), Some(base)) = (&self.frame, &self.base) else {
+        let (Some(frame), Some(base)) = (&self.side.frame, &self.base) else {
             return Err("nothing rendered yet".into());
         };
         if frame.preview {
@@ -548,7 +599,7 @@ impl Previewer {
             &scene,
             scene_file,
             &frame.stats,
-            self.running.as_ref().unwrap_or(&self.settings),
+            self.side.running.as_ref().unwrap_or(&self.settings),
         );
         write_image(path, image, &meta)
     }
@@ -573,7 +624,7 @@ impl Previewer {
     /// Saves the image on display to [`Self::quick_save_path`] (making the folder) and
     /// says where, or why not, in the notice.
     pub fn quick_save(&mut self) {
-        if self.frame.is_none() {
+        if self.side.frame.is_none() {
             self.notice = Some("nothing rendered yet".into());
             return;
         }
@@ -582,8 +633,9 @@ impl Previewer {
         let saved = std::fs::create_dir_all(folder)
             .map_err(|e| format!("{}: cannot make the folder: {e}", folder.display()))
             .and_then(|()| self.save_snapshot(&path));
+        let side = self.lane_prefix(self.side.lane);
         self.notice = Some(match saved {
-            Ok(()) => format!("saved {}", path.display()),
+            Ok(()) => format!("saved {side}{}", path.display()),
             Err(e) => e,
         });
     }
@@ -596,7 +648,7 @@ impl Previewer {
     /// The default snapshot name: scene name and sample count.
     pub fn default_snapshot_name(&self) -> String {
         let name = self.base.as_ref().map_or("penumbra", |s| s.name.as_str());
-        let passes = self.frame.as_ref().map_or(0, |f| f.stats.passes);
+        let passes = self.side.frame.as_ref().map_or(0, |f| f.stats.passes);
         format!("{name}-{passes}spp.png")
     }
 
@@ -607,10 +659,10 @@ impl Previewer {
         if let Some(e) = self.worker.take_error() {
             self.error = Some(e);
         }
-        if let Some(frame) = self.worker.take_frame() {
-            if frame.generation == self.generation {
-                self.show_frame(ctx, frame);
-            }
+        self.take_frame(ctx);
+        self.with_other(|p| p.take_frame(ctx));
+        if self.difference {
+            self.upload_difference(ctx);
         }
         if let Some(path) = self.watcher.take_change() {
             self.open(&path);
@@ -618,17 +670,29 @@ impl Previewer {
         self.run_snapshot_plan(ctx);
     }
 
+    /// Shows the newest frame of the edited side's job, if the worker has one.
+    fn take_frame(&mut self, ctx: &egui::Context) {
+        let side = &self.side;
+        if let Some(frame) = self
+            .worker
+            .take_frame(side.lane)
+            .filter(|f| f.generation == side.generation)
+        {
+            self.show_frame(ctx, frame);
+        }
+    }
+
     fn show_frame(&mut self, ctx: &egui::Context, frame: Frame) {
         if self.bvh.is_none() {
             self.bvh = Some(Arc::clone(&frame.bvh));
         }
-        if self.first_image.is_none() {
-            self.first_image = self.restart_at.map(|t| t.elapsed());
+        if self.side.first_image.is_none() {
+            self.side.first_image = self.side.restart_at.map(|t| t.elapsed());
             if timing() {
                 eprintln!(
                     "penumbra: generation {}: first image after {:.1} ms at {}x{}; UI {:.2} ms/frame",
                     frame.generation,
-                    self.first_image.unwrap_or_default().as_secs_f64() * 1000.0,
+                    self.side.first_image.unwrap_or_default().as_secs_f64() * 1000.0,
                     frame.width,
                     frame.height,
                     self.ui_ms
@@ -636,9 +700,9 @@ impl Previewer {
             }
         }
         self.upload(ctx, &frame);
-        self.chart
-            .update(&frame, self.running.as_ref().unwrap_or(&self.settings));
-        self.frame = Some(frame);
+        let settings = self.side.running.as_ref().unwrap_or(&self.settings);
+        self.side.chart.update(&frame, settings);
+        self.side.frame = Some(frame);
     }
 
     /// Puts `frame` on the texture: the image, or its error heat map.
@@ -656,15 +720,7 @@ impl Previewer {
             }
             _ => egui::ColorImage::from_rgb(size, &frame.srgb),
         };
-        // Magnified, pixels stay sharp squares, as an image inspector shows them.
-        let options = TextureOptions {
-            magnification: egui::TextureFilter::Nearest,
-            ..TextureOptions::LINEAR
-        };
-        match &mut self.texture {
-            Some(t) => t.set(image, options),
-            None => self.texture = Some(ctx.load_texture("render", image, options)),
-        }
+        set_texture(ctx, &mut self.side.texture, image);
     }
 
     /// Whether the view shows the per-pixel error heat map instead of the image.
@@ -675,20 +731,156 @@ impl Previewer {
     /// Shows the error heat map instead of the image, or back.
     pub fn toggle_error_map(&mut self) {
         self.error_map = !self.error_map;
-        if let (Some(frame), Some(ctx)) = (self.frame.take(), self.repaint.get().cloned()) {
+        self.reupload();
+        self.with_other(Self::reupload);
+    }
+
+    /// Puts the frame on display on the texture again, as the view mode now asks.
+    fn reupload(&mut self) {
+        if let (Some(frame), Some(ctx)) = (self.side.frame.take(), self.repaint.get().cloned()) {
             self.upload(&ctx, &frame);
-            self.frame = Some(frame);
+            self.side.frame = Some(frame);
         }
     }
 
-    /// The live chart's curves.
+    /// The live chart's curves (in a comparison, the edited side's).
     pub fn chart(&self) -> &super::chart::ErrorChart {
-        &self.chart
+        &self.side.chart
+    }
+
+    /// Runs `f` on the other side of the comparison as if it were the edited one; nothing
+    /// without a comparison.
+    fn with_other(&mut self, f: impl FnOnce(&mut Self)) {
+        if self.other.is_some() {
+            self.swap_sides();
+            f(self);
+            self.swap_sides();
+        }
+    }
+
+    fn swap_sides(&mut self) {
+        if let Some(o) = &mut self.other {
+            std::mem::swap(&mut self.settings, &mut o.settings);
+            std::mem::swap(&mut self.side, &mut o.side);
+        }
+    }
+
+    /// Whether an A/B comparison is on.
+    pub fn comparing(&self) -> bool {
+        self.other.is_some()
+    }
+
+    /// The side the controls edit: always A outside a comparison.
+    pub fn edited_side(&self) -> Lane {
+        self.side.lane
+    }
+
+    /// The newest frame of `lane`'s side, if it has one.
+    pub fn side_frame(&self, lane: Lane) -> Option<&Frame> {
+        self.side_of(lane).and_then(|s| s.frame.as_ref())
+    }
+
+    /// The settings of `lane`'s side, if it is on.
+    pub fn side_settings(&self, lane: Lane) -> Option<&Settings> {
+        match &self.other {
+            _ if self.side.lane == lane => Some(&self.settings),
+            Some(o) if o.side.lane == lane => Some(&o.settings),
+            _ => None,
+        }
+    }
+
+    fn side_of(&self, lane: Lane) -> Option<&Side> {
+        match &self.other {
+            _ if self.side.lane == lane => Some(&self.side),
+            Some(o) if o.side.lane == lane => Some(&o.side),
+            _ => None,
+        }
+    }
+
+    /// Starts an A/B comparison (B a copy of A, the controls then editing B, both sides
+    /// rendering again from pass 0 at equal time), or ends one, keeping A.
+    pub fn toggle_compare(&mut self) {
+        if self.other.is_some() {
+            return self.end_compare();
+        }
+        if self.base.is_none() {
+            return;
+        }
+        self.other = Some(Other {
+            settings: self.settings.clone(),
+            side: Side::new(Lane::B),
+        });
+        self.restart();
+        self.swap_sides();
+        self.restart();
+        self.notice =
+            Some("comparing: the controls now edit B (X switches to A); drag the divider".into());
+    }
+
+    fn end_compare(&mut self) {
+        if self.side.lane == Lane::B {
+            self.swap_sides();
+        }
+        if self.other.take().is_some() {
+            self.worker.stop(Lane::B);
+            self.difference = false;
+            self.reupload();
+        }
+    }
+
+    /// In a comparison, makes the controls edit the other side.
+    pub fn switch_side(&mut self) {
+        if self.other.is_some() {
+            self.swap_sides();
+            self.notice = Some(format!("the controls edit {}", self.side.lane.name()));
+        }
+    }
+
+    /// Where the A/B divider stands, as a fraction of the image's width.
+    pub fn divider(&self) -> f32 {
+        self.divider
+    }
+
+    /// Whether the view shows the difference of the two sides.
+    pub fn shows_difference(&self) -> bool {
+        self.difference
+    }
+
+    /// Shows the difference of the two sides of a comparison instead of them, or back.
+    pub fn toggle_difference(&mut self) {
+        self.difference = self.other.is_some() && !self.difference;
+    }
+
+    /// Puts the difference of the two sides' newest frames on its texture: per pixel, the
+    /// length of the RGB difference over three times the two sides' estimated RMSE
+    /// together, so noise alone stays dark and a real difference glows.
+    fn upload_difference(&mut self, ctx: &egui::Context) {
+        let Some((a, b)) = self.side_pair() else {
+            return;
+        };
+        let Some(scale) = difference_scale(a, b) else {
+            return;
+        };
+        let size = [a.width as usize, a.height as usize];
+        let rgb: Vec<u8> = a
+            .linear
+            .iter()
+            .zip(&b.linear)
+            .flat_map(|(p, q)| heat((*p - *q).length() * scale))
+            .collect();
+        let image = egui::ColorImage::from_rgb(size, &rgb);
+        set_texture(ctx, &mut self.difference_texture, image);
+    }
+
+    /// The newest frames of A and B, in that order, while both have one.
+    fn side_pair(&self) -> Option<(&Frame, &Frame)> {
+        Some((self.side_frame(Lane::A)?, self.side_frame(Lane::B)?))
     }
 
     fn run_snapshot_plan(&mut self, ctx: &egui::Context) {
         let Some(plan) = &self.snapshot else { return };
         let done = self
+            .side
             .frame
             .as_ref()
             .is_some_and(|f| f.stats.passes >= plan.after.min(f.target));
@@ -772,14 +964,16 @@ impl Previewer {
         if let Some(base) = self.base.clone() {
             let before = self.settings.clone();
             let paused = self.worker.is_paused();
-            actions = panels::controls(ui, &mut self.settings, &base, (paused, &self.recent));
+            let comparing = self.other.as_ref().map(|_| self.side.lane);
+            let context = (paused, self.recent.as_slice(), comparing);
+            actions = panels::controls(ui, &mut self.settings, &base, context);
             if self.settings != before {
                 self.settings_changed();
             }
             ui.separator();
             egui::CollapsingHeader::new("Error against time")
                 .default_open(true)
-                .show(ui, |ui| self.chart.show(ui));
+                .show(ui, |ui| self.chart_ui(ui));
         } else {
             ui.horizontal(|ui| actions = panels::open_buttons(ui, &self.recent, "Open a scene…"));
             ui.label(
@@ -789,38 +983,34 @@ impl Previewer {
         actions
     }
 
-    fn status_ui(&self, ui: &mut egui::Ui) {
-        if let Some(frame) = &self.frame {
-            ui.label(panels::status_text(frame, self.worker.is_paused()));
-            if self.worker.is_paused() && frame.generation != self.generation {
-                ui.label("paused: the image shows the settings before the last change");
+    fn chart_ui(&self, ui: &mut egui::Ui) {
+        match &self.other {
+            Some(o) => {
+                let (edited, other) = (self.side.lane.name(), o.side.lane.name());
+                self.side
+                    .chart
+                    .show(ui, edited, Some((other, &o.side.chart)));
             }
-            let rmse = frame.estimated_rmse.map_or(String::new(), |e| {
-                let relative = frame
-                    .relative_error
-                    .map_or(String::new(), |r| format!(" ({:.2}%)", 100.0 * r));
-                format!(" · est. RMSE {e:.4}{relative}")
-            });
-            let goal = frame.error_goal.map_or(String::new(), |(g, reached)| {
-                let when = reached.map_or("not yet".to_string(), |t| {
-                    format!("reached after {:.1} s", t.as_secs_f64())
-                });
-                format!(" · goal {:.2}%: {when}", 100.0 * g)
-            });
-            let first = self.first_image.map_or(String::new(), |d| {
-                format!("first image {} ms · ", d.as_millis())
-            });
-            let zoom = self.view.shown_zoom() * 100.0;
-            let (w, h) = frame.full_size;
-            let preview = if frame.preview {
-                format!(" (preview {}×{})", frame.width, frame.height)
-            } else {
-                String::new()
+            None => self.side.chart.show(ui, "now", None),
+        }
+    }
+
+    fn status_ui(&self, ui: &mut egui::Ui) {
+        for lane in Lane::ALL {
+            let Some(side) = self.side_of(lane) else {
+                continue;
             };
+            self.side_status(ui, side, &self.lane_prefix(lane));
+        }
+        if self.side.frame.is_some() {
             ui.label(format!(
-                "{w}×{h}{preview}{rmse}{goal} · {first}UI {:.1} ms/frame · zoom {zoom:.0}% · F1: shortcuts",
-                self.ui_ms
+                "UI {:.1} ms/frame · zoom {:.0}% · F1: shortcuts",
+                self.ui_ms,
+                self.view.shown_zoom() * 100.0
             ));
+        }
+        if let Some(text) = self.difference_status() {
+            ui.label(text);
         }
         if let Some(p) = &self.inspected {
             ui.label(p.clone());
@@ -833,20 +1023,105 @@ impl Previewer {
         }
     }
 
+    /// The status of one side, its lines starting with `name`.
+    fn side_status(&self, ui: &mut egui::Ui, side: &Side, name: &str) {
+        let Some(frame) = &side.frame else { return };
+        let paused = self.worker.is_paused();
+        let text = panels::status_text(frame, paused).replace('\n', &format!("\n{name}"));
+        ui.label(format!("{name}{text}"));
+        if paused && frame.generation != side.generation {
+            ui.label(format!(
+                "{name}paused: the image shows the settings before the last change"
+            ));
+        }
+        let rmse = frame.estimated_rmse.map_or(String::new(), |e| {
+            let relative = frame
+                .relative_error
+                .map_or(String::new(), |r| format!(" ({:.2}%)", 100.0 * r));
+            format!(" · est. RMSE {e:.4}{relative}")
+        });
+        let goal = frame.error_goal.map_or(String::new(), |(g, reached)| {
+            let when = reached.map_or("not yet".to_string(), |t| {
+                format!("reached after {:.1} s", t.as_secs_f64())
+            });
+            format!(" · goal {:.2}%: {when}", 100.0 * g)
+        });
+        let first = side.first_image.map_or(String::new(), |d| {
+            format!(" · first image {} ms", d.as_millis())
+        });
+        let (w, h) = frame.full_size;
+        let preview = if frame.preview {
+            format!(" (preview {}×{})", frame.width, frame.height)
+        } else {
+            String::new()
+        };
+        ui.label(format!("{name}{w}×{h}{preview}{rmse}{goal}{first}"));
+    }
+
+    /// In the difference view, the RMS of A minus B against what noise alone would give.
+    fn difference_status(&self) -> Option<String> {
+        if !self.difference {
+            return None;
+        }
+        let Some((a, b)) = self.side_pair() else {
+            return Some("difference: waiting for both sides".into());
+        };
+        if difference_scale(a, b).is_none() {
+            return Some(
+                "difference: needs both sides at the same size with two passes or more".into(),
+            );
+        }
+        let n = a.linear.len().max(1) as f64;
+        let squares: f64 = a
+            .linear
+            .iter()
+            .zip(&b.linear)
+            .map(|(p, q)| (*p - *q).length_squared() as f64)
+            .sum();
+        let noise = a.estimated_rmse?.hypot(b.estimated_rmse?);
+        Some(format!(
+            "difference A − B: RMS {:.4} (noise alone ≈ {noise:.4}); bright where it is beyond 3× the noise",
+            (squares / n).sqrt()
+        ))
+    }
+
     fn image_panel(&mut self, ui: &mut egui::Ui) {
-        match (&self.texture, &self.frame) {
-            (Some(texture), Some(frame)) => {
-                // A coarse preview is shown at the render's own size.
-                let size = Vec2::new(frame.full_size.0 as f32, frame.full_size.1 as f32);
-                let pointer = self.view.show(ui, texture, size);
-                self.inspected = pointer.hovered.map(|p| inspect(frame, p));
-                if let Some(film) = pointer.clicked {
-                    self.focus_at(Point2::new(film.x, film.y));
-                }
-            }
-            _ => {
-                ui.centered_and_justified(|ui| ui.label("No image yet"));
-            }
+        let shown = match (&self.other, self.difference) {
+            (Some(_), true) => self.difference_texture.as_ref(),
+            _ => self.side_of(Lane::A).and_then(|s| s.texture.as_ref()),
+        };
+        let Some(texture) = shown.cloned() else {
+            ui.centered_and_justified(|ui| ui.label("No image yet"));
+            return;
+        };
+        let a = self.side_of(Lane::A).and_then(|s| s.frame.clone());
+        let Some(a) = a else { return };
+        // A coarse preview is shown at the render's own size.
+        let size = Vec2::new(a.full_size.0 as f32, a.full_size.1 as f32);
+        let b = self.side_of(Lane::B).and_then(|s| s.texture.clone());
+        let split = b.filter(|_| !self.difference);
+        let split = split.as_ref().map(|b| (b, &mut self.divider));
+        let pointer = self.view.show(ui, &texture, size, split);
+        self.inspected = pointer.hovered.map(|p| {
+            let lane = match self.other {
+                Some(_) if p.x >= self.divider => Lane::B,
+                _ => Lane::A,
+            };
+            let frame = self.side_of(lane).and_then(|s| s.frame.as_ref());
+            frame.map_or(String::new(), |f| {
+                format!("{}{}", self.lane_prefix(lane), inspect(f, p))
+            })
+        });
+        if let Some(film) = pointer.clicked {
+            self.focus_at(Point2::new(film.x, film.y));
+        }
+    }
+
+    /// "A: " or "B: " in a comparison; else nothing.
+    fn lane_prefix(&self, lane: Lane) -> String {
+        match self.other {
+            Some(_) => format!("{}: ", lane.name()),
+            None => String::new(),
         }
     }
 
@@ -901,6 +1176,15 @@ impl Previewer {
         }
         if a.actual_size {
             self.view.actual_size();
+        }
+        if a.compare {
+            self.toggle_compare();
+        }
+        if a.switch_side {
+            self.switch_side();
+        }
+        if a.difference {
+            self.toggle_difference();
         }
     }
 }
@@ -979,6 +1263,28 @@ fn inspect(frame: &Frame, at: egui::Pos2) -> String {
         "pixel ({x}, {y}) · linear RGB ({:.4}, {:.4}, {:.4}){error}",
         c.x, c.y, c.z
     )
+}
+
+/// Puts `image` on `texture`, making it the first time.
+fn set_texture(ctx: &egui::Context, texture: &mut Option<TextureHandle>, image: egui::ColorImage) {
+    // Magnified, pixels stay sharp squares, as an image inspector shows them.
+    let options = TextureOptions {
+        magnification: egui::TextureFilter::Nearest,
+        ..TextureOptions::LINEAR
+    };
+    match texture {
+        Some(t) => t.set(image, options),
+        None => *texture = Some(ctx.load_texture("render", image, options)),
+    }
+}
+
+/// The factor that maps a pixel's difference of `a` and `b` to the heat map's `[0, 1]`:
+/// one over three times their estimated errors together. `None` until both have an
+/// estimate (two passes) at the same size.
+fn difference_scale(a: &Frame, b: &Frame) -> Option<f32> {
+    let same = !a.preview && !b.preview && (a.width, a.height) == (b.width, b.height);
+    let noise = a.estimated_rmse?.hypot(b.estimated_rmse?) as f32;
+    same.then(|| 1.0 / (3.0 * noise).max(1e-12))
 }
 
 fn file_stamp(path: &Path) -> Option<FileStamp> {

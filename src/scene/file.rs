@@ -146,6 +146,7 @@ struct FileMaterial {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct FileLight {
+    name: Option<Spanned<String>>,
     center: Vec3,
     radius: Option<Num>,
     color: Option<Vec3>,
@@ -360,6 +361,7 @@ impl Ctx<'_> {
             .enumerate()
             .map(|(i, l)| self.light(i, l.get_ref()))
             .collect::<Result<Vec<_>, _>>()?;
+        let light_names = self.light_names(&file.lights)?;
         let mut geometry = Geometry::default();
         for (i, s) in file.spheres.iter().enumerate() {
             self.sphere(
@@ -401,6 +403,7 @@ impl Ctx<'_> {
             material_names,
             textures: Arc::new(textures.list),
             lights,
+            light_names,
             primitives: Arc::new(geometry.primitives),
             attributes: Arc::new(geometry.attributes),
             warnings,
@@ -789,6 +792,36 @@ impl Ctx<'_> {
             ior,
             spread,
         })
+    }
+
+    /// Each light's name: its `name`, else its position from 1; no two alike, so the
+    /// previewer can follow a light by it when the file changes.
+    fn light_names(&self, lights: &[Spanned<FileLight>]) -> Result<Vec<String>, SceneError> {
+        let mut names: Vec<String> = Vec::with_capacity(lights.len());
+        for (i, l) in lights.iter().enumerate() {
+            let name = match &l.get_ref().name {
+                Some(n) if n.get_ref().trim().is_empty() => {
+                    return Err(
+                        self.error(n.span(), format!("lights[{i}].name: must not be empty"))
+                    );
+                }
+                Some(n) => n.get_ref().clone(),
+                None => (i + 1).to_string(),
+            };
+            if let Some(j) = names.iter().position(|m| *m == name) {
+                let span = l
+                    .get_ref()
+                    .name
+                    .as_ref()
+                    .map_or_else(|| l.span(), Spanned::span);
+                return Err(self.error(
+                    span,
+                    format!("lights[{i}].name: `{name}` is already the name of lights[{j}]; light names must differ (an unnamed light is named by its position from 1)"),
+                ));
+            }
+            names.push(name);
+        }
+        Ok(names)
     }
 
     fn light(&self, i: usize, l: &FileLight) -> Result<SphereLight, SceneError> {
@@ -1305,5 +1338,33 @@ material = "floor"
         assert_eq!(edit_distance("radus", "radius"), 1);
         assert_eq!(edit_distance("", "abc"), 3);
         assert_eq!(nearest("xyz", ["radius", "center"].into_iter()), None);
+    }
+
+    #[test]
+    fn light_names_must_differ_and_not_be_empty() {
+        let light = |name: &str| format!("[[lights]]\n{name}center = [0, 5, 0]\nintensity = 1\n");
+        let base = "[camera]\neye = [0, 0, 1]\nlook_at = [0, 0, 0]\n";
+        let twice = format!(
+            "{base}{}{}",
+            light("name = \"key\"\n"),
+            light("name = \"key\"\n")
+        );
+        let e = err(&twice);
+        assert!(
+            e.contains("s.toml:9:8:")
+                && e.contains("lights[1].name: `key` is already the name of lights[0]"),
+            "{e}"
+        );
+        // An unnamed light is "its position": a light named "1" beside it clashes.
+        let e = err(&format!("{base}{}{}", light(""), light("name = \"1\"\n")));
+        assert!(e.contains("lights[1].name: `1` is already"), "{e}");
+        let e = err(&format!("{base}{}", light("name = \" \"\n")));
+        assert!(e.contains("lights[0].name: must not be empty"), "{e}");
+        let ok = crate::scene::parse(
+            &format!("{base}{}{}", light(""), light("name = \"rim\"\n")),
+            Path::new("s.toml"),
+        )
+        .unwrap();
+        assert_eq!(ok.light_names, ["1", "rim"]);
     }
 }

@@ -119,6 +119,8 @@ pub struct Scene {
     pub textures: Arc<Vec<Texture>>,
     /// Sphere lights.
     pub lights: Vec<SphereLight>,
+    /// Light names, parallel to `lights`: the file's `name`, else the position from 1.
+    pub light_names: Vec<String>,
     /// Spheres and triangles (of triangle lists and meshes).
     pub primitives: Arc<Vec<Primitive>>,
     /// Vertex uvs and normals of the triangles that have them.
