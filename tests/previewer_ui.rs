@@ -747,3 +747,31 @@ fn the_divider_follows_a_drag_and_stays_on_the_image() {
     drag(&mut h, -2000.0);
     assert_eq!(h.state().divider(), 0.0);
 }
+
+#[test]
+fn a_typed_value_applies_on_enter_and_escape_cancels_it() {
+    let path = scene_file("typed", SCENE);
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.frame().is_some());
+    let generation = h.state().generation();
+    let type_into_seed = |h: &mut Harness<'static, Previewer>, text: &str, key: egui::Key| {
+        h.get_by_role_and_label(Role::SpinButton, "Seed").focus();
+        h.step();
+        h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
+        h.step();
+        h.get_by_role_and_label(Role::SpinButton, "Seed")
+            .type_text(text);
+        h.step();
+        assert_eq!(h.state().settings.seed, 0, "nothing applies while typing");
+        assert_eq!(h.state().generation(), generation);
+        h.key_press(key);
+        h.step();
+        h.step();
+    };
+    type_into_seed(&mut h, "42", egui::Key::Escape);
+    assert_eq!(h.state().settings.seed, 0, "Escape drops the typed 42");
+    assert_eq!(h.state().generation(), generation);
+    type_into_seed(&mut h, "42", egui::Key::Enter);
+    assert_eq!(h.state().settings.seed, 42, "Enter applies it");
+    assert_eq!(h.state().generation(), generation + 1, "once, restarting");
+}

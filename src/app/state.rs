@@ -189,6 +189,10 @@ pub struct Previewer {
     help: bool,
     /// Whether the view shows the error heat map.
     error_map: bool,
+    /// The control values from before an Escape left a number field, to put back.
+    escaped: Option<Settings>,
+    /// Whether a text field had the keyboard at the end of the last frame.
+    typing: bool,
     /// Scene files opened, newest first, and the file that keeps them, if any.
     recent: Vec<PathBuf>,
     recent_file: Option<PathBuf>,
@@ -249,6 +253,8 @@ impl Previewer {
             inspected: None,
             help: false,
             error_map: false,
+            escaped: None,
+            typing: false,
             recent: Vec::new(),
             recent_file: None,
         }
@@ -967,6 +973,18 @@ impl Previewer {
             let comparing = self.other.as_ref().map(|_| self.side.lane);
             let context = (paused, self.recent.as_slice(), comparing);
             actions = panels::controls(ui, &mut self.settings, &base, context);
+            // egui's number fields (0.37) look for the Escape that took their focus one frame
+            // late, and so apply the typed text anyway on the frame after: that frame puts
+            // back the values from before the Escape, which cancels the edit as it should.
+            if let Some(kept) = self.escaped.take() {
+                self.settings = kept;
+            }
+            // egui drops the focus on Escape before anything is drawn: the field had it last
+            // frame.
+            if self.typing && ui.input(|i| i.key_pressed(egui::Key::Escape)) {
+                self.escaped = Some(before.clone());
+            }
+            self.typing = ui.ctx().egui_wants_keyboard_input();
             if self.settings != before {
                 self.settings_changed();
             }
