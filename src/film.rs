@@ -155,22 +155,52 @@ impl Film {
         [&self.sums[0], &self.sums[1]]
     }
 
-    /// Adds pass [`Film::next_pass`]: one sample per pixel, row-major.
-    pub fn add_pass(&mut self, samples: &[Rgb]) {
+    /// Adds pass [`Film::next_pass`]: one sample per pixel, row-major; and returns the
+    /// image-wide sums of the error estimate after it, gathered in the same sweep.
+    pub fn add_pass(&mut self, samples: &[Rgb]) -> Moments {
         assert_eq!(
             samples.len(),
             self.sums[0].len(),
             "a pass covers every pixel"
         );
         let half = (self.next % 2) as usize;
-        // Each pixel on its own, so any split over threads gives the same sums.
-        self.sums[half]
-            .par_iter_mut()
-            .zip(samples)
-            .with_min_len(4096)
-            .for_each(|(sum, s)| sum.add(Fixed::of(*s)));
         self.counts[half] += 1;
         self.next += 1;
+        let kernel = Kernel::of(self.counts);
+        let [even, odd] = &mut self.sums;
+        let (mine, other) = if half == 0 {
+            (even, &*odd)
+        } else {
+            (odd, &*even)
+        };
+        // Each pixel on its own, and each chunk's moments summed in order, so any split over
+        // threads gives the same sums and the same estimate.
+        let parts: Vec<[f64; 2]> = mine
+            .par_chunks_mut(CHUNK)
+            .zip(samples.par_chunks(CHUNK))
+            .zip(other.par_chunks(CHUNK))
+            .map(|((sums, samples), other)| {
+                for (sum, s) in sums.iter_mut().zip(samples) {
+                    sum.add(Fixed::of(*s));
+                }
+                match half {
+                    0 => kernel.chunk(sums, other),
+                    _ => kernel.chunk(other, sums),
+                }
+            })
+            .collect();
+        kernel.total(&parts, samples.len())
+    }
+
+    /// The image-wide sums of the error estimate, as [`Film::add_pass`] returns them.
+    pub fn moments(&self) -> Moments {
+        let kernel = Kernel::of(self.counts);
+        let parts: Vec<[f64; 2]> = self.sums[0]
+            .par_chunks(CHUNK)
+            .zip(self.sums[1].par_chunks(CHUNK))
+            .map(|(even, odd)| kernel.chunk(even, odd))
+            .collect();
+        kernel.total(&parts, self.sums[0].len())
     }
 
     /// Adds the passes of `other`, a film of the same size and of other passes of the same
@@ -208,46 +238,109 @@ impl Film {
 
     /// The RMS of the resolved luminance over all pixels: the scale an error is relative to.
     pub fn rms_luminance(&self) -> f64 {
-        let inv = 1.0 / self.passes().max(1) as f64;
-        let sq: f64 = self.sums[0]
-            .iter()
-            .zip(&self.sums[1])
-            .map(|(e, o)| {
-                let l = luminance(((e.to_dvec3() + o.to_dvec3()) * inv).as_vec3()) as f64;
-                l * l
-            })
-            .sum();
-        (sq / self.sums[0].len().max(1) as f64).sqrt()
+        self.moments().rms_luminance()
     }
 
     /// Estimated RMS error of the resolved luminance, from the even/odd half difference;
     /// `None` until each half holds a pass.
     pub fn estimated_rmse(&self) -> Option<f64> {
-        let n = self.sums[0].len().max(1) as f64;
-        self.squared_errors()
-            .map(|errors| (errors.sum::<f64>() / n).sqrt())
+        self.moments().estimated_rmse()
     }
 
     /// Each pixel's own estimate of its error (the same estimate from one pixel: noisy, but
     /// its square is unbiased), row-major; empty until each half holds a pass.
     pub fn pixel_errors(&self) -> Vec<f32> {
-        self.squared_errors()
-            .map_or_else(Vec::new, |errors| errors.map(|e| e.sqrt() as f32).collect())
+        let kernel = Kernel::of(self.counts);
+        if kernel.error_ratio.is_none() {
+            return Vec::new();
+        }
+        self.sums[0]
+            .iter()
+            .zip(&self.sums[1])
+            .map(|(e, o)| kernel.pixel(e, o)[1].sqrt() as f32)
+            .collect()
+    }
+}
+
+/// Pixels per chunk of the film's sweeps: chunks are summed on their own, then in order.
+const CHUNK: usize = 4096;
+
+/// The image-wide sums behind the error estimate: of each pixel's squared resolved
+/// luminance, and of each pixel's squared error estimate (none until each half holds a
+/// pass).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Moments {
+    squared_luminance: f64,
+    squared_error: Option<f64>,
+    pixels: usize,
+}
+
+impl Moments {
+    /// The RMS of the resolved luminance: the scale an error is relative to.
+    pub fn rms_luminance(&self) -> f64 {
+        (self.squared_luminance / self.pixels.max(1) as f64).sqrt()
     }
 
-    /// Per pixel, the squared half difference of luminance scaled to the variance of the
-    /// mean of all passes.
-    fn squared_errors(&self) -> Option<impl Iterator<Item = f64> + '_> {
-        if self.counts.contains(&0) {
-            return None;
-        }
-        let [ne, no] = self.counts.map(f64::from);
+    /// The estimated RMS error of the resolved luminance.
+    pub fn estimated_rmse(&self) -> Option<f64> {
+        self.squared_error
+            .map(|e| (e / self.pixels.max(1) as f64).sqrt())
+    }
+}
+
+/// What each pixel's share of the [`Moments`] needs from the pass counts.
+#[derive(Clone, Copy)]
+struct Kernel {
+    counts: [f64; 2],
+    /// One over all passes.
+    inv_total: f64,
+    /// Var(mean of all) / Var(even - odd), with both halves holding passes.
+    error_ratio: Option<f64>,
+}
+
+impl Kernel {
+    fn of(counts: [u32; 2]) -> Self {
+        let [ne, no] = counts.map(f64::from);
         // Var(even - odd) = s2/ne + s2/no; Var(mean of all) = s2/(ne + no).
-        let ratio = (1.0 / (ne + no)) / (1.0 / ne + 1.0 / no);
-        Some(self.sums[0].iter().zip(&self.sums[1]).map(move |(e, o)| {
-            let d = luminance((e.to_dvec3() / ne - o.to_dvec3() / no).as_vec3()) as f64;
+        let error_ratio = (!counts.contains(&0)).then(|| (1.0 / (ne + no)) / (1.0 / ne + 1.0 / no));
+        Self {
+            counts: [ne, no],
+            inv_total: 1.0 / (ne + no).max(1.0),
+            error_ratio,
+        }
+    }
+
+    /// A pixel's squared resolved luminance and squared half difference of luminance
+    /// scaled to the variance of the mean of all passes (0 without both halves).
+    #[inline]
+    fn pixel(&self, even: &Fixed, odd: &Fixed) -> [f64; 2] {
+        let (e, o) = (even.to_dvec3(), odd.to_dvec3());
+        let l = luminance(((e + o) * self.inv_total).as_vec3()) as f64;
+        let error = self.error_ratio.map_or(0.0, |ratio| {
+            let d = luminance((e / self.counts[0] - o / self.counts[1]).as_vec3()) as f64;
             d * d * ratio
-        }))
+        });
+        [l * l, error]
+    }
+
+    /// The two sums over a chunk of pixels, in order.
+    fn chunk(&self, even: &[Fixed], odd: &[Fixed]) -> [f64; 2] {
+        even.iter().zip(odd).fold([0.0; 2], |acc, (e, o)| {
+            let [l, err] = self.pixel(e, o);
+            [acc[0] + l, acc[1] + err]
+        })
+    }
+
+    /// The chunks' sums, added in order, over `pixels` pixels.
+    fn total(&self, parts: &[[f64; 2]], pixels: usize) -> Moments {
+        let [l, e] = parts
+            .iter()
+            .fold([0.0; 2], |acc, p| [acc[0] + p[0], acc[1] + p[1]]);
+        Moments {
+            squared_luminance: l,
+            squared_error: self.error_ratio.map(|_| e),
+            pixels,
+        }
     }
 }
 
@@ -319,10 +412,14 @@ mod tests {
         let (w, h) = (8, 4);
         let passes: Vec<Vec<Rgb>> = (0..24).map(|p| wild_pass(p, w * h)).collect();
         let mut whole = Film::new(w as u32, h as u32).unwrap();
-        passes.iter().for_each(|p| whole.add_pass(p));
+        for p in &passes {
+            whole.add_pass(p);
+        }
         let part = |a: usize, b: usize| {
             let mut f = Film::starting_at(w as u32, h as u32, a as u32).unwrap();
-            passes[a..b].iter().for_each(|p| f.add_pass(p));
+            for p in &passes[a..b] {
+                f.add_pass(p);
+            }
             f
         };
         let parts = [part(17, 24), part(0, 5), part(6, 17), part(5, 6)];
@@ -380,5 +477,31 @@ mod tests {
     #[test]
     fn refuses_impossible_allocations() {
         assert!(Film::new(u32::MAX, u32::MAX).is_err());
+    }
+
+    #[test]
+    fn the_moments_of_a_pass_are_the_films_whatever_the_threads() {
+        // 150 x 100 pixels: four chunks, so the chunked sums are summed in order across
+        // them; a one-thread and a two-thread pool must agree bit for bit, and so must the
+        // moments gathered while adding and those of a later sweep.
+        let (w, h) = (150, 100);
+        let passes: Vec<Vec<Rgb>> = (0..5).map(|p| wild_pass(p, w * h)).collect();
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut film = Film::new(w as u32, h as u32).unwrap();
+                let moments: Vec<Moments> = passes.iter().map(|p| film.add_pass(p)).collect();
+                assert_eq!(moments.last(), Some(&film.moments()));
+                moments
+            })
+        };
+        let one = run(1);
+        assert_eq!(one, run(2));
+        assert_eq!(one[0].estimated_rmse(), None, "no estimate from one pass");
+        assert!(one[1].estimated_rmse().unwrap() > 0.0);
+        assert!(one[4].rms_luminance() > 0.0);
     }
 }

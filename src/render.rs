@@ -283,10 +283,10 @@ impl RenderSession {
         if stop() {
             return None;
         }
-        self.film.add_pass(&self.pass_buffer);
+        let moments = self.film.add_pass(&self.pass_buffer);
         let time = start.elapsed();
-        self.estimate = self.film.estimated_rmse();
-        let rms = self.film.rms_luminance();
+        self.estimate = moments.estimated_rmse();
+        let rms = moments.rms_luminance();
         self.relative_error = self.estimate.map(|e| e / rms.max(f64::MIN_POSITIVE));
         self.stats.passes += 1;
         self.stats.rays += rays;

@@ -21,7 +21,7 @@ pub mod warp;
 
 use crate::math::Point2;
 use poisson::Pattern;
-use rng::{hash_with, permute, unit_f32, unit_pair};
+use rng::{hash_dim, hash_with, unit_f32, unit_pair, Divisor, Permutation};
 use std::sync::Arc;
 
 /// The largest `f32` below 1.
@@ -120,6 +120,13 @@ struct Half {
     /// The stratification grid, `[long, short]` cells: see [`grid`]. A set is
     /// `long * short` of the half's passes.
     grid: [u32; 2],
+    /// The grid lying along x (`long` columns), then along y, with what a point in a cell
+    /// needs of it worked out once.
+    layouts: [Layout; 2],
+    /// How each dimension deals a set's passes to the grid's cells.
+    cells: Shuffle,
+    /// The permutations of the Poisson-disk pattern's points (of the cells without one).
+    points: Permutation,
     /// The Poisson-disk pattern, for [`SamplerKind::Poisson`] only.
     pattern: Option<Arc<Pattern>>,
     seed: u64,
@@ -131,8 +138,16 @@ impl Half {
             let n = samples.min(poisson::MAX_POINTS as u64) as usize;
             Arc::new(Pattern::new(n, hash_with(seed, 0x9015)))
         });
+        let grid = grid(samples.min(u32::MAX as u64) as u32);
+        let [long, short] = grid;
+        let points = pattern
+            .as_ref()
+            .map_or(long * short, |p| p.points.len() as u32);
         Self {
-            grid: grid(samples.min(u32::MAX as u64) as u32),
+            grid,
+            layouts: [Layout::new(long, short), Layout::new(short, long)],
+            cells: Shuffle::new(long * short, seed),
+            points: Permutation::new(points),
             pattern,
             seed,
         }
@@ -140,10 +155,101 @@ impl Half {
 
     /// Passes of the half in one set of its pattern.
     fn set_size(&self) -> u32 {
-        match &self.pattern {
-            Some(p) => p.points.len() as u32,
-            None => self.grid[0] * self.grid[1],
+        self.points.size()
+    }
+}
+
+/// Grids of at most this many cells deal passes to cells from a table of permutations.
+const TABLED_CELLS: u32 = 64;
+/// Permutations in such a table: two dimensions of a pixel share one with probability
+/// 1/1024 (and are then correlated, though each stays stratified and unbiased).
+const TABLE_ROWS: usize = 1024;
+
+/// How a set of passes is dealt to a grid's cells, one permutation per (pixel, set,
+/// dimension) picked by its key.
+#[derive(Clone, Debug, PartialEq)]
+enum Shuffle {
+    /// Small grids, the interactive sample counts: row `key mod TABLE_ROWS` of a table
+    /// of random permutations, a load where Kensler's permutation is a chain of a dozen
+    /// dependent multiplies (it was most of a jittered point's cost).
+    Table { cells: u32, rows: Arc<[u8]> },
+    /// Larger grids: Kensler's permutation, computed.
+    Hashed(Permutation),
+}
+
+impl Shuffle {
+    fn new(cells: u32, seed: u64) -> Self {
+        if cells > TABLED_CELLS {
+            return Shuffle::Hashed(Permutation::new(cells));
         }
+        let n = cells as usize;
+        let mut rows = vec![0u8; TABLE_ROWS * n];
+        for (r, row) in rows.chunks_exact_mut(n).enumerate() {
+            for (i, c) in row.iter_mut().enumerate() {
+                *c = i as u8;
+            }
+            // Fisher-Yates, from the half's seed.
+            let key = hash_with(seed ^ 0x5eed_7ab1e, r as u64);
+            for i in (1..n).rev() {
+                let j = (hash_with(key, i as u64) % (i as u64 + 1)) as usize;
+                row.swap(i, j);
+            }
+        }
+        Shuffle::Table {
+            cells,
+            rows: rows.into(),
+        }
+    }
+
+    /// The cell of the set's pass `index` in the permutation `key` picks.
+    #[inline]
+    fn cell(&self, index: u32, key: u32) -> u32 {
+        match self {
+            Shuffle::Table { cells, rows } => {
+                let row = (key as usize % TABLE_ROWS) * *cells as usize;
+                rows[row + index as usize] as u32
+            }
+            Shuffle::Hashed(p) => p.apply(index, key),
+        }
+    }
+}
+
+/// A jittered grid of `cols x rows` cells, with what a point in a cell needs of it worked
+/// out once.
+#[derive(Clone, Debug, PartialEq)]
+struct Layout {
+    cols: Divisor,
+    /// One over the columns, then over the rows.
+    inv: [f32; 2],
+    /// Per column, then per row: the largest value inside it, which a point whose sum
+    /// rounds up is held to, so it stays in its cell (and below 1).
+    tops: [Vec<f32>; 2],
+}
+
+impl Layout {
+    fn new(cols: u32, rows: u32) -> Self {
+        let inv = [1.0 / cols as f32, 1.0 / rows as f32];
+        let tops = |n: u32, inv: f32| (1..=n).map(|c| (c as f32 * inv).next_down()).collect();
+        Self {
+            cols: Divisor::new(cols),
+            inv,
+            tops: [tops(cols, inv[0]), tops(rows, inv[1])],
+        }
+    }
+
+    /// The point at `jitter` in cell `cell` (row-major), strictly inside it.
+    #[inline]
+    fn point(&self, cell: u32, jitter: [f32; 2]) -> Point2 {
+        let (row, col) = (self.cols.quotient(cell), self.cols.remainder(cell));
+        let below = |axis: usize, c: u32, j: f32| {
+            let (v, top) = ((c as f32 + j) * self.inv[axis], self.tops[axis][c as usize]);
+            if v < top {
+                v
+            } else {
+                top
+            }
+        };
+        Point2::new(below(0, col, jitter[0]), below(1, row, jitter[1]))
     }
 }
 
@@ -197,15 +303,25 @@ impl SamplerSetup {
         // Which set of passes this one belongs to, and its place in it, once per pixel
         // rather than per dimension (integer division is slow).
         let set_size = half.set_size();
+        let set = index / set_size;
+        // The key of the set's permutations (and Poisson shifts), once per pixel and pass
+        // rather than per dimension; jittered and Poisson sets are keyed apart.
+        let tag = match self.kind {
+            SamplerKind::Poisson => 1 << 62,
+            _ => 1 << 63,
+        };
         PixelSampler {
             kind: self.kind,
             isolate: self.isolate,
-            frozen_key: hash_with(self.seed ^ 0xF0F0_F0F0, pixel),
+            frozen_key: match self.isolate {
+                Some(_) => hash_with(self.seed ^ 0xF0F0_F0F0, pixel),
+                None => 0,
+            },
             half,
             pixel_key,
             sample_key: hash_with(pixel_key, index as u64),
+            set_key: hash_with(pixel_key, ((set as u64) << 32) | tag),
             index,
-            set: index / set_size,
             in_set: index % set_size,
         }
     }
@@ -221,9 +337,10 @@ pub struct PixelSampler<'a> {
     half: &'a Half,
     pixel_key: u64,
     sample_key: u64,
-    /// The pass's place among its half's passes.
+    /// Keys the permutations of the set of passes this one belongs to.
+    set_key: u64,
+    /// The pass's place among its half's passes, and within its set.
     index: u32,
-    set: u32,
     in_set: u32,
 }
 
@@ -232,9 +349,7 @@ impl PixelSampler<'_> {
     /// another effect is isolated.
     pub fn get(&self, effect: Effect, dim: u32) -> Point2 {
         match self.isolate {
-            Some(only) if only != effect => {
-                Point2::from(unit_pair(hash_with(self.frozen_key, dim as u64)))
-            }
+            Some(only) if only != effect => Point2::from(unit_pair(hash_dim(self.frozen_key, dim))),
             _ => self.get_2d(dim),
         }
     }
@@ -245,11 +360,11 @@ impl PixelSampler<'_> {
             (SamplerKind::Jittered, _) => self.jittered(dim),
             (SamplerKind::Poisson, Some(pattern)) => self.poisson(dim, pattern),
             (SamplerKind::Sobol, _) => {
-                let [a, b] = sobol::scrambled_2d(self.index, hash_with(self.pixel_key, dim as u64));
+                let [a, b] = sobol::scrambled_2d(self.index, hash_dim(self.pixel_key, dim));
                 Point2::new(unit_f32((a as u64) << 32), unit_f32((b as u64) << 32))
             }
             (SamplerKind::Random | SamplerKind::Poisson, _) => {
-                Point2::from(unit_pair(hash_with(self.sample_key, dim as u64)))
+                Point2::from(unit_pair(hash_dim(self.sample_key, dim)))
             }
         }
     }
@@ -259,38 +374,18 @@ impl PixelSampler<'_> {
     /// sample target raised past one set keeps adding stratified sets. An oblong grid lies
     /// along x or y as the same key says, so neither axis is favoured.
     fn jittered(&self, dim: u32) -> Point2 {
-        let jitter = unit_pair(hash_with(self.sample_key, dim as u64));
-        let perm_key = hash_with(
-            self.pixel_key,
-            ((self.set as u64) << 32) | dim as u64 | 1 << 63,
-        );
-        let [long, short] = self.half.grid;
-        let [cols, rows] = if perm_key >> 63 == 0 {
-            [long, short]
-        } else {
-            [short, long]
-        };
-        let stratum = permute(self.in_set, cols * rows, perm_key as u32);
-        // min() keeps the point inside its cell (and below 1) when the sum rounds up.
-        let below = |c: u32, n: u32, j: f32| {
-            let inv = 1.0 / n as f32;
-            ((c as f32 + j) * inv).min(((c + 1) as f32 * inv).next_down())
-        };
-        Point2::new(
-            below(stratum % cols, cols, jitter[0]),
-            below(stratum / cols, rows, jitter[1]),
-        )
+        let jitter = unit_pair(hash_dim(self.sample_key, dim));
+        let perm_key = hash_dim(self.set_key, dim);
+        let layout = &self.half.layouts[(perm_key >> 63) as usize];
+        let cell = self.half.cells.cell(self.in_set, perm_key as u32);
+        layout.point(cell, jitter)
     }
 
     /// The half's pass `k` takes point `perm(k mod n)` of its pattern, shifted on the torus;
     /// each further run of `n` passes draws a fresh order and shift.
     fn poisson(&self, dim: u32, pattern: &Pattern) -> Point2 {
-        let n = pattern.points.len() as u32;
-        let key = hash_with(
-            self.pixel_key,
-            ((self.set as u64) << 32) | dim as u64 | 1 << 62,
-        );
-        let p = pattern.points[permute(self.in_set, n, key as u32) as usize];
+        let key = hash_dim(self.set_key, dim);
+        let p = pattern.points[self.half.points.apply(self.in_set, key as u32) as usize];
         let shift = Point2::from(unit_pair(hash_with(key, 1)));
         // Both terms are below 1, so one subtraction wraps; the min guards the sum rounding
         // to exactly 1.0.
@@ -326,6 +421,40 @@ mod tests {
             }
             assert_ne!(at(0, Effect::Light, 3), at(1, Effect::Light, 3));
         }
+    }
+
+    #[test]
+    fn small_grids_deal_from_a_table_of_true_permutations() {
+        let Shuffle::Table { cells, rows } = Shuffle::new(8, 3) else {
+            panic!("8 cells are tabled");
+        };
+        assert_eq!((cells, rows.len()), (8, 8 * TABLE_ROWS));
+        for row in rows.chunks_exact(8) {
+            let mut sorted = row.to_vec();
+            sorted.sort_unstable();
+            assert_eq!(sorted, (0..8).collect::<Vec<u8>>());
+        }
+        // The rows differ: of 1024 random permutations of 8 (40320 in all), about 13 pairs
+        // coincide by chance; far fewer distinct rows would mean a broken shuffle.
+        let distinct: std::collections::HashSet<&[u8]> = rows.chunks_exact(8).collect();
+        assert!(distinct.len() > 990, "{} distinct rows", distinct.len());
+        assert!(matches!(Shuffle::new(65, 3), Shuffle::Hashed(_)));
+    }
+
+    #[test]
+    fn tabled_dimensions_are_shuffled_independently() {
+        // 16 samples: halves of 8 passes on 4 x 2 cells, tabled. Two dimensions of a pixel
+        // deal its passes alike only when they pick the same row (1 in 1024) or two rows
+        // happen to agree: expected 2 of 2000 pixels; 20 would mean correlated picks.
+        let setup = SamplerSetup::new(SamplerKind::Jittered, 16, 5);
+        let cells = |pixel: u64, dim: u32| -> Vec<(u32, u32)> {
+            (0..8)
+                .map(|k| setup.pixel(pixel, 2 * k).get_2d(dim))
+                .map(|p| ((p.x * 4.0) as u32, (p.y * 4.0) as u32))
+                .collect()
+        };
+        let same = (0..2000).filter(|&p| cells(p, 0) == cells(p, 1)).count();
+        assert!(same < 20, "{same} of 2000 pixels deal two dimensions alike");
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! a sample never depends on which thread computed it or in what order.
 
 /// The 64-bit finaliser of MurmurHash3: a bijective mix with full avalanche.
-pub fn mix64(mut x: u64) -> u64 {
+pub const fn mix64(mut x: u64) -> u64 {
     x ^= x >> 33;
     x = x.wrapping_mul(0xff51_afd7_ed55_8ccd);
     x ^= x >> 33;
@@ -13,6 +13,141 @@ pub fn mix64(mut x: u64) -> u64 {
 /// Hashes `value` into the running key `key`; distinct call chains give unrelated outputs.
 pub fn hash_with(key: u64, value: u64) -> u64 {
     mix64(key ^ mix64(value.wrapping_add(0x9e37_79b9_7f4a_7c15)))
+}
+
+/// [`hash_with`] for a small `value` (a sample dimension), the same function, with the
+/// inner mix of the first [`DIMENSIONS`] values read from a table: the samplers hash
+/// every dimension of every pixel in every pass, and the inner mix was half of it.
+#[inline]
+pub fn hash_dim(key: u64, value: u32) -> u64 {
+    match DIM_MIX.get(value as usize) {
+        Some(&m) => mix64(key ^ m),
+        None => hash_with(key, value as u64),
+    }
+}
+
+/// How many dimensions [`hash_dim`] has in its table.
+pub const DIMENSIONS: usize = 64;
+
+const DIM_MIX: [u64; DIMENSIONS] = {
+    let mut t = [0; DIMENSIONS];
+    let mut i = 0;
+    while i < DIMENSIONS {
+        t[i] = mix64((i as u64).wrapping_add(0x9e37_79b9_7f4a_7c15));
+        i += 1;
+    }
+    t
+};
+
+/// A divisor with its 64-bit reciprocal, for the quotients and remainders the samplers
+/// take per dimension without a hardware division (Lemire, Kaser and Kurz, "Faster
+/// remainder by direct computation", 2019: exact for every 32-bit numerator).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Divisor {
+    d: u32,
+    /// `ceil(2^64 / d)`, which wraps to 0 for `d = 1` (handled apart in `quotient`).
+    m: u64,
+}
+
+impl Divisor {
+    /// The divisor `d` (at least 1).
+    pub const fn new(d: u32) -> Self {
+        assert!(d > 0, "a divisor is positive");
+        Self {
+            d,
+            m: (u64::MAX / d as u64).wrapping_add(1),
+        }
+    }
+
+    /// The divisor itself.
+    pub fn get(self) -> u32 {
+        self.d
+    }
+
+    /// `a / d`.
+    #[inline]
+    pub fn quotient(self, a: u32) -> u32 {
+        if self.d == 1 {
+            return a;
+        }
+        ((self.m as u128 * a as u128) >> 64) as u32
+    }
+
+    /// `a % d`.
+    #[inline]
+    pub fn remainder(self, a: u32) -> u32 {
+        let low = self.m.wrapping_mul(a as u64);
+        ((low as u128 * self.d as u128) >> 64) as u32
+    }
+}
+
+/// A permutation of `0..len` for [`Permutation::apply`], with what it needs of `len`
+/// worked out once.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Permutation {
+    len: Divisor,
+    /// The smallest `2^k - 1` at least `len - 1`: the cycle-walking domain.
+    mask: u32,
+}
+
+impl Permutation {
+    /// The permutations of `0..len` (`len` at least 1).
+    pub const fn new(len: u32) -> Self {
+        let mut w = len - 1;
+        w |= w >> 1;
+        w |= w >> 2;
+        w |= w >> 4;
+        w |= w >> 8;
+        w |= w >> 16;
+        Self {
+            len: Divisor::new(len),
+            mask: w,
+        }
+    }
+
+    /// The length.
+    pub fn size(self) -> u32 {
+        self.len.get()
+    }
+
+    /// The permutation keyed by `key`, evaluated at `index` (below the length): see
+    /// [`permute`].
+    #[inline]
+    pub fn apply(self, index: u32, key: u32) -> u32 {
+        let (len, w, p) = (self.len.get(), self.mask, key);
+        debug_assert!(index < len);
+        let mut i = index;
+        loop {
+            i ^= p;
+            i = i.wrapping_mul(0xe170_893d);
+            i ^= p >> 16;
+            i ^= (i & w) >> 4;
+            i ^= p >> 8;
+            i = i.wrapping_mul(0x0929_eb3f);
+            i ^= p >> 23;
+            i ^= (i & w) >> 1;
+            i = i.wrapping_mul(1 | p >> 27);
+            i = i.wrapping_mul(0x6935_fa69);
+            i ^= (i & w) >> 11;
+            i = i.wrapping_mul(0x74dc_b303);
+            i ^= (i & w) >> 2;
+            i = i.wrapping_mul(0x9e50_1cc3);
+            i ^= (i & w) >> 2;
+            i = i.wrapping_mul(0xc860_a3df);
+            i &= w;
+            i ^= i >> 5;
+            if i < len {
+                break;
+            }
+        }
+        // (i + p) mod len: i < len, so one subtraction wraps.
+        let shifted = i + self.len.remainder(p);
+        if shifted >= len {
+            shifted - len
+        } else {
+            shifted
+        }
+    }
 }
 
 /// A uniform float in `[0, 1)` from the top 24 bits of `bits`.
@@ -30,47 +165,10 @@ pub fn unit_pair(bits: u64) -> [f32; 2] {
 
 /// A pseudo-random permutation of `0..len` evaluated at `index`, keyed by `key`: Kensler's
 /// hash-based permutation ("Correlated Multi-Jittered Sampling", Pixar 2013) with cycle
-/// walking, so no table of `len` entries is ever built.
+/// walking, so no table of `len` entries is ever built. [`Permutation`] keeps what it
+/// needs of `len` for many calls.
 pub fn permute(index: u32, len: u32, key: u32) -> u32 {
-    debug_assert!(index < len);
-    let mut w = len - 1;
-    w |= w >> 1;
-    w |= w >> 2;
-    w |= w >> 4;
-    w |= w >> 8;
-    w |= w >> 16;
-    let p = key;
-    let mut i = index;
-    loop {
-        i ^= p;
-        i = i.wrapping_mul(0xe170_893d);
-        i ^= p >> 16;
-        i ^= (i & w) >> 4;
-        i ^= p >> 8;
-        i = i.wrapping_mul(0x0929_eb3f);
-        i ^= p >> 23;
-        i ^= (i & w) >> 1;
-        i = i.wrapping_mul(1 | p >> 27);
-        i = i.wrapping_mul(0x6935_fa69);
-        i ^= (i & w) >> 11;
-        i = i.wrapping_mul(0x74dc_b303);
-        i ^= (i & w) >> 2;
-        i = i.wrapping_mul(0x9e50_1cc3);
-        i ^= (i & w) >> 2;
-        i = i.wrapping_mul(0xc860_a3df);
-        i &= w;
-        i ^= i >> 5;
-        if i < len {
-            break;
-        }
-    }
-    // (i + p) mod len without a 64-bit division: i < len, so one subtraction wraps.
-    let shifted = i + p % len;
-    if shifted >= len {
-        shifted - len
-    } else {
-        shifted
-    }
+    Permutation::new(len).apply(index, key)
 }
 
 #[cfg(test)]
@@ -108,6 +206,47 @@ mod tests {
         }
         for b in bins {
             assert!((b as i64 - 10_000).abs() < 475, "{bins:?}");
+        }
+    }
+
+    #[test]
+    fn the_dimension_table_is_hash_with() {
+        for dim in [0u32, 1, 17, 63, 64, 65, 1000, u32::MAX] {
+            for key in [0u64, 7, u64::MAX] {
+                assert_eq!(hash_dim(key, dim), hash_with(key, dim as u64), "{dim}");
+            }
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn divisors_divide_like_hardware(a: u32, d in 1u32..) {
+            let q = Divisor::new(d);
+            proptest::prop_assert_eq!((q.quotient(a), q.remainder(a)), (a / d, a % d));
+        }
+
+        #[test]
+        fn small_divisors_divide_like_hardware(a: u32, d in 1u32..64) {
+            let q = Divisor::new(d);
+            proptest::prop_assert_eq!((q.quotient(a), q.remainder(a)), (a / d, a % d));
+        }
+    }
+
+    #[test]
+    fn divisors_at_the_edges() {
+        for d in [1u32, 2, 3, 7, 641, 65_535, 65_536, u32::MAX - 1, u32::MAX] {
+            let q = Divisor::new(d);
+            for a in [
+                0u32,
+                1,
+                d - 1,
+                d,
+                d.saturating_add(1),
+                u32::MAX - 1,
+                u32::MAX,
+            ] {
+                assert_eq!((q.quotient(a), q.remainder(a)), (a / d, a % d), "{a} / {d}");
+            }
         }
     }
 }

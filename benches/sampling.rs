@@ -1,0 +1,37 @@
+//! Criterion: the cost of sample generation, points per second for each sampler, as the
+//! integrator draws them (per pixel and pass, a handful of dimensions).
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use penumbra::sampling::{SamplerKind, SamplerSetup};
+
+/// Pixels and dimensions per iteration: a 64 x 64 tile, eight dimensions each (about what
+/// a demo camera path draws: pixel, lens, time, lights, a lobe or two).
+const PIXELS: u64 = 64 * 64;
+const DIMS: u32 = 8;
+
+fn bench_samplers(c: &mut Criterion) {
+    let mut g = c.benchmark_group("sample_points");
+    g.throughput(Throughput::Elements(PIXELS * DIMS as u64));
+    for (kind, name) in SamplerKind::ALL {
+        let setup = SamplerSetup::new(kind, 16, 7);
+        let mut pass = 0;
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                pass = (pass + 1) % 16;
+                let mut sum = 0.0f32;
+                for pixel in 0..PIXELS {
+                    let s = setup.pixel(pixel, pass);
+                    for dim in 0..DIMS {
+                        let p = s.get_2d(dim);
+                        sum += p.x + p.y;
+                    }
+                }
+                sum
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench_samplers);
+criterion_main!(benches);
