@@ -338,7 +338,9 @@ fn view(args: ViewArgs) -> ExitCode {
 }
 
 fn render(args: RenderArgs) -> Result<(), Failure> {
+    let loading = std::time::Instant::now();
     let file_scene = scene::load(&args.scene).map_err(|e| Failure::Input(e.to_string()))?;
+    let load_seconds = loading.elapsed().as_secs_f64();
     let snapshot = args
         .settings_from
         .as_deref()
@@ -392,10 +394,16 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     if let Some(limit) = Limit::current(args.max_memory) {
         estimate.check(&limit, threads).map_err(Failure::Input)?;
     }
-    let bvh = std::sync::Arc::new(crate::bvh::Bvh::build(
-        &scene.primitives,
-        scene.camera.shutter,
-    ));
+    let building = std::time::Instant::now();
+    let bvh = std::sync::Arc::new(
+        pool.install(|| crate::bvh::Bvh::build(&scene.primitives, scene.camera.shutter)),
+    );
+    let setup = Setup {
+        load_seconds,
+        build_seconds: building.elapsed().as_secs_f64(),
+        hierarchy_bytes: bvh.heap_bytes(),
+        scene_bytes: crate::memory::scene_bytes(&scene),
+    };
     let mut session = RenderSession::from_pass(scene, bvh, range.start).map_err(Failure::Input)?;
     pool.install(|| run_passes(&mut session, range.clone()));
     let stats = session.stats();
@@ -442,6 +450,7 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
             stats: &stats,
             threads,
             estimate: &estimate,
+            setup: &setup,
             history: &history,
         };
         write_stats(path, &report).map_err(Failure::Output)?;
@@ -863,7 +872,18 @@ struct Report<'a> {
     stats: &'a SessionStats,
     threads: usize,
     estimate: &'a Estimate,
+    setup: &'a Setup,
     history: &'a [crate::render::PassStats],
+}
+
+/// What a render costs before its first pass: reading the scene and building the
+/// hierarchy, in time and in bytes.
+struct Setup {
+    load_seconds: f64,
+    build_seconds: f64,
+    hierarchy_bytes: u64,
+    /// The scene's primitives, triangle attributes and textures.
+    scene_bytes: u64,
 }
 
 fn write_stats(path: &Path, r: &Report) -> Result<(), String> {
@@ -886,6 +906,14 @@ fn write_stats(path: &Path, r: &Report) -> Result<(), String> {
         "estimated_rmse": r.film.estimated_rmse(),
         "memory_estimate_bytes": r.estimate.peak,
         "peak_resident_bytes": crate::memory::peak_resident(),
+        "load_seconds": r.setup.load_seconds,
+        "hierarchy_build_seconds": r.setup.build_seconds,
+        "primitives": r.scene.primitives.len(),
+        "hierarchy_bytes": r.setup.hierarchy_bytes,
+        "scene_bytes": r.setup.scene_bytes,
+        "bytes_per_primitive": (r.setup.hierarchy_bytes + r.setup.scene_bytes) as f64
+            / r.scene.primitives.len().max(1) as f64,
+        "film_bytes_per_pixel": crate::memory::FILM_BYTES_PER_PIXEL,
         "history": r.history.iter().map(|p| serde_json::json!({
             "pass": p.pass,
             "seconds": p.time.as_secs_f64(),

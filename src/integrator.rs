@@ -302,11 +302,14 @@ impl Integrator<'_> {
             && m.spread > 0.0
             && depth < s.max_depth
             && !self.scene.lights.is_empty();
-        let cone = m.lobe();
-        on.then(|| Glossy {
-            axis: mirror(ray.dir, hit.shading_normal),
-            one_minus_cos: cone.one_minus_cos,
-            pdf: 1.0 / cone.solid_angle(),
+        // Only then the cone: its sine is not worth working out at every hit.
+        on.then(|| {
+            let cone = m.lobe();
+            Glossy {
+                axis: mirror(ray.dir, hit.shading_normal),
+                one_minus_cos: cone.one_minus_cos,
+                pdf: 1.0 / cone.solid_angle(),
+            }
         })
     }
 

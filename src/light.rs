@@ -119,17 +119,32 @@ impl SphereLight {
             }
             (Dir3::Z, Cone::from_half_angle(std::f32::consts::PI), weight)
         };
-        let dir = Frame::from_z(axis).to_world(cone.sample(u)).normalize();
-        let sphere = Sphere {
-            center: self.center,
-            radius: r,
+        let local = cone.sample(u);
+        let dir = Frame::from_z(axis).to_world(local).normalize();
+        let distance = if d >= r {
+            // Where the direction at angle theta off the axis meets the near side, without a
+            // general ray-sphere test: d cos(theta) - sqrt(r^2 - d^2 sin^2(theta)), the sine
+            // from the sample's own x and y (no cancellation in tiny cones). At the cone's rim
+            // the root may come out negative by rounding: the point of closest approach then.
+            // From a point on the surface itself the near root is 0: the far one is meant.
+            let sin2 = local.x * local.x + local.y * local.y;
+            let root = (r * r - d * d * sin2).max(0.0).sqrt();
+            let near = d * local.z - root;
+            if near > 0.0 {
+                near
+            } else {
+                (d * local.z + root).max(0.0)
+            }
+        } else {
+            let sphere = Sphere {
+                center: self.center,
+                radius: r,
+            };
+            let ray = Ray::new(p, dir);
+            sphere
+                .intersect(&ray, Interval::new(0.0, f32::INFINITY))
+                .unwrap_or_else(|| to_center.dot(dir).max(0.0))
         };
-        let ray = Ray::new(p, dir);
-        // At the cone's rim the ray is tangent and may miss by rounding: use the point of
-        // closest approach then.
-        let distance = sphere
-            .intersect(&ray, Interval::new(0.0, f32::INFINITY))
-            .unwrap_or_else(|| to_center.dot(dir).max(0.0));
         Some(LightSample {
             dir,
             distance,
@@ -293,6 +308,37 @@ mod tests {
                     (pdf / s.pdf - 1.0).abs() < 1e-3,
                     "{method:?}: {pdf} vs {}",
                     s.pdf
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn cone_samples_meet_the_near_side_where_a_ray_does() {
+        // The distance worked out from the cone's angle is the ray's first hit on the
+        // sphere, near and far, small and large, and at the cone's rim (u.x near 1).
+        for (r, p) in [
+            (0.5, Point3::new(0.3, -0.5, 0.2)),
+            (1e-3, Point3::new(0.0, -1000.0, 0.0)),
+            (50.0, Point3::new(0.0, -60.0, 0.0)),
+        ] {
+            let l = light(r);
+            let sphere = Sphere {
+                center: l.center,
+                radius: r,
+            };
+            for i in 0..200 {
+                let u = Point2::new(
+                    ((i as f32 + 0.5) / 200.0).min(0.999_99),
+                    (i as f32 * 0.618) % 1.0,
+                );
+                let s = l.sample(p, u).unwrap();
+                let t = sphere.intersect(&Ray::new(p, s.dir), Interval::new(0.0, f32::INFINITY));
+                let expected = t.unwrap_or(s.distance);
+                assert!(
+                    (s.distance / expected - 1.0).abs() < 1e-4,
+                    "r {r}: {} vs {expected}",
+                    s.distance
                 );
             }
         }

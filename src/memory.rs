@@ -117,7 +117,8 @@ impl Estimate {
 }
 
 /// Heap bytes of the scene's geometry, attributes and textures.
-fn scene_bytes(scene: &Scene) -> u64 {
+/// Heap bytes of the scene's primitives, triangle attributes and textures.
+pub fn scene_bytes(scene: &Scene) -> u64 {
     let size = |n: usize, each: usize| (n * each) as u64;
     size(
         scene.primitives.len(),

@@ -128,6 +128,20 @@ fn renders_png_with_reproduction_metadata_and_stats() {
     assert!(rays > 768, "{rays}");
     assert!(stats["rays_per_second"].as_f64().unwrap() > 0.0);
     assert!(stats["seconds"].as_f64().unwrap() > 0.0);
+    // What the scene costs: a sphere and a triangle, their hierarchy and film.
+    assert_eq!(stats["primitives"], 2);
+    assert_eq!(stats["film_bytes_per_pixel"], 96);
+    let (scene, tree) = (
+        stats["scene_bytes"].as_u64().unwrap(),
+        stats["hierarchy_bytes"].as_u64().unwrap(),
+    );
+    assert!(scene > 0 && tree > 0, "{scene} {tree}");
+    assert_eq!(
+        stats["bytes_per_primitive"].as_f64().unwrap(),
+        (scene + tree) as f64 / 2.0
+    );
+    assert!(stats["hierarchy_build_seconds"].as_f64().unwrap() >= 0.0);
+    assert!(stats["load_seconds"].as_f64().unwrap() > 0.0);
     // The per-pass record: 192 camera rays each, the estimate from the second pass on, the
     // last one's the same as the report's.
     let history = stats["history"].as_array().unwrap();

@@ -52,8 +52,34 @@ impl Cone {
         let h = u.x * self.one_minus_cos; // 1 - cos(theta)
         let cos_theta = 1.0 - h;
         let sin_theta = (h * (2.0 - h)).max(0.0).sqrt();
-        let (s, c) = (TAU * u.y).sin_cos();
+        let (s, c) = sin_cos_turns(u.y);
         Dir3::new(c * sin_theta, s * sin_theta, cos_theta)
+    }
+}
+
+/// `(sin 2 pi t, cos 2 pi t)` for `t` in `[0, 1]` (angles in turns), within 2e-7 of the
+/// exact values: the nearest quarter turn is taken off exactly, and the rest, at most an
+/// eighth of a turn, goes through two short polynomials (least-squares fits of degree 7
+/// and 8 on that interval, 1e-9 from exact in real arithmetic). Every direction sampler
+/// takes one per sample; libm's `sincosf`, which must serve any angle, was 3.5% of a demo
+/// pass.
+pub fn sin_cos_turns(t: f32) -> (f32, f32) {
+    const S: [f32; 4] = [TAU, -41.341_63, 81.588_12, -75.239_84];
+    const C: [f32; 4] = [-19.739_209, 64.939_33, -85.443_65, 59.242_935];
+    debug_assert!((0.0..=1.0).contains(&t), "{t} turns");
+    // The nearest quarter: truncation rounds down for t >= 0, and is one instruction where
+    // `round` is a libm call on baseline x86-64.
+    let q = (t * 4.0 + 0.5) as i32;
+    // Exact: t and q / 4 are within an eighth of a turn of each other (Sterbenz).
+    let r = t - q as f32 * 0.25;
+    let r2 = r * r;
+    let s = r * (S[0] + r2 * (S[1] + r2 * (S[2] + r2 * S[3])));
+    let c = 1.0 + r2 * (C[0] + r2 * (C[1] + r2 * (C[2] + r2 * C[3])));
+    match q & 3 {
+        0 => (s, c),
+        1 => (c, -s),
+        2 => (-s, -c),
+        _ => (-c, s),
     }
 }
 
@@ -65,15 +91,14 @@ pub fn concentric_disk(u: Point2) -> Point2 {
     if o == Point2::ZERO {
         return Point2::ZERO;
     }
-    let (r, theta) = if o.x.abs() > o.y.abs() {
-        (o.x, std::f32::consts::FRAC_PI_4 * (o.y / o.x))
+    // The angle in turns: pi/4 (y/x), or pi/2 - pi/4 (x/y), over 2 pi.
+    let (r, turns) = if o.x.abs() > o.y.abs() {
+        (o.x, 0.125 * (o.y / o.x))
     } else {
-        (
-            o.y,
-            std::f32::consts::FRAC_PI_2 - std::f32::consts::FRAC_PI_4 * (o.x / o.y),
-        )
+        (o.y, 0.25 - 0.125 * (o.x / o.y))
     };
-    let (s, c) = theta.sin_cos();
+    // Negative angles are a whole turn on, where the quadrant arithmetic expects them.
+    let (s, c) = sin_cos_turns(if turns < 0.0 { turns + 1.0 } else { turns });
     Point2::new(r * c, r * s)
 }
 
@@ -140,5 +165,21 @@ mod tests {
             Cone::from_half_angle(0.0).sample(Point2::new(0.7, 0.2)),
             Dir3::Z
         );
+    }
+
+    #[test]
+    fn sin_cos_turns_is_within_2e_7_of_exact() {
+        let mut worst = 0.0f64;
+        for i in 0..=1_000_000u32 {
+            let t = i as f32 / 1_000_000.0;
+            let (s, c) = sin_cos_turns(t);
+            let (es, ec) = (std::f64::consts::TAU * t as f64).sin_cos();
+            worst = worst.max((s as f64 - es).abs()).max((c as f64 - ec).abs());
+        }
+        assert!(worst < 2e-7, "{worst}");
+        // The quarter turns are exact, and the circle is closed.
+        assert_eq!(sin_cos_turns(0.0), (0.0, 1.0));
+        assert_eq!(sin_cos_turns(0.25), (1.0, -0.0));
+        assert_eq!(sin_cos_turns(1.0), (0.0, 1.0));
     }
 }
