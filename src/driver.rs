@@ -278,7 +278,7 @@ impl Drop for Worker {
 
 /// A poisoned lock only means another thread panicked mid-update of plain values; the
 /// values are still usable, and the worker must not take the UI down with it.
-fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+pub(crate) fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 

@@ -11,7 +11,7 @@ use super::dialogs::{self, Answer, PathDialog, Purpose};
 use super::panels::{self, Actions};
 use super::view::ImageView;
 use crate::bvh::Bvh;
-use crate::driver::{Frame, Job, Lane, Worker};
+use crate::driver::{lock, Frame, Job, Lane, Worker};
 use crate::math::Point2;
 use crate::output::{render_metadata, write_image, Image};
 use crate::scene::{self, Scene, SceneError};
@@ -98,11 +98,6 @@ impl Watcher {
         }
         lock(&self.watch).as_ref().map(|w| w.path.clone())
     }
-}
-
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    // The watch is a plain value: one left by a panicking thread is still whole.
-    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// One render on display: the settings it runs with, its lane in the worker, the newest

@@ -1,0 +1,69 @@
+#!/usr/bin/env python3
+"""Side by side with Embree 3, one thread each, on exactly the same rays.
+
+usage: python3 benches/compare/embree.py [ROUNDS]        (from the repository root)
+
+Needs `apt-get install libembree-dev gcc`. Builds the C harness (embree_bench.c: Embree's
+rtcIntersect1 / rtcOccluded1 over a 448k-triangle scene and a 485-sphere scene), has it dump
+its scenes and ray sets, builds penumbra's `ray_sets` example, and then alternates the two,
+ROUNDS times (default 3), so both meet the machine in the same state. Prints each run's
+Mrays/s (medians of 5 repetitions) and the ratio penumbra / Embree per ray set, with the
+hit shares, which must agree (they check that both traced the same thing).
+Not part of `cargo test`: it needs Embree and takes a minute.
+"""
+import os
+import re
+import subprocess
+import sys
+import tempfile
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+SETS = [("tris", "primary"), ("tris", "diffuse"), ("tris", "shadow"), ("tris", "random"),
+        ("spheres", "primary"), ("spheres", "diffuse"), ("spheres", "shadow"), ("spheres", "random")]
+
+
+def run(cmd, **kw):
+    return subprocess.run(cmd, check=True, capture_output=True, text=True, **kw).stdout
+
+
+def main():
+    rounds = int(sys.argv[1]) if len(sys.argv) > 1 else 3
+    work = tempfile.mkdtemp(prefix="penumbra-embree-")
+    harness = os.path.join(work, "embree_bench")
+    run(["gcc", "-O3", "-march=native", "-fopenmp", os.path.join(HERE, "embree_bench.c"),
+         "-lembree3", "-lm", "-o", harness])
+    dump, scenes = os.path.join(work, "dump"), os.path.join(work, "scenes")
+    os.makedirs(dump)
+    run([harness, "1", "1"], env={**os.environ, "EMBREE_BENCH_DUMP": dump}, cwd=work)
+    run([sys.executable, os.path.join(HERE, "embree_scenes.py"), dump, scenes])
+    run(["cargo", "build", "--release", "--no-default-features", "--example", "ray_sets"])
+    ray_sets = os.path.join("target", "release", "examples", "ray_sets")
+    env = {**os.environ, "OMP_WAIT_POLICY": "passive", "OMP_NUM_THREADS": "1"}
+    results = {s: ([], []) for s in SETS}
+    for _ in range(rounds):
+        out = run([harness, "1", "5"], env=env, cwd=work)
+        for scene, name, hit, mrays in re.findall(
+                r"^(\w+)\s+(\w+)\s+threads=1 .*hit%=\s*([\d.]+)\s+median\s+[\d.]+s\s+([\d.]+) Mrays/s",
+                out, re.M):
+            if (scene, name) in results:
+                results[(scene, name)][0].append((float(mrays), hit))
+        for scene in ("tris", "spheres"):
+            files = [os.path.join(dump, f"{scene}_{name}.rays") for s, name in SETS if s == scene]
+            out = run([ray_sets, os.path.join(scenes, f"{scene}.toml"), "5", *files])
+            for path, hit, mrays in re.findall(
+                    r"^(\S+): \d+ rays, hit% ([\d.]+), median ([\d.]+) Mrays/s", out, re.M):
+                name = os.path.basename(path)[len(scene) + 1:-len(".rays")]
+                results[(scene, name)][1].append((float(mrays), hit))
+    cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "?")
+    print(f"{cpu}, one thread each, {rounds} alternating rounds (Mrays/s, median of 5 each)")
+    print(f"{'set':18} {'Embree':>24} {'penumbra':>24} {'ratio':>14}  hit% E/p")
+    for s in SETS:
+        e, p = results[s]
+        ratios = [pv / ev for (ev, _), (pv, _) in zip(e, p)]
+        fmt = lambda v: " ".join(f"{x:.2f}" for x, _ in v)
+        print(f"{s[0] + ' ' + s[1]:18} {fmt(e):>24} {fmt(p):>24} "
+              f"{min(ratios):.2f}-{max(ratios):.2f}x  {e[0][1]}/{p[0][1]}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,77 @@
+//! Traces ray sets dumped by the Embree harness (`benches/compare/embree_bench.c`) through
+//! penumbra's hierarchy, one thread, so the two kernels meet on exactly the same rays:
+//! closest hit for the camera, diffuse and random sets, any hit for the shadow set.
+//!
+//! ```text
+//! cargo run --release --no-default-features --example ray_sets -- SCENE.toml REPS SET.rays...
+//! ```
+//! Each `.rays` file holds 8 little-endian `f32` per ray: origin, `tnear`, direction,
+//! `tfar` (infinite for closest-hit sets). A set whose name contains `shadow` is traced as
+//! any-hit queries. Prints, per set, the median and best Mrays/s over `REPS` runs and the
+//! share of rays that hit, which must match the harness's (a correctness checksum).
+
+use penumbra::bvh::Bvh;
+use penumbra::math::{Dir3, Point3, Ray};
+use std::path::Path;
+use std::time::Instant;
+
+fn main() -> Result<(), String> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let [scene, reps, sets @ ..] = args.as_slice() else {
+        return Err("usage: ray_sets SCENE.toml REPS SET.rays...".into());
+    };
+    let reps: usize = reps
+        .parse()
+        .map_err(|_| format!("REPS: `{reps}` is not a count"))?;
+    let scene = penumbra::scene::load(Path::new(scene)).map_err(|e| e.to_string())?;
+    let bvh = Bvh::build(&scene.primitives, scene.camera.shutter);
+    for set in sets {
+        let rays = read_rays(Path::new(set))?;
+        let shadow = set.contains("shadow");
+        let trace = || {
+            rays.iter()
+                .filter(|(r, t)| match shadow {
+                    true => bvh.occluded(r, *t),
+                    false => bvh.intersect(r, *t, &scene.attributes).is_some(),
+                })
+                .count()
+        };
+        let hits = trace(); // warm-up
+        let mut times: Vec<f64> = (0..reps.max(1))
+            .map(|_| {
+                let start = Instant::now();
+                std::hint::black_box(trace());
+                start.elapsed().as_secs_f64()
+            })
+            .collect();
+        times.sort_by(f64::total_cmp);
+        let n = rays.len() as f64;
+        println!(
+            "{set}: {} rays, hit% {:.1}, median {:.2} Mrays/s (best {:.2}), {}",
+            rays.len(),
+            100.0 * hits as f64 / n.max(1.0),
+            n / times[times.len() / 2] / 1e6,
+            n / times[0] / 1e6,
+            if shadow { "any hit" } else { "closest hit" }
+        );
+    }
+    Ok(())
+}
+
+/// The rays of a dump file, each with the far end of its range; `tnear` moves the origin.
+fn read_rays(path: &Path) -> Result<Vec<(Ray, f32)>, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    if bytes.len() % 32 != 0 {
+        return Err(format!("{}: not a whole number of 32-byte rays", path.display()));
+    }
+    let f = |c: &[u8]| f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+    Ok(bytes
+        .chunks_exact(32)
+        .map(|r| {
+            let v: Vec<f32> = r.chunks_exact(4).map(f).collect();
+            let dir = Dir3::new(v[4], v[5], v[6]);
+            let origin = Point3::new(v[0], v[1], v[2]) + dir * v[3];
+            (Ray::new(origin, dir), v[7] - v[3])
+        })
+        .collect())
+}
