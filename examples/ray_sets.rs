@@ -62,7 +62,10 @@ fn main() -> Result<(), String> {
 fn read_rays(path: &Path) -> Result<Vec<(Ray, f32)>, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
     if bytes.len() % 32 != 0 {
-        return Err(format!("{}: not a whole number of 32-byte rays", path.display()));
+        return Err(format!(
+            "{}: not a whole number of 32-byte rays",
+            path.display()
+        ));
     }
     let f = |c: &[u8]| f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
     Ok(bytes
