@@ -123,10 +123,9 @@ struct Half {
     /// The grid lying along x (`long` columns), then along y, with what a point in a cell
     /// needs of it worked out once.
     layouts: [Layout; 2],
-    /// How each dimension deals a set's passes to the grid's cells.
-    cells: Shuffle,
-    /// The permutations of the Poisson-disk pattern's points (of the cells without one).
-    points: Permutation,
+    /// How each dimension deals a set's passes to its strata: the grid's cells, or the
+    /// Poisson-disk pattern's points.
+    deal: Shuffle,
     /// The Poisson-disk pattern, for [`SamplerKind::Poisson`] only.
     pattern: Option<Arc<Pattern>>,
     seed: u64,
@@ -140,14 +139,18 @@ impl Half {
         });
         let grid = grid(samples.min(u32::MAX as u64) as u32);
         let [long, short] = grid;
-        let points = pattern
+        let set = pattern
             .as_ref()
             .map_or(long * short, |p| p.points.len() as u32);
+        // Only the stratified kinds deal passes to strata (the others just count sets).
+        let deal = match kind {
+            SamplerKind::Jittered | SamplerKind::Poisson => Shuffle::new(set, seed),
+            SamplerKind::Random | SamplerKind::Sobol => Shuffle::Hashed(Permutation::new(set)),
+        };
         Self {
             grid,
             layouts: [Layout::new(long, short), Layout::new(short, long)],
-            cells: Shuffle::new(long * short, seed),
-            points: Permutation::new(points),
+            deal,
             pattern,
             seed,
         }
@@ -155,11 +158,12 @@ impl Half {
 
     /// Passes of the half in one set of its pattern.
     fn set_size(&self) -> u32 {
-        self.points.size()
+        self.deal.size()
     }
 }
 
-/// Grids of at most this many cells deal passes to cells from a table of permutations.
+/// Sets of at most this many strata (grid cells, Poisson points) are dealt from a table of
+/// permutations.
 const TABLED_CELLS: u32 = 64;
 /// Permutations in such a table: two dimensions of a pixel share one with probability
 /// 1/1024 (and are then correlated, though each stays stratified and unbiased).
@@ -198,6 +202,14 @@ impl Shuffle {
         Shuffle::Table {
             cells,
             rows: rows.into(),
+        }
+    }
+
+    /// How many strata a set deals to.
+    fn size(&self) -> u32 {
+        match self {
+            Shuffle::Table { cells, .. } => *cells,
+            Shuffle::Hashed(p) => p.size(),
         }
     }
 
@@ -377,7 +389,7 @@ impl PixelSampler<'_> {
         let jitter = unit_pair(hash_dim(self.sample_key, dim));
         let perm_key = hash_dim(self.set_key, dim);
         let layout = &self.half.layouts[(perm_key >> 63) as usize];
-        let cell = self.half.cells.cell(self.in_set, perm_key as u32);
+        let cell = self.half.deal.cell(self.in_set, perm_key as u32);
         layout.point(cell, jitter)
     }
 
@@ -385,7 +397,7 @@ impl PixelSampler<'_> {
     /// each further run of `n` passes draws a fresh order and shift.
     fn poisson(&self, dim: u32, pattern: &Pattern) -> Point2 {
         let key = hash_dim(self.set_key, dim);
-        let p = pattern.points[self.half.points.apply(self.in_set, key as u32) as usize];
+        let p = pattern.points[self.half.deal.cell(self.in_set, key as u32) as usize];
         let shift = Point2::from(unit_pair(hash_with(key, 1)));
         // Both terms are below 1, so one subtraction wraps; the min guards the sum rounding
         // to exactly 1.0.
