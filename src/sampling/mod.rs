@@ -117,11 +117,9 @@ pub struct SamplerSetup {
 /// The pattern one half of the passes follows.
 #[derive(Clone, Debug, PartialEq)]
 struct Half {
-    /// The stratification grid, `[long, short]` cells: see [`grid`]. A set is
-    /// `long * short` of the half's passes.
-    grid: [u32; 2],
-    /// The grid lying along x (`long` columns), then along y, with what a point in a cell
-    /// needs of it worked out once.
+    /// The stratification grid of [`grid`], `[long, short]` cells, lying along x (`long`
+    /// columns), then along y, with what a point in a cell needs of it worked out once. A
+    /// set is `long * short` of the half's passes.
     layouts: [Layout; 2],
     /// How each dimension deals a set's passes to its strata: the grid's cells, or the
     /// Poisson-disk pattern's points.
@@ -137,8 +135,7 @@ impl Half {
             let n = samples.min(poisson::MAX_POINTS as u64) as usize;
             Arc::new(Pattern::new(n, hash_with(seed, 0x9015)))
         });
-        let grid = grid(samples.min(u32::MAX as u64) as u32);
-        let [long, short] = grid;
+        let [long, short] = grid(samples.min(u32::MAX as u64) as u32);
         let set = pattern
             .as_ref()
             .map_or(long * short, |p| p.points.len() as u32);
@@ -148,7 +145,6 @@ impl Half {
             SamplerKind::Random | SamplerKind::Sobol => Shuffle::Hashed(Permutation::new(set)),
         };
         Self {
-            grid,
             layouts: [Layout::new(long, short), Layout::new(short, long)],
             deal,
             pattern,
@@ -490,9 +486,8 @@ mod tests {
         for samples in [32u32, 18, 20, 9, 256, 7] {
             for dim in 0..4 {
                 let all = points(SamplerKind::Jittered, samples, 11, dim);
-                let setup = SamplerSetup::new(SamplerKind::Jittered, samples, 3);
                 for h in 0..2 {
-                    let [long, short] = setup.halves[h].grid;
+                    let [long, short] = grid(((samples + 1 - h as u32) / 2).max(1));
                     let pts = half(&all, h);
                     // Whichever way the grid lies, it lies so for every point of the set.
                     let count = |cols: u32, rows: u32| {

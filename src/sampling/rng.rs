@@ -81,8 +81,9 @@ impl Divisor {
     }
 }
 
-/// A permutation of `0..len` for [`Permutation::apply`], with what it needs of `len`
-/// worked out once.
+/// Pseudo-random permutations of `0..len`, keyed: Kensler's hash-based permutation
+/// ("Correlated Multi-Jittered Sampling", Pixar 2013) with cycle walking, so no table of
+/// `len` entries is ever built; what it needs of `len` is worked out once.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Permutation {
     len: Divisor,
@@ -110,8 +111,7 @@ impl Permutation {
         self.len.get()
     }
 
-    /// The permutation keyed by `key`, evaluated at `index` (below the length): see
-    /// [`permute`].
+    /// The permutation keyed by `key`, evaluated at `index` (below the length).
     #[inline]
     pub fn apply(self, index: u32, key: u32) -> u32 {
         let (len, w, p) = (self.len.get(), self.mask, key);
@@ -163,14 +163,6 @@ pub fn unit_pair(bits: u64) -> [f32; 2] {
     [unit_f32(bits), unit_f32(bits << 32)]
 }
 
-/// A pseudo-random permutation of `0..len` evaluated at `index`, keyed by `key`: Kensler's
-/// hash-based permutation ("Correlated Multi-Jittered Sampling", Pixar 2013) with cycle
-/// walking, so no table of `len` entries is ever built. [`Permutation`] keeps what it
-/// needs of `len` for many calls.
-pub fn permute(index: u32, len: u32, key: u32) -> u32 {
-    Permutation::new(len).apply(index, key)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -189,7 +181,7 @@ mod tests {
             for key in [0u32, 1, 0xdead_beef] {
                 let mut seen = vec![false; len as usize];
                 for i in 0..len {
-                    let j = permute(i, len, key) as usize;
+                    let j = Permutation::new(len).apply(i, key) as usize;
                     assert!(!seen[j], "len {len}: {j} twice");
                     seen[j] = true;
                 }
