@@ -154,6 +154,10 @@ pub struct Previewer {
     /// Whether the view shows the difference of the two sides.
     difference: bool,
     difference_texture: Option<TextureHandle>,
+    /// The difference view's status line, made with its texture.
+    difference_status: Option<String>,
+    /// Whether a side has a new frame the difference view has not taken in.
+    difference_stale: bool,
     /// The generation of the newest job started, on either side.
     generation: u64,
     worker: Worker,
@@ -229,6 +233,8 @@ impl Previewer {
             divider: 0.5,
             difference: false,
             difference_texture: None,
+            difference_status: None,
+            difference_stale: false,
             generation: 0,
             worker,
             repaint,
@@ -662,7 +668,7 @@ impl Previewer {
         }
         self.take_frame(ctx);
         self.with_other(|p| p.take_frame(ctx));
-        if self.difference {
+        if self.difference && self.difference_stale {
             self.upload_difference(ctx);
         }
         if let Some(path) = self.watcher.take_change() {
@@ -684,6 +690,7 @@ impl Previewer {
     }
 
     fn show_frame(&mut self, ctx: &egui::Context, frame: Frame) {
+        self.difference_stale = true;
         if self.bvh.is_none() {
             self.bvh = Some(Arc::clone(&frame.bvh));
         }
@@ -850,25 +857,41 @@ impl Previewer {
     /// Shows the difference of the two sides of a comparison instead of them, or back.
     pub fn toggle_difference(&mut self) {
         self.difference = self.other.is_some() && !self.difference;
+        self.difference_stale = true;
     }
 
     /// Puts the difference of the two sides' newest frames on its texture: per pixel, the
     /// length of the RGB difference over three times the two sides' estimated RMSE
     /// together, so noise alone stays dark and a real difference glows.
     fn upload_difference(&mut self, ctx: &egui::Context) {
+        self.difference_stale = false;
         let Some((a, b)) = self.side_pair() else {
+            self.difference_status = Some("difference: waiting for both sides".into());
             return;
         };
-        let Some(scale) = difference_scale(a, b) else {
+        let (Some(scale), Some(noise)) = (
+            difference_scale(a, b),
+            a.estimated_rmse.zip(b.estimated_rmse),
+        ) else {
+            self.difference_status = Some(
+                "difference: needs both sides at the same size with two passes or more".into(),
+            );
             return;
         };
         let size = [a.width as usize, a.height as usize];
-        let rgb: Vec<u8> = a
-            .linear
-            .iter()
-            .zip(&b.linear)
-            .flat_map(|(p, q)| heat((*p - *q).length() * scale))
-            .collect();
+        let (rgb, squares) = a.linear.iter().zip(&b.linear).fold(
+            (Vec::with_capacity(3 * a.linear.len()), 0.0f64),
+            |(mut rgb, sum), (p, q)| {
+                let d = *p - *q;
+                rgb.extend(heat(d.length() * scale));
+                (rgb, sum + d.length_squared() as f64)
+            },
+        );
+        let rms = (squares / a.linear.len().max(1) as f64).sqrt();
+        let noise = noise.0.hypot(noise.1);
+        self.difference_status = Some(format!(
+            "difference A − B: RMS {rms:.4} (noise alone ≈ {noise:.4}); bright where it is beyond 3× the noise"
+        ));
         let image = egui::ColorImage::from_rgb(size, &rgb);
         set_texture(ctx, &mut self.difference_texture, image);
     }
@@ -1022,8 +1045,8 @@ impl Previewer {
                 self.view.shown_zoom() * 100.0
             ));
         }
-        if let Some(text) = self.difference_status() {
-            ui.label(text);
+        if let Some(text) = self.difference_status.as_ref().filter(|_| self.difference) {
+            ui.label(text.clone());
         }
         if let Some(p) = &self.inspected {
             ui.label(p.clone());
@@ -1071,33 +1094,6 @@ impl Previewer {
         ui.label(format!("{name}{w}×{h}{preview}{rmse}{goal}{first}"));
     }
 
-    /// In the difference view, the RMS of A minus B against what noise alone would give.
-    fn difference_status(&self) -> Option<String> {
-        if !self.difference {
-            return None;
-        }
-        let Some((a, b)) = self.side_pair() else {
-            return Some("difference: waiting for both sides".into());
-        };
-        if difference_scale(a, b).is_none() {
-            return Some(
-                "difference: needs both sides at the same size with two passes or more".into(),
-            );
-        }
-        let n = a.linear.len().max(1) as f64;
-        let squares: f64 = a
-            .linear
-            .iter()
-            .zip(&b.linear)
-            .map(|(p, q)| (*p - *q).length_squared() as f64)
-            .sum();
-        let noise = a.estimated_rmse?.hypot(b.estimated_rmse?);
-        Some(format!(
-            "difference A − B: RMS {:.4} (noise alone ≈ {noise:.4}); bright where it is beyond 3× the noise",
-            (squares / n).sqrt()
-        ))
-    }
-
     fn image_panel(&mut self, ui: &mut egui::Ui) {
         let shown = match (&self.other, self.difference) {
             (Some(_), true) => self.difference_texture.as_ref(),
@@ -1107,10 +1103,11 @@ impl Previewer {
             ui.centered_and_justified(|ui| ui.label("No image yet"));
             return;
         };
-        let a = self.side_of(Lane::A).and_then(|s| s.frame.clone());
-        let Some(a) = a else { return };
+        let Some((w, h)) = self.side_frame(Lane::A).map(|f| f.full_size) else {
+            return;
+        };
         // A coarse preview is shown at the render's own size.
-        let size = Vec2::new(a.full_size.0 as f32, a.full_size.1 as f32);
+        let size = Vec2::new(w as f32, h as f32);
         let b = self.side_of(Lane::B).and_then(|s| s.texture.clone());
         let split = b.filter(|_| !self.difference);
         let split = split.as_ref().map(|b| (b, &mut self.divider));
