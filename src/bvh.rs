@@ -272,10 +272,121 @@ impl BinNode {
     }
 }
 
+/// The first half of a build: the binary SAH tree over the primitives, and the exact sizes
+/// of the arrays that [`Plan::finish`] fills, so that a caller can check them against a
+/// memory limit before they are allocated. The tree's shape decides them (a leaf of one
+/// triangle takes a whole packet), so no bound from the primitive count alone is tight.
+pub struct Plan {
+    items: Vec<BuildItem>,
+    tree: BinNode,
+    sizes: Sizes,
+}
+
+/// How many of each the finished hierarchy holds, and how many pairs of children the
+/// binary tree allocated.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Sizes {
+    groups: usize,
+    packets: usize,
+    prims: usize,
+    pairs: usize,
+}
+
+impl Sizes {
+    /// Adds what `node` collapses into, as [`Bvh::collapse`] collapses it.
+    fn count(&mut self, node: &BinNode, items: &[BuildItem]) {
+        match node {
+            BinNode::Leaf { first, count, .. } => {
+                if items.get(*first).is_some_and(|it| it.packable) {
+                    self.packets += count.div_ceil(4);
+                } else {
+                    self.prims += count;
+                }
+            }
+            BinNode::Interior { children, .. } => {
+                self.pairs += 1;
+                self.count(&children[0], items);
+                self.count(&children[1], items);
+            }
+        }
+    }
+
+    /// Adds the wide groups that `node` collapses into, as [`Bvh::collapse`] makes them.
+    fn count_groups(&mut self, node: &BinNode) {
+        if let BinNode::Interior { children, .. } = node {
+            let slots = slots(children);
+            self.groups += slots.len().div_ceil(4);
+            for slot in slots {
+                self.count_groups(slot);
+            }
+        }
+    }
+
+    fn bytes(self) -> u64 {
+        use std::mem::size_of;
+        (self.groups * size_of::<Wide>()
+            + self.packets * size_of::<Packet>()
+            + self.prims * size_of::<Primitive>()) as u64
+    }
+}
+
+impl Plan {
+    /// Heap bytes of the hierarchy [`Plan::finish`] makes: exactly what it allocates.
+    pub fn finished_bytes(&self) -> u64 {
+        self.sizes.bytes()
+    }
+
+    /// Heap bytes the plan itself holds: its build items and its tree's pairs of nodes
+    /// (each with the allocator's 16 bytes), at most [`Bvh::plan_bytes_bound`].
+    pub fn bytes(&self) -> u64 {
+        use std::mem::size_of;
+        let pair = 2 * size_of::<BinNode>() + 16;
+        (self.items.capacity() * size_of::<BuildItem>() + self.sizes.pairs * pair) as u64
+    }
+
+    /// The hierarchy over `prims`, the primitives this plan was made from.
+    pub fn finish(self, prims: &[Primitive]) -> Bvh {
+        let mut bvh = Bvh {
+            root: Child::default(),
+            nodes: Vec::with_capacity(self.sizes.groups),
+            packets: Vec::with_capacity(self.sizes.packets),
+            prims: Vec::with_capacity(self.sizes.prims),
+        };
+        bvh.root = bvh.collapse(&self.tree, &self.items, prims);
+        bvh
+    }
+}
+
+/// A node's children after collapsing: its two, then the one with the largest surface area
+/// among them opened into its own two, and so on up to [`WIDTH`] or until only leaves are
+/// left. Large boxes are opened first because rays enter them most.
+fn slots(children: &[BinNode; 2]) -> ArrayVec<&BinNode, WIDTH> {
+    let mut slots: ArrayVec<&BinNode, WIDTH> = children.iter().collect();
+    while !slots.is_full() {
+        let widest = slots
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| matches!(n, BinNode::Interior { .. }))
+            .max_by(|a, b| a.1.bounds().area().total_cmp(&b.1.bounds().area()))
+            .map(|(i, _)| i);
+        let Some(i) = widest else { break };
+        let BinNode::Interior { children, .. } = slots.swap_remove(i) else {
+            unreachable!()
+        };
+        slots.extend(children.iter());
+    }
+    slots
+}
+
 impl Bvh {
     /// Builds the hierarchy over `prims` (which may be empty), bounding moving primitives
     /// over the whole `shutter` interval.
     pub fn build(prims: &[Primitive], shutter: [f32; 2]) -> Self {
+        Self::plan(prims, shutter).finish(prims)
+    }
+
+    /// The first half of [`Bvh::build`]: the binary tree, and what the rest will allocate.
+    pub fn plan(prims: &[Primitive], shutter: [f32; 2]) -> Plan {
         let mut items: Vec<BuildItem> = prims
             .iter()
             .enumerate()
@@ -290,29 +401,20 @@ impl Bvh {
             })
             .collect();
         let tree = build_binary(&mut items, 0, 0);
-        let ordered: Vec<Primitive> = items.iter().map(|it| prims[it.index as usize]).collect();
-        let mut bvh = Self {
-            root: Child::default(),
-            nodes: Vec::with_capacity(items.len() / 8),
-            packets: Vec::with_capacity(items.len() / 3),
-            prims: Vec::new(),
-        };
-        bvh.root = bvh.collapse(&tree, &ordered);
-        bvh
+        let mut sizes = Sizes::default();
+        sizes.count(&tree, &items);
+        sizes.count_groups(&tree);
+        Plan { items, tree, sizes }
     }
 
-    /// An upper bound of the memory [`Bvh::build`] holds at its peak over `primitives`:
-    /// the build items, the binary tree (at most `2n` nodes), the reordered copy of the
-    /// primitives, and the finished arrays with room for a leaf of one or two triangles
-    /// per packet and vector growth.
-    pub fn build_bytes_bound(primitives: usize) -> u64 {
+    /// An upper bound of the memory a [`Plan`] of `primitives` holds, before it is made:
+    /// one build item per primitive and a binary tree of at most `n - 1` pairs of nodes
+    /// (leaves of one primitive). The finished hierarchy comes on top, as
+    /// [`Plan::finished_bytes`] says once the plan is made.
+    pub fn plan_bytes_bound(primitives: usize) -> u64 {
         use std::mem::size_of;
-        let per = size_of::<BuildItem>()
-            + 2 * size_of::<BinNode>()
-            + 2 * size_of::<Primitive>()
-            + size_of::<Packet>()
-            + size_of::<Wide>() / 2;
-        (primitives * per) as u64 + 4096
+        let per = size_of::<BuildItem>() + 2 * size_of::<BinNode>() + 16;
+        (primitives * per) as u64
     }
 
     /// Heap bytes of the finished hierarchy.
@@ -506,27 +608,14 @@ impl Bvh {
     /// triangle leaves, and returns the reference to its root. Each wide node gathers up to
     /// eight descendants by repeatedly opening the interior child of largest surface area,
     /// the one most likely to be entered.
-    fn collapse(&mut self, tree: &BinNode, ordered: &[Primitive]) -> Child {
+    fn collapse(&mut self, tree: &BinNode, items: &[BuildItem], prims: &[Primitive]) -> Child {
         let BinNode::Interior { children, .. } = tree else {
             let BinNode::Leaf { first, count, .. } = *tree else {
                 unreachable!()
             };
-            return self.leaf(&ordered[first..first + count]);
+            return self.leaf(&items[first..first + count], prims);
         };
-        let mut slots: Vec<&BinNode> = children.iter().collect();
-        while slots.len() < WIDTH {
-            let widest = slots
-                .iter()
-                .enumerate()
-                .filter(|(_, n)| matches!(n, BinNode::Interior { .. }))
-                .max_by(|a, b| a.1.bounds().area().total_cmp(&b.1.bounds().area()))
-                .map(|(i, _)| i);
-            let Some(i) = widest else { break };
-            let BinNode::Interior { children, .. } = slots.swap_remove(i) else {
-                unreachable!()
-            };
-            slots.extend(children.iter());
-        }
+        let slots = slots(children);
         let index = self.nodes.len();
         let groups = slots.len().div_ceil(4);
         let (inf, neg) = (Vec4::INFINITY, Vec4::NEG_INFINITY);
@@ -538,7 +627,7 @@ impl Bvh {
         self.nodes.extend(std::iter::repeat_n(empty, groups));
         for (lane, slot) in slots.iter().enumerate() {
             let b = slot.bounds();
-            let child = self.collapse(slot, ordered);
+            let child = self.collapse(slot, items, prims);
             let group = &mut self.nodes[index + lane / 4];
             let l = lane % 4;
             for axis in 0..3 {
@@ -554,23 +643,24 @@ impl Bvh {
         }
     }
 
-    /// The reference to a new leaf over `prims` (all static triangles or none), packing
-    /// triangles four to a packet.
-    fn leaf(&mut self, prims: &[Primitive]) -> Child {
-        if prims.first().is_none_or(|p| p.static_triangle().is_none()) {
-            self.prims.extend_from_slice(prims);
+    /// The reference to a new leaf over the primitives of `items` (all static triangles or
+    /// none), packing triangles four to a packet.
+    fn leaf(&mut self, items: &[BuildItem], prims: &[Primitive]) -> Child {
+        let prim = |it: &BuildItem| &prims[it.index as usize];
+        if items.first().is_none_or(|it| !it.packable) {
+            self.prims.extend(items.iter().map(prim));
             return Child {
-                index: (self.prims.len() - prims.len()) as u32,
-                meta: LEAF | prims.len() as u32,
+                index: (self.prims.len() - items.len()) as u32,
+                meta: LEAF | items.len() as u32,
             };
         }
         let first = self.packets.len();
-        for chunk in prims.chunks(4) {
+        for chunk in items.chunks(4) {
             let tris: Vec<Triangle> = chunk
                 .iter()
-                .filter_map(|p| p.static_triangle().copied())
+                .filter_map(|it| prim(it).static_triangle().copied())
                 .collect();
-            let lane = |l: usize| chunk.get(l).unwrap_or(&chunk[0]);
+            let lane = |l: usize| prim(chunk.get(l).unwrap_or(&chunk[0]));
             self.packets.push(Packet {
                 tris: Triangle4::new(&tris),
                 material: [0, 1, 2, 3].map(|l| lane(l).material),
@@ -821,17 +911,37 @@ mod tests {
     }
 
     #[test]
-    fn the_memory_bound_holds_for_every_kind() {
-        // The finished arrays of 20 000 mixed primitives, and of 20 000 spheres, which get
-        // no packets: the bound covers them with room for the transient build data.
-        for prims in [mixed(20_000), spheres(20_000)] {
-            let bvh = Bvh::build(&prims, [0.0, 1.0]);
-            let bound = Bvh::build_bytes_bound(prims.len());
-            assert!(
-                bvh.heap_bytes() * 2 < bound,
-                "{} of {bound}",
-                bvh.heap_bytes()
-            );
+    fn the_plan_says_exactly_what_the_finished_hierarchy_allocates() {
+        // 20 000 mixed primitives, 20 000 spheres (no packets), one triangle (a leaf at the
+        // root) and none: the arrays are allocated to the planned sizes and filled to them.
+        for prims in [mixed(20_000), spheres(20_000), mixed(1), Vec::new()] {
+            let plan = Bvh::plan(&prims, [0.0, 1.0]);
+            let (planned, sizes) = (plan.finished_bytes(), plan.sizes);
+            let bvh = plan.finish(&prims);
+            assert_eq!(bvh.heap_bytes(), planned, "{} primitives", prims.len());
+            let filled = (bvh.nodes.len(), bvh.packets.len(), bvh.prims.len());
+            assert_eq!(filled, (sizes.groups, sizes.packets, sizes.prims));
+        }
+    }
+
+    #[test]
+    fn the_plan_counts_its_own_bytes_within_the_bound() {
+        // Every interior node of the binary tree is one allocated pair of children; leaves of
+        // several primitives make far fewer than the bound's n - 1.
+        fn interior(n: &BinNode) -> usize {
+            match n {
+                BinNode::Leaf { .. } => 0,
+                BinNode::Interior { children, .. } => {
+                    1 + interior(&children[0]) + interior(&children[1])
+                }
+            }
+        }
+        for prims in [mixed(5000), spheres(5000), mixed(1)] {
+            let plan = Bvh::plan(&prims, [0.0, 1.0]);
+            assert_eq!(plan.sizes.pairs, interior(&plan.tree));
+            let bound = Bvh::plan_bytes_bound(prims.len());
+            assert!(plan.bytes() <= bound, "{} of {bound}", plan.bytes());
+            assert_eq!(plan.items.capacity(), prims.len());
         }
     }
 }

@@ -50,6 +50,8 @@ pub enum Edit {
     LightSampling(LightSampling),
     /// `glossy_lights`.
     GlossyLights(GlossyLights),
+    /// `adaptive`.
+    Adaptive(bool),
 }
 
 impl Edit {
@@ -61,6 +63,7 @@ impl Edit {
             Edit::ShadowRays(k) => format!("shadow_rays={k}"),
             Edit::LightSampling(m) => format!("light_sampling={}", m.name()),
             Edit::GlossyLights(m) => format!("glossy_lights={}", m.name()),
+            Edit::Adaptive(on) => format!("adaptive={on}"),
         }
     }
 }
@@ -95,6 +98,7 @@ impl Curve {
             Edit::ShadowRays(k) => s.shadow_rays = k,
             Edit::LightSampling(m) => s.light_sampling = m,
             Edit::GlossyLights(m) => s.glossy_lights = m,
+            Edit::Adaptive(on) => s.adaptive = on,
         }
         scene
     }

@@ -85,6 +85,10 @@ struct RenderArgs {
     /// Random seed (overrides [render] seed).
     #[arg(long)]
     seed: Option<u64>,
+    /// Sample adaptively (sets [render] adaptive = true): after the first passes, each
+    /// pixel renders in a share of the passes that follows its noise.
+    #[arg(long)]
+    adaptive: bool,
     /// Worker threads (default: one per core), at most 256.
     #[arg(long, value_parser = clap::value_parser!(u16).range(Count::THREADS.flag_range()))]
     threads: Option<u16>,
@@ -220,6 +224,8 @@ enum Compare {
     LightSampling,
     /// glossy_lights = reflection (rays alone) against mis (with light sampling), likewise.
     GlossyLights,
+    /// Every pixel every pass against adaptive sampling (`adaptive = true`), likewise.
+    Adaptive,
 }
 
 /// The budgets `--compare reflection-rays` and `shadow-rays` chart: Cook's one ray a
@@ -244,6 +250,7 @@ fn curves(compare: Compare, samplers: &[SamplerKind], scene: &scene::Scene) -> V
             .iter()
             .map(|(m, _)| chart::Edit::GlossyLights(*m))
             .collect(),
+        Compare::Adaptive => vec![chart::Edit::Adaptive(false), chart::Edit::Adaptive(true)],
         Compare::LightSampling | Compare::Samplers => LightSampling::ALL
             .iter()
             .map(|(m, _)| chart::Edit::LightSampling(*m))
@@ -390,14 +397,10 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     check_outputs(&args, output.as_deref(), &scene)?;
     let pool = thread_pool(args.threads)?;
     let threads = pool.current_num_threads();
-    let estimate = Estimate::render(&scene, format.unwrap_or(ImageFormat::Pfm));
-    if let Some(limit) = Limit::current(args.max_memory) {
-        estimate.check(&limit, threads).map_err(Failure::Input)?;
-    }
     let building = std::time::Instant::now();
-    let bvh = std::sync::Arc::new(
-        pool.install(|| crate::bvh::Bvh::build(&scene.primitives, scene.camera.shutter)),
-    );
+    let format = format.unwrap_or(ImageFormat::Pfm);
+    let limit = Limit::current(args.max_memory);
+    let (bvh, estimate) = build_within(&scene, format, &pool, limit.as_ref())?;
     let setup = Setup {
         load_seconds,
         build_seconds: building.elapsed().as_secs_f64(),
@@ -427,6 +430,7 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
         samples: scene.settings.samples,
         sampler: scene.settings.sampler.name().to_string(),
         seed: scene.settings.seed,
+        adaptive: scene.settings.adaptive,
         ..settings
     };
     let provenance = Provenance::of(&scene, &args.scene, &settings);
@@ -488,16 +492,8 @@ fn chart(args: ChartArgs) -> Result<(), Failure> {
     inputs.extend(args.reference.iter().cloned());
     crate::files::check_outputs(&outputs, &inputs).map_err(Failure::Output)?;
     let pool = thread_pool(args.threads)?;
-    if let Some(limit) = Limit::current(None) {
-        let estimate = Estimate::render(&scene, ImageFormat::Exr);
-        estimate
-            .check(&limit, pool.current_num_threads())
-            .map_err(Failure::Input)?;
-    }
-    let bvh = std::sync::Arc::new(crate::bvh::Bvh::build(
-        &scene.primitives,
-        scene.camera.shutter,
-    ));
+    let limit = Limit::current(None);
+    let (bvh, _) = build_within(&scene, ImageFormat::Exr, &pool, limit.as_ref())?;
     let runs_passes = chart::total_passes(curves.len(), args.max_samples, args.seeds);
     let bar = progress_bar(runs_passes + from.passes());
     let tick = || bar.inc(1);
@@ -802,10 +798,34 @@ fn check_outputs(
     crate::files::check_outputs(&outputs, &inputs).map_err(Failure::Output)
 }
 
+/// The hierarchy of `scene`, built on `pool`, and the render's memory estimate, checked
+/// against `limit` twice: before the build, with the bound of its plan and the least
+/// hierarchy there can be, and after the plan, with its exact sizes, so that a scene too
+/// large is refused before the hierarchy's arrays, the film and the buffers are allocated.
+fn build_within(
+    scene: &scene::Scene,
+    format: ImageFormat,
+    pool: &rayon::ThreadPool,
+    limit: Option<&Limit>,
+) -> Result<(std::sync::Arc<crate::bvh::Bvh>, Estimate), Failure> {
+    let threads = pool.current_num_threads();
+    let check = |e: &Estimate| match limit {
+        Some(l) => e.check(l, threads).map_err(Failure::Input),
+        None => Ok(()),
+    };
+    check(&Estimate::render(scene, format, None))?;
+    let plan = pool.install(|| crate::bvh::Bvh::plan(&scene.primitives, scene.camera.shutter));
+    let estimate = Estimate::render(scene, format, Some(&plan));
+    check(&estimate)?;
+    let bvh = pool.install(|| plan.finish(&scene.primitives));
+    Ok((std::sync::Arc::new(bvh), estimate))
+}
+
 fn apply_overrides(s: &mut RenderSettings, args: &RenderArgs) -> Result<(), Failure> {
     s.samples = args.samples.unwrap_or(s.samples);
     s.sampler = args.sampler.unwrap_or(s.sampler);
     s.seed = args.seed.unwrap_or(s.seed);
+    s.adaptive |= args.adaptive;
     s.width = args.width.unwrap_or(s.width);
     s.height = args.height.unwrap_or(s.height);
     RenderSettings::check_size(s.width, s.height)

@@ -224,16 +224,15 @@ impl Film {
 
     /// The mean of every pass per pixel, linear radiance (black before the first pass).
     pub fn resolve(&self) -> Vec<Rgb> {
-        let inv = 1.0 / self.passes().max(1) as f64;
-        self.sums[0]
-            .iter()
-            .zip(&self.sums[1])
-            .map(|(e, o)| {
-                let mut s = *e;
-                s.add(*o);
-                (s.to_dvec3() * inv).as_vec3()
-            })
-            .collect()
+        (0..self.sums[0].len()).map(|i| self.mean(i)).collect()
+    }
+
+    /// The mean of every pass at pixel `index` (row-major), linear radiance: one pixel of
+    /// [`Film::resolve`].
+    pub fn mean(&self, index: usize) -> Rgb {
+        let mut s = self.sums[0][index];
+        s.add(self.sums[1][index]);
+        (s.to_dvec3() * (1.0 / self.passes().max(1) as f64)).as_vec3()
     }
 
     /// The RMS of the resolved luminance over all pixels: the scale an error is relative to.

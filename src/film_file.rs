@@ -4,7 +4,8 @@
 //! Every sample depends only on (seed, pixel, pass, dimension), and the film's sums are
 //! integers ([`crate::film::Fixed`]), so parts rendered anywhere and merged hold the same
 //! sums, bit for bit, as one render of all their passes: the same image, the same error
-//! estimate.
+//! estimate. (Not so with adaptive sampling, which plans each part from its own passes:
+//! the merge is as unbiased, but not the one-machine image; see [`crate::adaptive`].)
 //!
 //! The format, version 1 (integers little-endian):
 //!

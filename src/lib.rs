@@ -6,11 +6,13 @@
 //! image can be watched converging.
 //!
 //! Data flows one way: scene file ([`scene::file`]) -> validated [`scene::Scene`] ->
-//! [`bvh::Bvh`] -> [`render::RenderSession`] -> per-pass [`sampling::PixelSampler`] ->
-//! [`integrator`] -> [`film::Film`] -> [`output`].
+//! [`bvh::Bvh`] -> [`render::RenderSession`] -> per-pass [`sampling::PixelSampler`] (and,
+//! where asked for, [`adaptive`]'s choice of pixels) -> [`integrator`] -> [`film::Film`] ->
+//! [`output`].
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod adaptive;
 #[cfg(feature = "gui")]
 pub mod app;
 pub mod bvh;

@@ -6,7 +6,7 @@
 //! The figures are upper bounds of the heap as each stage holds it; `--stats-json` reports
 //! the estimate beside the measured peak resident size, and a test keeps the two close.
 
-use crate::bvh::Bvh;
+use crate::bvh::{Bvh, Plan};
 use crate::output::ImageFormat;
 use crate::scene::Scene;
 use std::fmt;
@@ -53,11 +53,14 @@ pub struct Estimate {
 }
 
 impl Estimate {
-    /// The peak of a headless render of `scene` written as `format`: the scene's own data,
-    /// then the hierarchy's build, film and pass buffer while rendering, then the film with
-    /// the resolved and encoded image while writing (the pass buffer and hierarchy are
-    /// freed by then).
-    pub fn render(scene: &Scene, format: ImageFormat) -> Self {
+    /// The peak of a headless render of `scene` written as `format`, with the hierarchy's
+    /// `plan` once it is made: its exact sizes, where before it only the bound of the plan
+    /// and the least of the finished hierarchy (nothing) are known. The scene's own data
+    /// stays throughout; then the plan with the finished hierarchy; then that with the
+    /// film, pass buffer and adaptive sampling's state while rendering (the plan freed);
+    /// then the film with the resolved and encoded image while writing (the pass buffer and
+    /// hierarchy freed by then).
+    pub fn render(scene: &Scene, format: ImageFormat, plan: Option<&Plan>) -> Self {
         let s = &scene.settings;
         let pixels = s.width as u64 * s.height as u64;
         let encode = match format {
@@ -68,15 +71,30 @@ impl Estimate {
             ImageFormat::Pfm => 0,
         };
         let (scene_data, film) = (scene_bytes(scene), pixels * FILM_BYTES_PER_PIXEL);
-        let hierarchy = Bvh::build_bytes_bound(scene.primitives.len());
+        let (plan, hierarchy) = match plan {
+            Some(p) => (p.bytes(), p.finished_bytes()),
+            None => (Bvh::plan_bytes_bound(scene.primitives.len()), 0),
+        };
         let (pass, resolved) = (pixels * PASS_BYTES_PER_PIXEL, pixels * PASS_BYTES_PER_PIXEL);
+        let adaptive = if s.adaptive {
+            pixels * crate::adaptive::BYTES_PER_PIXEL
+        } else {
+            0
+        };
         let encoder = pixels * encode;
-        let peak = BASELINE + scene_data + film + (hierarchy + pass).max(resolved + encoder);
+        let stages = [
+            plan + hierarchy,
+            hierarchy + film + pass + adaptive,
+            film + resolved + encoder,
+        ];
+        let peak = BASELINE + scene_data + stages.into_iter().max().unwrap_or(0);
         let parts = vec![
             ("scene", scene_data),
+            ("hierarchy build", plan),
             ("hierarchy", hierarchy),
             ("film", film),
             ("pass buffer", pass),
+            ("adaptive sampling", adaptive),
             ("resolved image", resolved),
             ("encoder", encoder),
         ];
@@ -269,7 +287,7 @@ mod tests {
     fn an_8192_square_png_needs_its_film_resolve_and_encoder() {
         let src = "[render]\nwidth = 8192\nheight = 8192\n[camera]\neye = [0, 0, 5]\nlook_at = [0, 0, 0]\n";
         let scene = crate::scene::parse(src, std::path::Path::new("s.toml")).unwrap();
-        let e = Estimate::render(&scene, ImageFormat::Png);
+        let e = Estimate::render(&scene, ImageFormat::Png, None);
         let px = 8192u64 * 8192;
         // Film 96 B, then max(pass 12 B, resolve 12 B + PNG 6 B) per pixel: 114 B, 7.1 GiB.
         assert_eq!(e.peak, BASELINE + px * 114);

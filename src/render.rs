@@ -10,6 +10,7 @@
 //! and the error estimate after it), which the CLI's report, `penumbra chart` and the
 //! previewer all read.
 
+use crate::adaptive::{self, Adaptive};
 use crate::bvh::Bvh;
 use crate::color::Rgb;
 use crate::film::Film;
@@ -128,6 +129,8 @@ pub struct RenderSession {
     sampler: SamplerSetup,
     /// Whether rays need a time sample: the shutter is open and something moves.
     sample_time: bool,
+    /// Which pixels the next pass renders, for a scene that samples adaptively.
+    adaptive: Option<Adaptive>,
     stats: SessionStats,
     history: History,
     /// The film's estimate after the newest pass, computed once per pass.
@@ -163,7 +166,12 @@ impl RenderSession {
             .try_reserve_exact(film.width() as usize * film.height() as usize)
             .map_err(|_| "cannot allocate the pass buffer".to_string())?;
         pass_buffer.resize(pass_buffer.capacity(), Rgb::ZERO);
+        let adaptive = s
+            .adaptive
+            .then(|| Adaptive::new(s.width, s.height))
+            .transpose()?;
         Ok(Self {
+            adaptive,
             sampler: SamplerSetup::new(s.sampler, s.samples, s.seed).isolating(s.isolate),
             sample_time: scene.camera.has_motion() && scene.has_motion(),
             scene,
@@ -277,13 +285,22 @@ impl RenderSession {
             &integrator,
             (&self.sampler, self.sample_time),
             (size, pass),
-            &mut self.pass_buffer,
+            (
+                &mut self.pass_buffer,
+                self.adaptive.as_ref().map(Adaptive::rates),
+            ),
             stop,
         );
         if stop() {
             return None;
         }
+        if let Some(a) = &mut self.adaptive {
+            a.settle(&mut self.pass_buffer, &self.film);
+        }
         let moments = self.film.add_pass(&self.pass_buffer);
+        if let Some(a) = &mut self.adaptive {
+            a.plan(self.film.passes());
+        }
         let time = start.elapsed();
         self.estimate = moments.estimated_rmse();
         let rms = moments.rms_luminance();
@@ -323,7 +340,7 @@ impl RenderSession {
             &integrator,
             (&self.sampler, self.sample_time),
             ((width, height), 0),
-            &mut pixels,
+            (&mut pixels, None),
             stop,
         );
         (!stop()).then_some((pixels, rays))
@@ -331,16 +348,18 @@ impl RenderSession {
 }
 
 /// One sample for every pixel of an image of `size`, pass `pass`, into `pixels`, over the
-/// rayon pool; `stop` is asked before every row.
+/// rayon pool, or for those that the adaptive `rates` pick ([`adaptive::SKIPPED`] in the
+/// others); `stop` is asked before every row.
 fn render_rows(
     integrator: &Integrator,
     (sampler, sample_time): (&SamplerSetup, bool),
     (size, pass): ((u32, u32), u32),
-    pixels: &mut [Rgb],
+    (pixels, rates): (&mut [Rgb], Option<&[f32]>),
     stop: &(dyn Fn() -> bool + Sync),
 ) -> RayCounts {
+    let w = size.0 as usize;
     pixels
-        .par_chunks_mut(size.0 as usize)
+        .par_chunks_mut(w)
         .enumerate()
         .map(|(y, row)| {
             if stop() {
@@ -351,7 +370,7 @@ fn render_rows(
                 sampler,
                 size,
                 (pass, y as u32, sample_time),
-                row,
+                (row, rates.map(|r| &r[y * w..(y + 1) * w])),
             )
         })
         .reduce(RayCounts::default, |mut a, b| {
@@ -360,13 +379,14 @@ fn render_rows(
         })
 }
 
-/// One sample for every pixel of row `y` of an image of `(w, h)`.
+/// One sample for every pixel of row `y` of an image of `(w, h)` that the row's adaptive
+/// `rates` (where given) pick.
 fn render_row(
     integrator: &Integrator,
     sampler: &SamplerSetup,
     (w, h): (u32, u32),
     (pass, y, sample_time): (u32, u32, bool),
-    row: &mut [Rgb],
+    (row, rates): (&mut [Rgb], Option<&[f32]>),
 ) -> RayCounts {
     let aspect = w as f32 / h as f32;
     let camera = &integrator.scene.camera;
@@ -375,6 +395,10 @@ fn render_row(
     for (x, out) in row.iter_mut().enumerate() {
         let pixel = y as u64 * w as u64 + x as u64;
         let s = sampler.pixel(pixel, pass);
+        if rates.is_some_and(|r| s.roulette() >= r[x]) {
+            *out = adaptive::SKIPPED;
+            continue;
+        }
         let u = s.get(Effect::Pixel, DIM_PIXEL);
         let film_pos = Point2::new((x as f32 + u.x) / w as f32, (y as f32 + u.y) / h as f32);
         // A scene pays only for the effects it uses: no lens or time sample otherwise.

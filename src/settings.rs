@@ -51,6 +51,10 @@ pub struct Settings {
     /// `reflection`, `transmission`), every other one frozen; `all` renders normally.
     #[serde(default = "all_effects")]
     pub noise_from: String,
+    /// Adaptive sampling ([`crate::adaptive`]): after the first passes, each pixel renders
+    /// in a share of the passes that follows its noise. (Absent from older snapshots.)
+    #[serde(default)]
+    pub adaptive: bool,
 }
 
 /// The [`Settings::noise_from`] that renders every effect.
@@ -80,6 +84,7 @@ impl Settings {
             shutter_length: scene.camera.shutter[1] - scene.camera.shutter[0],
             error_goal_percent: 0.0,
             noise_from: all_effects(),
+            adaptive: s.adaptive,
         }
     }
 
@@ -128,6 +133,7 @@ impl Settings {
             } else {
                 all_effects()
             },
+            adaptive: self.adaptive,
         }
     }
 
@@ -226,6 +232,7 @@ impl Settings {
             sampler: SamplerKind::from_name(&s.sampler).unwrap_or_default(),
             max_depth: s.max_depth,
             seed: s.seed,
+            adaptive: s.adaptive,
             ..base.settings
         };
         for (m, spread) in scene.materials.iter_mut().zip(&s.spreads) {
@@ -301,6 +308,11 @@ impl Settings {
                 self.max_depth
             } else {
                 new.max_depth
+            },
+            adaptive: if old.adaptive == new.adaptive {
+                self.adaptive
+            } else {
+                new.adaptive
             },
             spreads: Self::by_name(
                 (&old_base.material_names, &new_base.material_names),

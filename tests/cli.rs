@@ -153,6 +153,41 @@ fn renders_png_with_reproduction_metadata_and_stats() {
 }
 
 #[test]
+fn adaptive_sampling_from_the_flag_skips_pixels_and_is_recorded() {
+    // 24 passes of 16 x 12 pixels: the first 8 render all 192 pixels, the rest only the
+    // pixels the plan picks, and the snapshot's settings say it was adaptive.
+    let src = SCENE.replace("samples = 4", "samples = 24");
+    let (out, d, err) = run("adaptive", &src, &["--adaptive", "--stats-json", "s.json"]);
+    assert!(out.status.success(), "{err}");
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("s.json")).unwrap()).unwrap();
+    let history = stats["history"].as_array().unwrap();
+    assert_eq!(history.len(), 24);
+    assert!(history[..8].iter().all(|p| p["camera_rays"] == 192));
+    let later: u64 = history[8..]
+        .iter()
+        .map(|p| p["camera_rays"].as_u64().unwrap())
+        .sum();
+    assert!(
+        later < 16 * 192,
+        "{later} camera rays in the 16 adaptive passes"
+    );
+    assert_eq!(stats["camera_rays"], 8 * 192 + later);
+    let decoder = png::Decoder::new(std::io::BufReader::new(
+        std::fs::File::open(d.join("out.png")).unwrap(),
+    ));
+    let reader = decoder.read_info().unwrap();
+    let settings = reader
+        .info()
+        .uncompressed_latin1_text
+        .iter()
+        .find(|t| t.keyword == "penumbra.settings")
+        .map(|t| t.text.clone())
+        .unwrap();
+    assert!(settings.contains("\"adaptive\":true"), "{settings}");
+}
+
+#[test]
 fn float_outputs_and_flag_overrides() {
     let (out, d, err) = run(
         "float",

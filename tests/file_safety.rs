@@ -249,31 +249,90 @@ fn the_estimate_bounds_the_measured_peak() {
         .replace("samples = 2", "samples = 1");
     let d = with_scene("peak", &src);
     for out_name in ["a.png", "a.exr", "a.pfm"] {
-        let (out, err) = penumbra(
-            &[
-                "render",
-                "scene.toml",
-                "-o",
-                out_name,
-                "--stats-json",
-                "s.json",
-            ],
-            &d,
-        );
-        assert!(out.status.success(), "{err}");
-        let stats: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(d.join("s.json")).unwrap()).unwrap();
-        let estimate = stats["memory_estimate_bytes"].as_f64().unwrap();
-        let peak = stats["peak_resident_bytes"].as_f64().unwrap();
-        assert!(
-            peak <= estimate,
-            "{out_name}: peak {peak} over estimate {estimate}"
-        );
-        assert!(
-            estimate < 1.6 * peak,
-            "{out_name}: estimate {estimate}, peak {peak}"
-        );
+        render_within_estimate(&d, out_name);
     }
+}
+
+/// Renders `scene.toml` in `d` to `out_name` and asserts that the memory estimate covers
+/// the peak resident size and is not more than 1.6 times it (so it refuses nothing that
+/// would fit); returns the statistics.
+fn render_within_estimate(d: &Path, out_name: &str) -> serde_json::Value {
+    let args = [
+        "render",
+        "scene.toml",
+        "-o",
+        out_name,
+        "--stats-json",
+        "s.json",
+    ];
+    let (out, err) = penumbra(&args, d);
+    assert!(out.status.success(), "{err}");
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("s.json")).unwrap()).unwrap();
+    let estimate = stats["memory_estimate_bytes"].as_f64().unwrap();
+    let peak = stats["peak_resident_bytes"].as_f64().unwrap();
+    assert!(
+        peak <= estimate,
+        "{out_name}: peak {peak} over estimate {estimate}"
+    );
+    assert!(
+        estimate < 1.6 * peak,
+        "{out_name}: estimate {estimate}, peak {peak}"
+    );
+    stats
+}
+
+/// A height field of `n x n` vertices, `2 (n - 1)^2` triangles, as OBJ text.
+fn height_field(n: usize) -> String {
+    use std::fmt::Write;
+    let mut obj = String::with_capacity(n * n * 60);
+    for j in 0..n {
+        for i in 0..n {
+            let (x, z) = (
+                i as f32 / (n - 1) as f32 * 4.0 - 2.0,
+                j as f32 / (n - 1) as f32 * 4.0 - 2.0,
+            );
+            let y = 0.3 * (3.0 * x).sin() * (3.0 * z).cos();
+            writeln!(obj, "v {x} {y} {z}").unwrap();
+        }
+    }
+    for j in 0..n - 1 {
+        for i in 0..n - 1 {
+            let a = j * n + i + 1;
+            writeln!(
+                obj,
+                "f {a} {} {}\nf {} {} {}",
+                a + n,
+                a + 1,
+                a + 1,
+                a + n,
+                a + n + 1
+            )
+            .unwrap();
+        }
+    }
+    obj
+}
+
+#[test]
+fn the_estimate_bounds_the_measured_peak_of_a_million_triangles() {
+    // A mesh of 1,002,528 triangles on a small image: the scene, the hierarchy's plan and the
+    // finished hierarchy dominate. The estimate made after the plan knows their sizes
+    // exactly, so it must cover the peak and stay within 1.6 times it (measured: 253 MB
+    // against 193 MB; the bound from the triangle count alone, before the plan, is 2.6x).
+    let d = with_scene(
+        "mesh-peak",
+        &SCENE.replace(
+            "[[spheres]]",
+            "[[meshes]]\nfile = \"field.obj\"\nmaterial = \"floor\"\n[[spheres]]",
+        ),
+    );
+    std::fs::write(d.join("field.obj"), height_field(709)).unwrap();
+    let stats = render_within_estimate(&d, "a.pfm");
+    assert_eq!(stats["primitives"].as_u64().unwrap(), 2 * 708 * 708 + 1);
+    // 60 bytes of primitive and 59 of hierarchy a triangle, packets filled to the plan.
+    let per = stats["bytes_per_primitive"].as_f64().unwrap();
+    assert!(per < 125.0, "{per} bytes a primitive");
 }
 
 #[test]

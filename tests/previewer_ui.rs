@@ -635,6 +635,31 @@ fn e_shows_the_error_map_and_noise_from_isolates_an_effect() {
 }
 
 #[test]
+fn the_adaptive_checkbox_restarts_and_the_status_counts_samples_per_pixel() {
+    let path = scene_file("adaptive", &SCENE.replace("samples = 6", "samples = 24"));
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.frame().is_some_and(|f| f.stats.passes == 24));
+    assert!(
+        h.query_by_label_contains("samples/pixel").is_none(),
+        "every pixel, every pass"
+    );
+    let generation = h.state().generation();
+    h.get_by_label("Adaptive sampling").click();
+    h.step();
+    assert!(h.state().settings.adaptive);
+    assert_eq!(h.state().generation(), generation + 1, "a restart");
+    step_until(&mut h, |a| {
+        a.frame()
+            .is_some_and(|f| f.generation == generation + 1 && f.stats.passes == 24)
+    });
+    // 8 passes of every pixel, then 16 of a share of them.
+    let frame = h.state().frame().unwrap();
+    let per_pixel = frame.stats.rays.camera as f64 / (64.0 * 48.0);
+    assert!((8.0..24.0).contains(&per_pixel), "{per_pixel}");
+    h.get_by_label_contains(&format!("· {per_pixel:.1} samples/pixel (adaptive)"));
+}
+
+#[test]
 fn a_lowered_target_and_a_change_while_paused_show_in_the_status() {
     let path = scene_file("target", SCENE);
     let mut h = harness(&path);

@@ -179,6 +179,8 @@ pub fn controls(
                 ui.selectable_value(&mut settings.sampler, name.to_string(), name);
             }
         });
+    ui.checkbox(&mut settings.adaptive, "Adaptive sampling")
+        .on_hover_text("After the first 8 passes, each pixel renders in a share of the passes that follows its noise (at least 1 in 16), weighted so the image stays unbiased; the target then counts passes");
     ui.horizontal(|ui| {
         let label = ui.label("Seed");
         ui.add(
@@ -288,8 +290,9 @@ fn scale_label(s: f32) -> String {
     }
 }
 
-/// The status line: pass k / N, elapsed time, rays/s, passes/s, time to the target, and
-/// the count of dropped (NaN or infinite) samples when there are any.
+/// The status line: pass k / N, elapsed time, rays/s, passes/s, time to the target, the
+/// samples per pixel when adaptive sampling skipped some, and the count of dropped (NaN or
+/// infinite) samples when there are any.
 pub fn status_text(frame: &Frame, paused: bool) -> String {
     let s = &frame.stats;
     let state = if paused {
@@ -314,6 +317,15 @@ pub fn status_text(frame: &Frame, paused: bool) -> String {
         0 => String::new(),
         n => format!(" · {n} NaN/infinite samples dropped"),
     };
+    // Adaptive sampling renders fewer samples than passes; the count is then worth seeing.
+    let pixels = frame.width as u64 * frame.height as u64;
+    let samples = match s.rays.camera {
+        n if n < s.passes as u64 * pixels => format!(
+            " · {:.1} samples/pixel (adaptive)",
+            n as f64 / pixels as f64
+        ),
+        _ => String::new(),
+    };
     let per_second = |n: u64| n as f64 / s.time.as_secs_f64().max(1e-9) / 1e6;
     let kinds = format!(
         "\nMrays/s: camera {:.2}, shadow {:.2}, reflection {:.2}, transmission {:.2}",
@@ -323,7 +335,7 @@ pub fn status_text(frame: &Frame, paused: bool) -> String {
         per_second(s.rays.transmission)
     );
     format!(
-        "pass {} / {} ({state}) · {} · {:.2} Mrays/s · {:.1} passes/s{eta}{dropped}{kinds}",
+        "pass {} / {} ({state}) · {} · {:.2} Mrays/s · {:.1} passes/s{eta}{samples}{dropped}{kinds}",
         s.passes,
         frame.target,
         fmt_duration(s.time),

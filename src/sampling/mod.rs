@@ -24,6 +24,9 @@ use poisson::Pattern;
 use rng::{hash_dim, hash_with, unit_f32, unit_pair, Divisor, Permutation};
 use std::sync::Arc;
 
+/// The dimension the adaptive choice hashes: far past any the integrator numbers.
+const ROULETTE_DIM: u32 = u32::MAX;
+
 /// The largest `f32` below 1.
 const ONE_MINUS_ULP: f32 = 1.0 - f32::EPSILON / 2.0;
 
@@ -360,6 +363,13 @@ impl PixelSampler<'_> {
             Some(only) if only != effect => Point2::from(unit_pair(hash_dim(self.frozen_key, dim))),
             _ => self.get_2d(dim),
         }
+    }
+
+    /// A uniform number in `[0, 1)` for adaptive sampling's choice of whether this pass
+    /// renders the pixel ([`crate::adaptive`]): drawn apart from every numbered dimension,
+    /// so the passes a pixel renders are no particular strata of its pattern.
+    pub fn roulette(&self) -> f32 {
+        unit_f32(hash_dim(self.sample_key, ROULETTE_DIM))
     }
 
     /// The point of dimension `dim`, in `[0, 1)^2`.

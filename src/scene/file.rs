@@ -16,6 +16,7 @@
 //! background = [0.02, 0.02, 0.03]  # radiance of escaping rays (default black)
 //! ambient = [0.0, 0.0, 0.0]        # constant ambient radiance on diffuse surfaces
 //! seed = 0
+//! adaptive = false         # true: later passes skip pixels by their noise (`adaptive`)
 //!
 //! [camera]
 //! eye = [0.0, 1.5, 6.0]
@@ -117,6 +118,7 @@ struct FileRender {
     background: Option<Vec3>,
     ambient: Option<Vec3>,
     seed: Option<Int>,
+    adaptive: Option<bool>,
 }
 
 #[derive(Deserialize)]
@@ -658,6 +660,7 @@ impl Ctx<'_> {
             background: self.color(r.background.as_ref(), 0.0, f32::MAX, "render.background")?,
             ambient: self.color(r.ambient.as_ref(), 0.0, f32::MAX, "render.ambient")?,
             seed: self.int(r.seed.as_ref(), 0, 0, i64::MAX, "render.seed")? as u64,
+            adaptive: r.adaptive.unwrap_or(false),
         })
     }
 
@@ -1194,6 +1197,18 @@ material = "floor"
         assert_eq!(
             err(&bad),
             "s.toml:19:10: spheres[0].radius: must be a number in [0, 1e9], got -1"
+        );
+    }
+
+    #[test]
+    fn adaptive_sampling_is_off_unless_the_file_asks_and_takes_only_a_boolean() {
+        assert!(!parse(GOOD, Path::new("s.toml")).unwrap().settings.adaptive);
+        let on = GOOD.replace("[render]\n", "[render]\nadaptive = true\n");
+        assert!(parse(&on, Path::new("s.toml")).unwrap().settings.adaptive);
+        let e = err(&GOOD.replace("[render]\n", "[render]\nadaptive = 1\n"));
+        assert_eq!(
+            e,
+            "s.toml:3:12: render.adaptive: expected a boolean, got an integer 1"
         );
     }
 

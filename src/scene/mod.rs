@@ -60,6 +60,9 @@ pub struct RenderSettings {
     pub ambient: Rgb,
     /// Seed of every random number.
     pub seed: u64,
+    /// Whether passes after the first few skip pixels by their noise ([`crate::adaptive`]):
+    /// `samples` then counts passes, and a pixel renders in a share of them.
+    pub adaptive: bool,
     /// Where set, only this effect's dimensions are sampled, the others frozen (the
     /// previewer's noise-by-effect view; never read from a scene file).
     pub isolate: Option<crate::sampling::Effect>,
