@@ -270,3 +270,42 @@ fn compare_charts_one_curve_per_ray_budget() {
         "cone {cone}, surface {surface}"
     );
 }
+
+#[test]
+fn compare_adaptive_charts_every_pixel_against_adaptive_sampling() {
+    // 32 passes: the 8 of the warm-up alike, then adaptive sampling traces fewer rays.
+    let d = setup("adaptive");
+    let args = [
+        "edges.toml",
+        "--compare",
+        "adaptive",
+        "--max-samples",
+        "32",
+        "--seeds",
+        "1",
+        "--csv",
+        "c.csv",
+    ];
+    let (out, err) = chart(&args, &d);
+    assert!(out.status.success(), "{err}");
+    let csv = std::fs::read_to_string(d.join("c.csv")).unwrap();
+    let rays = |setting: &str, samples: &str| -> u64 {
+        csv.lines()
+            .skip(1)
+            .map(|l| l.split(',').collect::<Vec<_>>())
+            .filter(|r| r[0] == setting && r[2] == samples)
+            .map(|r| r[5].parse::<u64>().unwrap())
+            .sum()
+    };
+    assert_eq!(
+        csv.lines().count(),
+        1 + 2 * 6,
+        "2 curves, 1 to 32 passes, 1 seed"
+    );
+    assert_eq!(rays("adaptive=true", "8"), rays("adaptive=false", "8"));
+    let (all, adaptive) = (rays("adaptive=false", "32"), rays("adaptive=true", "32"));
+    assert!(
+        adaptive < all * 9 / 10,
+        "{adaptive} rays adaptively, {all} for every pixel"
+    );
+}
