@@ -79,8 +79,10 @@ pub struct Adaptive {
     spreads: Vec<Spread>,
     /// Each pixel's probability of rendering in the next pass, in `[MIN_RATE, 1]`.
     rates: Vec<f32>,
-    /// The neighbourhood spreads of the latest plan (kept to save an allocation a pass).
+    /// The neighbourhood spreads of the latest plan (kept to save an allocation a plan).
     scratch: Vec<f32>,
+    /// The pass count at which the next plan is made.
+    next_plan: u32,
 }
 
 impl Adaptive {
@@ -102,6 +104,7 @@ impl Adaptive {
             spreads,
             rates,
             scratch,
+            next_plan: WARMUP,
         })
     }
 
@@ -136,12 +139,15 @@ impl Adaptive {
             });
     }
 
-    /// Plans the next pass from every pass so far (`passes` of them): rates stay 1 during
-    /// the warm-up.
+    /// Plans the next passes from every pass so far (`passes` of them): rates stay 1 during
+    /// the warm-up, and are planned anew after it whenever the passes have grown by an
+    /// eighth since the last plan. A pixel's spread changes little from pass to pass once
+    /// it has a few samples, and each plan sweeps the whole image three times.
     pub fn plan(&mut self, passes: u32) {
-        if passes < WARMUP {
+        if passes < self.next_plan {
             return;
         }
+        self.next_plan = passes + (passes / 8).max(1);
         self.neighbourhood_spreads();
         let full = self.quantile(FULL_QUANTILE);
         self.rates
@@ -293,6 +299,31 @@ mod tests {
                 a.rates()[x]
             );
         }
+    }
+
+    #[test]
+    fn plans_are_made_as_the_passes_grow_by_an_eighth() {
+        // Noisy everywhere but pixel 0 after 64 passes (so every pixel renders every pass);
+        // then pixel 0 turns ten times noisier than the rest, which the plan at 65 passes
+        // does not yet see and the one at 72 does (the others then render a seventh).
+        let mut a = seen(
+            4,
+            4,
+            64,
+            |x, y, k| if x + y == 0 { 0.0 } else { (k % 2) as f32 },
+        );
+        a.plan(64);
+        let noise_at_zero = |a: &mut Adaptive| {
+            for k in 0..64 {
+                a.spreads[0].push((k % 2) as f32 * 10.0);
+            }
+        };
+        noise_at_zero(&mut a);
+        let before = a.rates().to_vec();
+        a.plan(65);
+        assert_eq!(a.rates(), &before[..], "65 is under 64 + 64 / 8");
+        a.plan(72);
+        assert_ne!(a.rates(), &before[..]);
     }
 
     #[test]

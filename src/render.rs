@@ -394,11 +394,11 @@ fn render_row(
     let mut counts = RayCounts::default();
     for (x, out) in row.iter_mut().enumerate() {
         let pixel = y as u64 * w as u64 + x as u64;
-        let s = sampler.pixel(pixel, pass);
-        if rates.is_some_and(|r| s.roulette() >= r[x]) {
+        if rates.is_some_and(|r| r[x] < 1.0 && sampler.roulette(pixel, pass) >= r[x]) {
             *out = adaptive::SKIPPED;
             continue;
         }
+        let s = sampler.pixel(pixel, pass);
         let u = s.get(Effect::Pixel, DIM_PIXEL);
         let film_pos = Point2::new((x as f32 + u.x) / w as f32, (y as f32 + u.y) / h as f32);
         // A scene pays only for the effects it uses: no lens or time sample otherwise.

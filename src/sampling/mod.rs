@@ -306,6 +306,16 @@ impl SamplerSetup {
         self
     }
 
+    /// A uniform number in `[0, 1)` for adaptive sampling's choice of whether pass `pass`
+    /// renders pixel `pixel` ([`crate::adaptive`]): drawn apart from every numbered
+    /// dimension, so the passes a pixel renders are no particular strata of its pattern,
+    /// and without making the pixel's sampler, which a skipped pixel does not need.
+    pub fn roulette(&self, pixel: u64, pass: u32) -> f32 {
+        let half = &self.halves[(pass % 2) as usize];
+        let sample_key = hash_with(hash_with(half.seed, pixel), (pass / 2) as u64);
+        unit_f32(hash_dim(sample_key, ROULETTE_DIM))
+    }
+
     /// The sampler of one pixel (row-major index) in one pass.
     pub fn pixel(&self, pixel: u64, pass: u32) -> PixelSampler<'_> {
         let half = &self.halves[(pass % 2) as usize];
@@ -363,13 +373,6 @@ impl PixelSampler<'_> {
             Some(only) if only != effect => Point2::from(unit_pair(hash_dim(self.frozen_key, dim))),
             _ => self.get_2d(dim),
         }
-    }
-
-    /// A uniform number in `[0, 1)` for adaptive sampling's choice of whether this pass
-    /// renders the pixel ([`crate::adaptive`]): drawn apart from every numbered dimension,
-    /// so the passes a pixel renders are no particular strata of its pattern.
-    pub fn roulette(&self) -> f32 {
-        unit_f32(hash_dim(self.sample_key, ROULETTE_DIM))
     }
 
     /// The point of dimension `dim`, in `[0, 1)^2`.
