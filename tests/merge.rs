@@ -266,6 +266,18 @@ fn overlapping_foreign_and_damaged_parts_are_refused() {
             &format!("x.pfilm: cannot be merged: {expect}"),
         );
     }
+    // Adaptive sampling is a setting the parts must share; adaptive parts merge (each
+    // planned from its own passes).
+    part(&d, "8..12", "x.pfilm", &["--adaptive"]);
+    refused(
+        &["a.pfilm", "x.pfilm"],
+        &d,
+        "x.pfilm: cannot be merged: its settings differ from the first part's (adaptive true)",
+    );
+    part(&d, "0..12", "p.pfilm", &["--adaptive"]);
+    part(&d, "12..21", "q.pfilm", &["--adaptive"]);
+    let merged = ok(&["merge", "q.pfilm", "p.pfilm", "-o", "adaptive.png"], &d);
+    assert!(merged.contains("all 21 passes"), "{merged}");
     // Another scene: the same file edited between the parts.
     let edited = SCENE.replace("intensity = 40", "intensity = 41");
     std::fs::write(d.join("scene.toml"), edited).unwrap();
