@@ -113,12 +113,6 @@ impl Adaptive {
         &self.rates
     }
 
-    /// The mean of the rates: the share of pixels the next pass renders, on average.
-    pub fn mean_rate(&self) -> f64 {
-        let sum: f64 = self.rates.iter().map(|&r| r as f64).sum();
-        sum / self.rates.len().max(1) as f64
-    }
-
     /// Turns a finished pass (rendered samples, [`SKIPPED`] where the plan skipped) into
     /// its unbiased contributions, given the film before the pass, and takes the rendered
     /// samples' luminance into each pixel's spread.
@@ -330,7 +324,6 @@ mod tests {
     fn the_warmup_renders_every_pixel() {
         let a = seen(5, 5, WARMUP - 1, |x, _, k| (x as u32 * k) as f32);
         assert!(a.rates().iter().all(|&r| r == 1.0));
-        assert_eq!(a.mean_rate(), 1.0);
     }
 
     #[test]
