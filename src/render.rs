@@ -4,7 +4,9 @@
 //!
 //! Each pass is computed into a buffer of its own and added to the film only when every row
 //! is done, so a cancelled pass leaves no trace, and every pixel's value depends only on
-//! (seed, pixel, pass): any thread count gives the same film bit for bit.
+//! (seed, pixel, pass), and when sampling adaptively on the film before the pass, which
+//! plans which pixels it renders ([`crate::adaptive`]): any thread count gives the same
+//! film bit for bit.
 //!
 //! Every finished pass is recorded in the session's [`History`] (its time, rays by kind,
 //! and the error estimate after it), which the CLI's report, `penumbra chart` and the
