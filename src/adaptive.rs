@@ -20,6 +20,12 @@
 //! estimate vanish as they do for independent passes). A converged pixel, whose `L` is
 //! close to `m`, adds almost nothing by being skipped.
 //!
+//! That is exact where each pass's samples are independent of the passes before (the
+//! random sampler). The stratified samplers deal a pass's strata from those the pixel's
+//! earlier passes of the same set left, so `L` depends a little on what the plan saw;
+//! `tests/adaptive.rs` measures what that leaves: the mean of 8 independent renders still
+//! converges on a high-sample reference as `1 / sqrt(8)`.
+//!
 //! Determinism holds: the plan depends only on the film and the samples before the pass,
 //! and the choice to render on a hashed number of (seed, pixel, pass). A render split by
 //! pass ranges plans each part from its own passes, so its merge is as unbiased as a
