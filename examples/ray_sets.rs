@@ -8,10 +8,13 @@
 //! Each `.rays` file holds 8 little-endian `f32` per ray: origin, `tnear`, direction,
 //! `tfar` (infinite for closest-hit sets). A set whose name contains `shadow` is traced as
 //! any-hit queries. Prints, per set, the median and best Mrays/s over `REPS` runs and the
-//! share of rays that hit, which must match the harness's (a correctness checksum).
+//! share of rays that hit, which must match the harness's (a correctness checksum); then
+//! the same for the set traced in packets of eight consecutive rays, with the widest
+//! kernel this CPU runs.
 
-use penumbra::bvh::Bvh;
+use penumbra::bvh::{Bvh, PACKET};
 use penumbra::math::{Dir3, Point3, Ray};
+use penumbra::simd::Avx2;
 use std::path::Path;
 use std::time::Instant;
 
@@ -25,10 +28,16 @@ fn main() -> Result<(), String> {
         .map_err(|_| format!("REPS: `{reps}` is not a count"))?;
     let scene = penumbra::scene::load(Path::new(scene)).map_err(|e| e.to_string())?;
     let bvh = Bvh::build(&scene.primitives, scene.camera.shutter);
+    let kernel = if Avx2::detect().is_some() {
+        "avx2"
+    } else {
+        "one by one"
+    };
     for set in sets {
         let rays = read_rays(Path::new(set))?;
+        let (origins, ends): (Vec<Ray>, Vec<f32>) = rays.iter().copied().unzip();
         let shadow = set.contains("shadow");
-        let trace = || {
+        let single = || {
             rays.iter()
                 .filter(|(r, t)| match shadow {
                     true => bvh.occluded(r, *t),
@@ -36,26 +45,52 @@ fn main() -> Result<(), String> {
                 })
                 .count()
         };
-        let hits = trace(); // warm-up
-        let mut times: Vec<f64> = (0..reps.max(1))
-            .map(|_| {
-                let start = Instant::now();
-                std::hint::black_box(trace());
-                start.elapsed().as_secs_f64()
-            })
-            .collect();
-        times.sort_by(f64::total_cmp);
-        let n = rays.len() as f64;
-        println!(
-            "{set}: {} rays, hit% {:.1}, median {:.2} Mrays/s (best {:.2}), {}",
+        let packets = || {
+            let chunks = origins.chunks(PACKET).zip(ends.chunks(PACKET));
+            chunks
+                .map(|(r, t)| match shadow {
+                    true => bvh.occluded_packet(r, t).count_ones() as usize,
+                    false => bvh
+                        .intersect_packet(r, t, &scene.attributes)
+                        .iter()
+                        .filter(|h| h.is_some())
+                        .count(),
+                })
+                .sum()
+        };
+        let query = if shadow { "any hit" } else { "closest hit" };
+        report(set, rays.len(), reps, single, query);
+        let packed = format!("packets of {PACKET}, {kernel}");
+        report(
+            set,
             rays.len(),
-            100.0 * hits as f64 / n.max(1.0),
-            n / times[times.len() / 2] / 1e6,
-            n / times[0] / 1e6,
-            if shadow { "any hit" } else { "closest hit" }
+            reps,
+            packets,
+            &format!("{query}, {packed}"),
         );
     }
     Ok(())
+}
+
+/// Times `trace` (which counts hits) `reps` times after a warm-up and prints the median
+/// and best rates of `n` rays.
+fn report(set: &str, n: usize, reps: usize, trace: impl Fn() -> usize, what: &str) {
+    let hits = trace(); // warm-up
+    let mut times: Vec<f64> = (0..reps.max(1))
+        .map(|_| {
+            let start = Instant::now();
+            std::hint::black_box(trace());
+            start.elapsed().as_secs_f64()
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    let rays = n as f64;
+    println!(
+        "{set}: {n} rays, hit% {:.1}, median {:.2} Mrays/s (best {:.2}), {what}",
+        100.0 * hits as f64 / rays.max(1.0),
+        rays / times[times.len() / 2] / 1e6,
+        rays / times[0] / 1e6,
+    );
 }
 
 /// The rays of a dump file, each with the far end of its range; `tnear` moves the origin.

@@ -12,6 +12,9 @@
 //! makes leaves of four triangles. A hit on a packed triangle is resolved from the packet
 //! itself (vertices, material, attribute index), so a ray touches no other primitive data.
 //!
+//! Camera rays are traced eight at a time where the CPU has AVX2 (`bvh::packet`), with the
+//! same answers.
+//!
 //! Why these choices (measured on the 405k-triangle benchmark, `cargo bench --bench
 //! raycast`): traversal is bound by the latency of one node load after another, so what
 //! pays is fewer levels (eight-wide nodes, leaves of four triangles) and fewer bytes per
@@ -25,6 +28,9 @@ use crate::scene::MaterialId;
 use arrayvec::ArrayVec;
 use glam::{Vec3A, Vec4};
 use std::ops::Range;
+
+mod packet;
+pub use packet::PACKET;
 
 /// Number of SAH bins per axis: 16 is within a few percent of a full sweep in tree quality.
 const BINS: usize = 16;
@@ -92,6 +98,15 @@ impl Packet {
 enum Nearest<'a> {
     Packed(&'a Packet, usize),
     Prim(&'a Primitive),
+}
+
+impl Nearest<'_> {
+    fn primitive(&self) -> Primitive {
+        match *self {
+            Nearest::Packed(p, lane) => p.primitive(lane),
+            Nearest::Prim(p) => *p,
+        }
+    }
 }
 
 /// A reference to a subtree, as stacked during traversal.
@@ -462,13 +477,7 @@ impl Bvh {
             }
             false
         });
-        best.map(|(raw, nearest)| {
-            let prim = match nearest {
-                Nearest::Packed(p, lane) => p.primitive(lane),
-                Nearest::Prim(p) => *p,
-            };
-            prim.hit(ray, raw, attributes)
-        })
+        best.map(|(raw, nearest)| nearest.primitive().hit(ray, raw, attributes))
     }
 
     /// Whether anything blocks `ray` before `t_max` (stops at the first blocker).
@@ -779,7 +788,7 @@ mod tests {
     /// The answer a linear scan gives, to check the tree against.
     /// A scene of every kind: random triangles of all sizes, spheres, and moving shapes,
     /// so that leaves mix kinds and packets are padded. Material `i` marks primitive `i`.
-    fn mixed(n: u64) -> Vec<Primitive> {
+    pub(super) fn mixed(n: u64) -> Vec<Primitive> {
         let point = |k: u64| {
             let [a, b] = unit_pair(hash_with(5, k));
             let [c, _] = unit_pair(hash_with(6, k));

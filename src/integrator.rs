@@ -211,6 +211,18 @@ impl Integrator<'_> {
         self.radiance_from(ray, depth, None, sampler, counts)
     }
 
+    /// [`Self::radiance`] of a camera ray whose nearest hit has been found already (traced
+    /// in a packet with its neighbours').
+    pub fn radiance_of_camera_ray(
+        &self,
+        ray: &Ray,
+        hit: Option<Hit>,
+        sampler: &PixelSampler,
+        counts: &mut RayCounts,
+    ) -> Rgb {
+        self.shade(ray, hit, 0, None, sampler, counts)
+    }
+
     /// [`Self::radiance`] of a ray that, leaving a [`Glossy`] lobe, weighs a light it hits
     /// as `mis` says.
     fn radiance_from(
@@ -224,6 +236,20 @@ impl Integrator<'_> {
         let hit = self
             .bvh
             .intersect(ray, f32::INFINITY, &self.scene.attributes);
+        self.shade(ray, hit, depth, mis, sampler, counts)
+    }
+
+    /// The radiance along `ray`, whose nearest surface hit is `hit`: a light in front of it,
+    /// or the light it reflects.
+    fn shade(
+        &self,
+        ray: &Ray,
+        hit: Option<Hit>,
+        depth: u32,
+        mis: Option<Mis>,
+        sampler: &PixelSampler,
+        counts: &mut RayCounts,
+    ) -> Rgb {
         let t_max = hit.map_or(f32::INFINITY, |h| h.t);
         if let Some((t, i)) = self.light_seen(ray, t_max) {
             let light = &self.scene.lights[i];

@@ -9,7 +9,8 @@
 //! [`bvh::Bvh`] -> [`render::RenderSession`] -> per-pass [`sampling::PixelSampler`] (and,
 //! where asked for, [`adaptive`]'s choice of pixels) -> [`integrator`] -> [`film::Film`] ->
 //! [`output`].
-#![forbid(unsafe_code)]
+// `simd` alone may allow it, for its run-time dispatch.
+#![deny(unsafe_code)]
 #![warn(missing_docs)]
 
 pub mod adaptive;
@@ -39,5 +40,6 @@ pub mod render;
 pub mod sampling;
 pub mod scene;
 pub mod settings;
+pub mod simd;
 pub mod slurm;
 pub mod texture;

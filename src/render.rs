@@ -13,13 +13,14 @@
 //! previewer all read.
 
 use crate::adaptive::{self, Adaptive};
-use crate::bvh::Bvh;
+use crate::bvh::{Bvh, PACKET};
 use crate::color::Rgb;
 use crate::film::Film;
 use crate::integrator::{Integrator, RayCounts, DIM_LENS, DIM_PIXEL, DIM_TIME};
-use crate::math::Point2;
-use crate::sampling::{Effect, SamplerSetup};
+use crate::math::{Point2, Ray};
+use crate::sampling::{Effect, PixelSampler, SamplerSetup};
 use crate::scene::{RenderSettings, Scene};
+use arrayvec::ArrayVec;
 use rayon::prelude::*;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -394,35 +395,53 @@ fn render_row(
     let camera = &integrator.scene.camera;
     let lens = camera.has_lens();
     let mut counts = RayCounts::default();
-    for (x, out) in row.iter_mut().enumerate() {
-        let pixel = y as u64 * w as u64 + x as u64;
-        if rates.is_some_and(|r| r[x] < 1.0 && sampler.roulette(pixel, pass) >= r[x]) {
-            *out = adaptive::SKIPPED;
+    // Camera rays of up to `PACKET` neighbouring pixels are traced together: they share
+    // node loads. What each finds is what it would alone (see `bvh::packet`).
+    for (chunk, outs) in row.chunks_mut(PACKET).enumerate() {
+        let mut traced: ArrayVec<(usize, PixelSampler, Ray), PACKET> = ArrayVec::new();
+        for (i, out) in outs.iter_mut().enumerate() {
+            let x = chunk * PACKET + i;
+            let pixel = y as u64 * w as u64 + x as u64;
+            if rates.is_some_and(|r| r[x] < 1.0 && sampler.roulette(pixel, pass) >= r[x]) {
+                *out = adaptive::SKIPPED;
+                continue;
+            }
+            let s = sampler.pixel(pixel, pass);
+            let u = s.get(Effect::Pixel, DIM_PIXEL);
+            let film_pos = Point2::new((x as f32 + u.x) / w as f32, (y as f32 + u.y) / h as f32);
+            // A scene pays only for the effects it uses: no lens or time sample otherwise.
+            let lens_u = if lens {
+                s.get(Effect::Lens, DIM_LENS)
+            } else {
+                Point2::splat(0.5)
+            };
+            let time = if sample_time {
+                camera.time(s.get(Effect::Time, DIM_TIME).x)
+            } else {
+                camera.shutter[0]
+            };
+            let ray = camera.ray(film_pos, aspect, lens_u, time);
+            traced.push((i, s, ray));
+        }
+        if traced.is_empty() {
             continue;
         }
-        let s = sampler.pixel(pixel, pass);
-        let u = s.get(Effect::Pixel, DIM_PIXEL);
-        let film_pos = Point2::new((x as f32 + u.x) / w as f32, (y as f32 + u.y) / h as f32);
-        // A scene pays only for the effects it uses: no lens or time sample otherwise.
-        let lens_u = if lens {
-            s.get(Effect::Lens, DIM_LENS)
-        } else {
-            Point2::splat(0.5)
-        };
-        let time = if sample_time {
-            camera.time(s.get(Effect::Time, DIM_TIME).x)
-        } else {
-            camera.shutter[0]
-        };
-        let ray = camera.ray(film_pos, aspect, lens_u, time);
-        counts.camera += 1;
-        let l = integrator.radiance(&ray, 0, &s, &mut counts);
-        *out = if l.is_finite() {
-            l
-        } else {
-            counts.invalid += 1;
-            Rgb::ZERO
-        };
+        let rays: ArrayVec<Ray, PACKET> = traced.iter().map(|t| t.2).collect();
+        let far = [f32::INFINITY; PACKET];
+        let attributes = &integrator.scene.attributes;
+        let hits = integrator
+            .bvh
+            .intersect_packet(&rays, &far[..rays.len()], attributes);
+        for ((i, s, ray), hit) in traced.into_iter().zip(hits) {
+            counts.camera += 1;
+            let l = integrator.radiance_of_camera_ray(&ray, hit, &s, &mut counts);
+            outs[i] = if l.is_finite() {
+                l
+            } else {
+                counts.invalid += 1;
+                Rgb::ZERO
+            };
+        }
     }
     counts
 }

@@ -7,8 +7,10 @@ Needs `apt-get install libembree-dev gcc`. Builds the C harness (embree_bench.c:
 rtcIntersect1 / rtcOccluded1 over a 448k-triangle scene and a 485-sphere scene), has it dump
 its scenes and ray sets, builds penumbra's `ray_sets` example, and then alternates the two,
 ROUNDS times (default 3), so both meet the machine in the same state. Prints each run's
-Mrays/s (medians of 5 repetitions) and the ratio penumbra / Embree per ray set, with the
-hit shares, which must agree (they check that both traced the same thing).
+Mrays/s (medians of 5 repetitions) and the ratio penumbra / Embree per ray set, for
+penumbra's single rays and for its packets of eight consecutive rays (the AVX2 kernel the
+renderer uses for camera rays), with the hit shares, which must agree (they check that
+all traced the same thing).
 Not part of `cargo test`: it needs Embree and takes a minute.
 """
 import os
@@ -39,7 +41,7 @@ def main():
     run(["cargo", "build", "--release", "--no-default-features", "--example", "ray_sets"])
     ray_sets = os.path.join("target", "release", "examples", "ray_sets")
     env = {**os.environ, "OMP_WAIT_POLICY": "passive", "OMP_NUM_THREADS": "1"}
-    results = {s: ([], []) for s in SETS}
+    results = {s: ([], [], []) for s in SETS}
     for _ in range(rounds):
         out = run([harness, "1", "5"], env=env, cwd=work)
         for scene, name, hit, mrays in re.findall(
@@ -50,19 +52,22 @@ def main():
         for scene in ("tris", "spheres"):
             files = [os.path.join(dump, f"{scene}_{name}.rays") for s, name in SETS if s == scene]
             out = run([ray_sets, os.path.join(scenes, f"{scene}.toml"), "5", *files])
-            for path, hit, mrays in re.findall(
-                    r"^(\S+): \d+ rays, hit% ([\d.]+), median ([\d.]+) Mrays/s", out, re.M):
+            for path, hit, mrays, packets in re.findall(
+                    r"^(\S+): \d+ rays, hit% ([\d.]+), median ([\d.]+) Mrays/s[^,]*, [^,]*(, packets.*)?$",
+                    out, re.M):
                 name = os.path.basename(path)[len(scene) + 1:-len(".rays")]
-                results[(scene, name)][1].append((float(mrays), hit))
+                results[(scene, name)][2 if packets else 1].append((float(mrays), hit))
     cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "?")
     print(f"{cpu}, one thread each, {rounds} alternating rounds (Mrays/s, median of 5 each)")
-    print(f"{'set':18} {'Embree':>24} {'penumbra':>24} {'ratio':>14}  hit% E/p")
+    print(f"{'set':18} {'Embree':>20} {'penumbra':>20} {'ratio':>12} "
+          f"{'packets of 8':>20} {'ratio':>12}  hit% E/p/packets")
     for s in SETS:
-        e, p = results[s]
-        ratios = [pv / ev for (ev, _), (pv, _) in zip(e, p)]
+        e, p, k = results[s]
         fmt = lambda v: " ".join(f"{x:.2f}" for x, _ in v)
-        print(f"{s[0] + ' ' + s[1]:18} {fmt(e):>24} {fmt(p):>24} "
-              f"{min(ratios):.2f}-{max(ratios):.2f}x  {e[0][1]}/{p[0][1]}")
+        span = lambda v: "{:.2f}-{:.2f}x".format(
+            *(f(pv / ev for (ev, _), (pv, _) in zip(e, v)) for f in (min, max)))
+        print(f"{s[0] + ' ' + s[1]:18} {fmt(e):>20} {fmt(p):>20} {span(p):>12} "
+              f"{fmt(k):>20} {span(k):>12}  {e[0][1]}/{p[0][1]}/{k[0][1]}")
 
 
 if __name__ == "__main__":

@@ -22,8 +22,10 @@ pub struct Triangle {
 #[derive(Clone, Copy, Debug)]
 pub struct Shear {
     origin: Point3,
-    k: [usize; 3],
-    s: [f32; 3],
+    /// The axes that become the sheared frame's x, y and z (the dominant one).
+    pub(crate) k: [usize; 3],
+    /// The shear factors: `d[kx] / d[kz]`, `d[ky] / d[kz]`, `1 / d[kz]`.
+    pub(crate) s: [f32; 3],
 }
 
 impl Shear {
@@ -158,6 +160,14 @@ impl Triangle4 {
                 .v
                 .map(|p| Point3::new(p[0][lane], p[1][lane], p[2][lane])),
         }
+    }
+
+    /// The vertices of the triangle in `lane`, as arrays.
+    #[inline(always)]
+    pub fn vertices(&self, lane: usize) -> [[f32; 3]; 3] {
+        let v = &self.v;
+        let p = |i: usize| [v[i][0][lane], v[i][1][lane], v[i][2][lane]];
+        [p(0), p(1), p(2)]
     }
 
     /// The nearest hit in `range`: its lane, ray parameter and barycentrics.

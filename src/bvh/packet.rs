@@ -1,0 +1,522 @@
+//! Packets of up to eight rays traced through the hierarchy together: each node's boxes and
+//! each leaf's triangles are loaded once for the packet and tested against all its rays at
+//! once, lane by lane in eight-wide registers where the CPU has them ([`Isa`]).
+//!
+//! Single-ray traversal is bound by the latency of one node load after another; a packet
+//! of coherent rays (camera rays of neighbouring pixels) shares those loads. Each ray keeps
+//! its own range, so the answers are the single-ray ones: the same nearest distance bit
+//! for bit (the box and triangle arithmetic is [`BoxQuery`]'s and [`Triangle::intersect`]'s,
+//! lane for lane), and the same primitive unless two are hit at exactly that distance.
+//! A packet enters a node when any of its live rays does; a ray rides along where it
+//! missed, masked off.
+
+use super::{Bvh, Child, Leaf, Nearest, Wide, LEAF, PAIR, STACK};
+use crate::geometry::{Hit, RawHit, RayQuery, TriangleAttributes};
+use crate::math::{Interval, Ray};
+use crate::simd::{Avx2, Kernel, F8, M8};
+use arrayvec::ArrayVec;
+
+/// Rays in a packet: one AVX register of `f32` lanes.
+pub const PACKET: usize = 8;
+
+/// The per-ray constants of a packet, in lanes: the box test's ([`BoxQuery`]'s) and the
+/// watertight triangle test's ([`Shear`](crate::geometry::Shear)'s).
+struct Rays {
+    avx: Avx2,
+    queries: ArrayVec<RayQuery, PACKET>,
+    origin: [F8; 3],
+    inv: [F8; 3],
+    inv_far: [F8; 3],
+    /// Per axis: the direction is not negative, so the box's min plane is the near one.
+    positive: [M8; 3],
+    /// `axis[c][a]`: the shear's axis `k[c]` is `a`.
+    axis: [[M8; 3]; 3],
+    shear: [F8; 3],
+    /// Lanes that hold a ray.
+    valid: u32,
+}
+
+impl Rays {
+    #[inline(always)]
+    fn new(avx: Avx2, rays: &[Ray]) -> Self {
+        let queries: ArrayVec<RayQuery, PACKET> = rays.iter().map(|r| RayQuery::new(*r)).collect();
+        // Lanes without a ray repeat the first, masked off by `valid`.
+        let mut origin = [[0.0; PACKET]; 3];
+        let mut inv = [[0.0; PACKET]; 3];
+        let mut inv_far = [[0.0; PACKET]; 3];
+        let mut positive = [[false; PACKET]; 3];
+        let mut axis = [[[false; PACKET]; 3]; 3];
+        let mut shear = [[0.0; PACKET]; 3];
+        for l in 0..PACKET {
+            let q = queries.get(l).unwrap_or(&queries[0]);
+            let b = super::BoxQuery::new(&q.ray);
+            for a in 0..3 {
+                origin[a][l] = b.origin[a].x;
+                inv[a][l] = b.inv[a].x;
+                inv_far[a][l] = b.inv_far[a].x;
+                positive[a][l] = b.near[a] == a;
+                shear[a][l] = q.shear.s[a];
+                for (c, k) in q.shear.k.iter().enumerate() {
+                    axis[c][a][l] = *k == a;
+                }
+            }
+        }
+        Self {
+            origin: origin.map(|x| avx.f8(x)),
+            inv: inv.map(|x| avx.f8(x)),
+            inv_far: inv_far.map(|x| avx.f8(x)),
+            positive: positive.map(|x| avx.m8(x)),
+            axis: axis.map(|c| c.map(|x| avx.m8(x))),
+            shear: shear.map(|x| avx.f8(x)),
+            valid: (1u32 << queries.len()) - 1,
+            avx,
+            queries,
+        }
+    }
+
+    /// Entry distances into child `c` of `group`, and the lanes of `live` that enter it
+    /// before their `t_max`: [`BoxQuery::test4`](super::BoxQuery) lane for lane.
+    #[inline(always)]
+    fn enter(&self, group: &Wide, c: usize, t_max: F8, live: M8) -> (F8, M8) {
+        let (n0, f0) = self.slab(group, c, 0);
+        let (n1, f1) = self.slab(group, c, 1);
+        let (n2, f2) = self.slab(group, c, 2);
+        let near = n0.max(n1).max(n2.max(self.avx.splat(0.0)));
+        let far = f0.min(f1).min(f2.min(t_max));
+        (near, near.le(far).and(live))
+    }
+
+    /// The distances to child `c`'s near and far planes along `axis`.
+    #[inline(always)]
+    fn slab(&self, group: &Wide, c: usize, axis: usize) -> (F8, F8) {
+        let lo = self.avx.splat(group.bounds[axis][c]) - self.origin[axis];
+        let hi = self.avx.splat(group.bounds[axis + 3][c]) - self.origin[axis];
+        let p = self.positive[axis];
+        (
+            F8::select(p, lo, hi) * self.inv[axis],
+            F8::select(p, hi, lo) * self.inv_far[axis],
+        )
+    }
+
+    /// The shear's axis `c` of each lane's vertex offsets `rel`.
+    #[inline(always)]
+    fn pick(&self, c: usize, rel: &[F8; 3]) -> F8 {
+        let k = &self.axis[c];
+        F8::select(k[0], rel[0], F8::select(k[1], rel[1], rel[2]))
+    }
+
+    /// Vertex `v` in each lane's sheared frame.
+    #[inline(always)]
+    fn vertex(&self, v: [f32; 3]) -> [F8; 3] {
+        let rel = [
+            self.avx.splat(v[0]) - self.origin[0],
+            self.avx.splat(v[1]) - self.origin[1],
+            self.avx.splat(v[2]) - self.origin[2],
+        ];
+        let z = self.pick(2, &rel);
+        [
+            self.pick(0, &rel) - self.shear[0] * z,
+            self.pick(1, &rel) - self.shear[1] * z,
+            self.shear[2] * z,
+        ]
+    }
+
+    /// A triangle against every ray: [`Triangle::intersect`](crate::geometry::Triangle)
+    /// lane for lane. Returns the edge functions, determinant and ray parameter, the lanes
+    /// of `live` that hit before their `t_max`, and those an edge function of exactly 0
+    /// leaves to the exact scalar test.
+    #[inline(always)]
+    fn triangle(&self, tri: [[f32; 3]; 3], t_max: F8, live: u32) -> ([F8; 5], u32, u32) {
+        let [ax, ay, az] = self.vertex(tri[0]);
+        let [bx, by, bz] = self.vertex(tri[1]);
+        let [cx, cy, cz] = self.vertex(tri[2]);
+        let u = cx * by - cy * bx;
+        let v = ax * cy - ay * cx;
+        let w = bx * ay - by * ax;
+        let det = u + v + w;
+        let t = (u * az + v * bz + w * cz) / det;
+        let zero = self.avx.splat(0.0);
+        let negative = u.lt(zero).or(v.lt(zero)).or(w.lt(zero));
+        let positive = zero.lt(u).or(zero.lt(v)).or(zero.lt(w));
+        let inside = zero
+            .lt(t)
+            .and(t.lt(t_max))
+            .and_not(negative.and(positive).or(det.eq(zero)));
+        let exact = u.eq(zero).or(v.eq(zero)).or(w.eq(zero)).bits() & live;
+        ([u, v, w, det, t], inside.bits() & live & !exact, exact)
+    }
+}
+
+/// The lanes set in `mask`, lowest first.
+fn lanes(mut mask: u32) -> impl Iterator<Item = usize> {
+    std::iter::from_fn(move || {
+        let l = (mask != 0).then(|| mask.trailing_zeros() as usize)?;
+        mask &= mask - 1;
+        Some(l)
+    })
+}
+
+/// A packet's traversal state: each lane's range end (narrowed by hits) and the lanes
+/// still wanting answers.
+struct Walk<'a> {
+    rays: Rays,
+    /// Kept in memory rather than a register: hits change single lanes.
+    t_max: [f32; PACKET],
+    /// The nearest hit so far per lane (closest-hit queries).
+    best: [Option<(RawHit, Nearest<'a>)>; PACKET],
+    /// Lanes already answered (any-hit queries: blocked).
+    done: u32,
+}
+
+impl Bvh {
+    /// The nearest hit of each of up to [`PACKET`] rays with `t < t_max[i]`: what
+    /// [`Bvh::intersect`] finds for each, at the same distance. Traced together by the
+    /// AVX2 kernel where the CPU has it, one by one elsewhere. Coherent rays (neighbouring
+    /// camera rays) gain most.
+    ///
+    /// # Panics
+    /// If `rays` is empty, longer than [`PACKET`], or of another length than `t_max`.
+    pub fn intersect_packet(
+        &self,
+        rays: &[Ray],
+        t_max: &[f32],
+        attributes: &[TriangleAttributes],
+    ) -> ArrayVec<Option<Hit>, PACKET> {
+        check(rays, t_max);
+        let Some(avx) = Avx2::detect() else {
+            let each = rays.iter().zip(t_max);
+            return each
+                .map(|(r, &t)| self.intersect(r, t, attributes))
+                .collect();
+        };
+        let walk = avx.run(Trace::<true> {
+            bvh: self,
+            rays,
+            t_max,
+        });
+        rays.iter()
+            .zip(walk.best)
+            .map(|(ray, best)| {
+                best.map(|(raw, nearest)| nearest.primitive().hit(ray, raw, attributes))
+            })
+            .collect()
+    }
+
+    /// Whether anything blocks each of up to [`PACKET`] rays before `t_max[i]`:
+    /// [`Bvh::occluded`] for each, traced as [`Bvh::intersect_packet`] traces them. Bit `i`
+    /// of the answer is ray `i`'s.
+    ///
+    /// # Panics
+    /// As [`Bvh::intersect_packet`].
+    pub fn occluded_packet(&self, rays: &[Ray], t_max: &[f32]) -> u32 {
+        check(rays, t_max);
+        let Some(avx) = Avx2::detect() else {
+            let each = rays.iter().zip(t_max).enumerate();
+            return each
+                .map(|(i, (r, &t))| u32::from(self.occluded(r, t)) << i)
+                .sum();
+        };
+        let walk = avx.run(Trace::<false> {
+            bvh: self,
+            rays,
+            t_max,
+        });
+        walk.done
+    }
+
+    /// [`Bvh::traverse`] for a packet: visits every leaf that some live ray's boxes lead to,
+    /// near to far by the nearest entry among the lanes when `CLOSEST`. A stacked subtree is
+    /// skipped when popped if every lane that entered it has since found a nearer hit; an
+    /// any-hit walk drops a lane once it is blocked and stops when all are.
+    #[inline(always)]
+    fn traverse_packet<'a, const CLOSEST: bool>(&'a self, walk: &mut Walk<'a>) {
+        // Each stacked child with the lanes' entry distances, infinite where a lane missed.
+        let mut stack: ArrayVec<(Child, F8), STACK> = ArrayVec::new();
+        let avx = walk.rays.avx;
+        let inf = avx.splat(f32::INFINITY);
+        let mut current = (self.root, walk.rays.valid);
+        loop {
+            let (node, live) = current;
+            if let Some(leaf) = node.leaf() {
+                self.visit_leaf::<CLOSEST>(walk, leaf, live);
+                if !CLOSEST && walk.done == walk.rays.valid {
+                    return;
+                }
+            } else {
+                let first = node.index as usize;
+                let groups = 1 + usize::from(node.meta & PAIR != 0);
+                // Entered children go on the stack farthest first (by their nearest
+                // lane's entry) and the nearest is taken next, as in `Bvh::traverse`.
+                let base = stack.len();
+                let t_max = avx.f8(walk.t_max);
+                let live_lanes = M8::from_bits(avx, live);
+                for group in &self.nodes[first..first + groups] {
+                    for c in 0..4 {
+                        if group.meta[c] == LEAF {
+                            continue; // an unused slot
+                        }
+                        let (near, entered) = walk.rays.enter(group, c, t_max, live_lanes);
+                        if entered.bits() == 0 {
+                            continue;
+                        }
+                        let near = F8::select(entered, near, inf);
+                        let child = Child {
+                            index: group.child[c],
+                            meta: group.meta[c],
+                        };
+                        stack.push((child, near));
+                        let mut i = stack.len() - 1;
+                        while CLOSEST && i > base && stack[i - 1].1.min_lane() < near.min_lane() {
+                            stack.swap(i - 1, i);
+                            i -= 1;
+                        }
+                    }
+                }
+                if stack.len() > base {
+                    let (child, near) = stack.pop().expect("a child was pushed");
+                    current = (child, near.lt(inf).bits());
+                    continue;
+                }
+            }
+            loop {
+                let Some((next, near)) = stack.pop() else {
+                    return;
+                };
+                let live = near.le(avx.f8(walk.t_max)).bits() & !walk.done;
+                if live != 0 {
+                    current = (next, live);
+                    break;
+                }
+            }
+        }
+    }
+
+    /// Tests the `live` lanes against a leaf's primitives, narrowing each lane's range on a
+    /// hit (`CLOSEST`) or marking it blocked.
+    #[inline(always)]
+    fn visit_leaf<'a, const CLOSEST: bool>(&'a self, walk: &mut Walk<'a>, leaf: Leaf, live: u32) {
+        match leaf {
+            Leaf::Packets(range) => {
+                for p in &self.packets[range] {
+                    for j in 0..4 {
+                        let live = live & !walk.done;
+                        let tri = p.tris.vertices(j);
+                        let t_max = walk.rays.avx.f8(walk.t_max);
+                        let (found, hit, exact) = walk.rays.triangle(tri, t_max, live);
+                        let [u, v, w, det, t] = if hit != 0 {
+                            found.map(F8::to_array)
+                        } else {
+                            [[0.0; PACKET]; 5]
+                        };
+                        for l in lanes(hit) {
+                            let inv = 1.0 / det[l];
+                            let raw = RawHit {
+                                t: t[l],
+                                bary: [u[l] * inv, v[l] * inv, w[l] * inv],
+                            };
+                            walk.record::<CLOSEST>(l, raw, Nearest::Packed(p, j));
+                        }
+                        for l in lanes(exact) {
+                            let range = Interval::new(0.0, walk.t_max[l]);
+                            let shear = &walk.rays.queries[l].shear;
+                            if let Some((t, bary)) = p.tris.lane(j).intersect(shear, range) {
+                                walk.record::<CLOSEST>(
+                                    l,
+                                    RawHit { t, bary },
+                                    Nearest::Packed(p, j),
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+            Leaf::Prims(range) => {
+                for l in lanes(live) {
+                    for p in &self.prims[range.clone()] {
+                        if walk.done >> l & 1 != 0 {
+                            break;
+                        }
+                        let q = &walk.rays.queries[l];
+                        if let Some(raw) = p.intersect(q, Interval::new(0.0, walk.t_max[l])) {
+                            walk.record::<CLOSEST>(l, raw, Nearest::Prim(p));
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn check(rays: &[Ray], t_max: &[f32]) {
+    assert!(
+        (1..=PACKET).contains(&rays.len()) && rays.len() == t_max.len(),
+        "a packet holds 1 to {PACKET} rays, each with its range"
+    );
+}
+
+/// A packet's walk as a [`Kernel`], so that it is compiled with AVX2.
+struct Trace<'a, const CLOSEST: bool> {
+    bvh: &'a Bvh,
+    rays: &'a [Ray],
+    t_max: &'a [f32],
+}
+
+impl<'a, const CLOSEST: bool> Kernel for Trace<'a, CLOSEST> {
+    type Output = Walk<'a>;
+
+    #[inline(always)]
+    fn run(self, avx: Avx2) -> Walk<'a> {
+        let mut t_max = [f32::NEG_INFINITY; PACKET];
+        t_max[..self.t_max.len()].copy_from_slice(self.t_max);
+        let mut walk = Walk {
+            rays: Rays::new(avx, self.rays),
+            t_max,
+            best: [const { None }; PACKET],
+            done: 0,
+        };
+        self.bvh.traverse_packet::<CLOSEST>(&mut walk);
+        walk
+    }
+}
+
+impl<'a> Walk<'a> {
+    /// Lane `l` hit `nearest` at `raw`, nearer than its range end.
+    #[inline(always)]
+    fn record<const CLOSEST: bool>(&mut self, l: usize, raw: RawHit, nearest: Nearest<'a>) {
+        if CLOSEST {
+            self.t_max[l] = raw.t;
+            self.best[l] = Some((raw, nearest));
+        } else {
+            self.t_max[l] = f32::NEG_INFINITY;
+            self.done |= 1 << l;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bvh::tests::mixed;
+    use crate::geometry::{Primitive, Shape, Triangle};
+    use crate::math::{Dir3, Point3};
+    use crate::sampling::rng::{hash_with, unit_pair};
+    use crate::sampling::warp::Cone;
+
+    /// A height field of `n` x `n` quads over [-8, 8]^2: neighbours share edges and
+    /// vertices exactly, where rays tie and take the exact edge test. Material `1000 + i`
+    /// marks triangle `i`.
+    fn terrain(n: usize) -> (Vec<Primitive>, Vec<Point3>) {
+        let p = |i: usize, j: usize| {
+            let [h, _] = unit_pair(hash_with(21, (i * (n + 1) + j) as u64));
+            let s = 16.0 / n as f32;
+            Point3::new(i as f32 * s - 8.0, h - 4.0, j as f32 * s - 8.0)
+        };
+        let mut prims = Vec::new();
+        let mut points = Vec::new();
+        for i in 0..n {
+            for j in 0..n {
+                let (a, b, c, d) = (p(i, j), p(i + 1, j), p(i + 1, j + 1), p(i, j + 1));
+                for v in [[a, c, b], [a, d, c]] {
+                    let id = 1000 + prims.len() as u32;
+                    prims.push(Primitive::new(Shape::Triangle(Triangle { v }), id));
+                }
+                points.extend([a, 0.5 * (a + c), 0.5 * (a + b)]);
+            }
+        }
+        (prims, points)
+    }
+
+    fn direction(k: u64) -> Dir3 {
+        let [a, b] = unit_pair(hash_with(22, k));
+        Cone { one_minus_cos: 2.0 }.sample((a, b).into())
+    }
+
+    /// Packets of 1 to 8 rays: camera-like bundles from one eye, random rays at random
+    /// times, and rays aimed exactly at the terrain's vertices and edge midpoints.
+    fn packets(targets: &[Point3]) -> Vec<Vec<Ray>> {
+        let mut out = Vec::new();
+        for k in 0..600u64 {
+            let len = 1 + (k % PACKET as u64) as usize;
+            let [ex, ey] = unit_pair(hash_with(23, k));
+            let eye = Point3::new(ex * 30.0 - 15.0, 12.0, ey * 30.0 - 15.0);
+            let rays = (0..len as u64).map(|l| {
+                let key = k * 8 + l;
+                let [time, _] = unit_pair(hash_with(24, key));
+                match k % 3 {
+                    0 => {
+                        let aim = Point3::new(l as f32 * 0.05, -2.0, (k % 7) as f32 * 0.05);
+                        Ray::new(eye, (aim - eye).normalize())
+                    }
+                    1 => Ray::at_time(eye * 0.5, direction(key), time),
+                    _ => {
+                        let target = targets[(hash_with(25, key) % targets.len() as u64) as usize];
+                        Ray::new(eye, (target - eye).normalize())
+                    }
+                }
+            });
+            out.push(rays.collect());
+        }
+        out
+    }
+
+    /// The AVX2 kernel against the single-ray traversal, closest and any hit (where this
+    /// CPU has no AVX2, both sides are single rays and agree trivially).
+    #[test]
+    fn packets_agree_with_single_rays() {
+        if Avx2::detect().is_none() {
+            eprintln!("no AVX2 on this CPU: the packet kernel is not exercised");
+        }
+        let (mut prims, targets) = terrain(24);
+        prims.extend(mixed(800));
+        let bvh = Bvh::build(&prims, [0.0, 1.0]);
+        let (mut tied, mut hits_seen) = (0, 0);
+        for rays in packets(&targets) {
+            let inf = vec![f32::INFINITY; rays.len()];
+            let single: Vec<Option<Hit>> = rays
+                .iter()
+                .map(|r| bvh.intersect(r, f32::INFINITY, &[]))
+                .collect();
+            let hits = bvh.intersect_packet(&rays, &inf, &[]);
+            for (i, (got, want)) in hits.iter().zip(&single).enumerate() {
+                // The same distance bit for bit; the same surface unless two tie there.
+                assert_eq!(got.map(|h| h.t), want.map(|h| h.t), "ray {i} of {rays:?}");
+                if let (Some(g), Some(w)) = (got, want) {
+                    hits_seen += 1;
+                    if g.material != w.material {
+                        assert!((g.point - w.point).length() < 1e-4 * (1.0 + g.t));
+                        tied += 1;
+                    }
+                }
+            }
+            // Shadow ranges: to half the nearest hit, exactly to it (which it does not
+            // block: ranges are open), and past it.
+            for f in [0.5f32, 1.0, 2.0] {
+                let ends: Vec<f32> = single
+                    .iter()
+                    .map(|h| h.map_or(f32::INFINITY, |h| h.t * f))
+                    .collect();
+                let bits = bvh.occluded_packet(&rays, &ends);
+                for (i, r) in rays.iter().enumerate() {
+                    assert_eq!(
+                        bits >> i & 1 != 0,
+                        bvh.occluded(r, ends[i]),
+                        "ray {i}, x{f}"
+                    );
+                }
+                assert_eq!(bits >> rays.len(), 0, "lanes without a ray stay clear");
+            }
+        }
+        // Most rays hit something, and ties (on shared edges) are rare.
+        assert!(hits_seen > 1500, "{hits_seen} hits");
+        assert!(tied < hits_seen / 20, "{tied} ties in {hits_seen} hits");
+    }
+
+    #[test]
+    fn an_empty_hierarchy_is_missed_by_every_lane() {
+        let bvh = Bvh::build(&[], [0.0; 2]);
+        let rays = [Ray::new(Point3::ZERO, Dir3::X); 3];
+        let hits = bvh.intersect_packet(&rays, &[f32::INFINITY; 3], &[]);
+        assert!(hits.iter().all(Option::is_none));
+        assert_eq!(bvh.occluded_packet(&rays, &[1.0; 3]), 0);
+    }
+}

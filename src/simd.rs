@@ -1,0 +1,282 @@
+//! The one module where `unsafe` is allowed: detecting AVX2 at run time, running a kernel
+//! compiled with it, and the eight-lane `f32` operations such kernels are written in.
+//!
+//! One binary must run on any x86-64, so the crate is compiled for the baseline (SSE2).
+//! A kernel that gains from eight-wide registers is written over [`F8`] and [`M8`], whose
+//! operations are AVX intrinsics, and runs through [`Avx2::run`], which compiles it again
+//! inside a function with AVX2 and FMA enabled. Every such value needs an [`Avx2`] proof
+//! to be made, and a proof is made only when the CPU reports both, so each `unsafe` block
+//! here rests on one fact checked once. Where there is no proof (another CPU, another
+//! target) callers take their scalar path; the kernels' tests check them against it.
+#![allow(unsafe_code)]
+
+/// Proof that this CPU runs AVX2 and FMA: made only by [`Avx2::detect`], so every
+/// [`F8`] and [`M8`] (which need one to be made) may use those instructions.
+#[derive(Clone, Copy, Debug)]
+pub struct Avx2(());
+
+impl Avx2 {
+    /// The proof, where this CPU has AVX2 and FMA.
+    pub fn detect() -> Option<Self> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            return Some(Avx2(()));
+        }
+        None
+    }
+
+    /// Runs `kernel` compiled with AVX2 and FMA enabled.
+    #[inline(always)]
+    pub fn run<K: Kernel>(self, kernel: K) -> K::Output {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `with_avx2` only enables AVX2 and FMA for the code compiled inside it,
+        // and `self` exists only where `detect` found that this CPU executes both.
+        return unsafe { with_avx2(self, kernel) };
+        #[cfg(not(target_arch = "x86_64"))]
+        unreachable!("`detect` makes no proof off x86-64")
+    }
+}
+
+/// A computation [`Avx2::run`] compiles with AVX2 enabled. Its `run`, and everything hot
+/// it calls, must be `#[inline(always)]`: what the compiler does not inline into
+/// [`Avx2::run`]'s function is compiled for the baseline and merely called. (A closure
+/// would do, were attributes on closures stable: large ones are not inlined.)
+pub trait Kernel {
+    /// What the computation returns.
+    type Output;
+    /// Does it, with the proof that AVX2 may be used.
+    fn run(self, avx2: Avx2) -> Self::Output;
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn with_avx2<K: Kernel>(avx2: Avx2, kernel: K) -> K::Output {
+    kernel.run(avx2)
+}
+#[cfg(target_arch = "x86_64")]
+pub use lanes::{F8, M8};
+
+#[cfg(target_arch = "x86_64")]
+mod lanes {
+    use super::Avx2;
+    use std::arch::x86_64::*;
+
+    /// Eight `f32` lanes in an AVX register. Made only with an [`Avx2`] proof, so its
+    /// operations may use AVX. They are IEEE single precision operations lane by lane, as the
+    /// scalar code's: `min` and `max` are `minps` and `maxps` (the second operand where either
+    /// is NaN), as glam's `Vec4` on SSE.
+    #[derive(Clone, Copy, Debug)]
+    pub struct F8(__m256);
+
+    /// Eight lane flags (all ones or all zeros), as [`F8`]'s comparisons make them.
+    #[derive(Clone, Copy, Debug)]
+    pub struct M8(__m256);
+
+    /// One AVX operation on `F8` or `M8` lanes, in an `unsafe` block whose soundness rests on
+    /// the type: its values exist only where an [`Avx2`] proof was shown.
+    macro_rules! avx {
+        ($e:expr) => {
+            // SAFETY: AVX, which every `F8` and `M8` proves was detected (see `Avx2`).
+            unsafe { $e }
+        };
+    }
+
+    impl Avx2 {
+        /// Eight copies of `x`.
+        #[inline(always)]
+        pub fn splat(self, x: f32) -> F8 {
+            // SAFETY: AVX, which `self` proves was detected.
+            F8(unsafe { _mm256_set1_ps(x) })
+        }
+
+        /// The lanes of `a`.
+        #[inline(always)]
+        pub fn f8(self, a: [f32; 8]) -> F8 {
+            // SAFETY: `__m256` is eight `f32` lanes, as `a` is: same size, every bit pattern
+            // valid. (A transmute, not `_mm256_loadu_ps`: that is a function the compiler
+            // does not inline into the AVX2 kernel, while a transmute needs no inlining.)
+            F8(unsafe { std::mem::transmute::<[f32; 8], __m256>(a) })
+        }
+
+        /// Lane `i` set (all ones) where `a[i]`.
+        #[inline(always)]
+        pub fn m8(self, a: [bool; 8]) -> M8 {
+            M8::from_lanes(a.map(|x| 0u32.wrapping_sub(u32::from(x))))
+        }
+    }
+
+    /// Methods `self.name(o)` that apply one two-operand intrinsic to the lanes.
+    macro_rules! lanewise {
+        ($($(#[$doc:meta])* $name:ident: $in:ident -> $out:ident = $f:expr;)*) => {$(
+            $(#[$doc])*
+            #[inline(always)]
+            pub fn $name(self, o: $in) -> $out {
+                $out(avx!(($f)(self.0, o.0)))
+            }
+        )*};
+    }
+
+    impl F8 {
+        /// The lanes, as an array.
+        #[inline(always)]
+        pub fn to_array(self) -> [f32; 8] {
+            // SAFETY: as in `Avx2::f8`, the other way.
+            unsafe { std::mem::transmute::<__m256, [f32; 8]>(self.0) }
+        }
+
+        lanewise! {
+            /// `maxps`: `self > o ? self : o`.
+            max: F8 -> F8 = _mm256_max_ps;
+            /// `minps`: `self < o ? self : o`.
+            min: F8 -> F8 = _mm256_min_ps;
+            /// `self < o` (false where either is NaN).
+            lt: F8 -> M8 = _mm256_cmp_ps::<_CMP_LT_OQ>;
+            /// `self <= o` (false where either is NaN).
+            le: F8 -> M8 = _mm256_cmp_ps::<_CMP_LE_OQ>;
+            /// `self == o` (false where either is NaN).
+            eq: F8 -> M8 = _mm256_cmp_ps::<_CMP_EQ_OQ>;
+        }
+
+        /// `a` where `m` is set, `b` elsewhere.
+        #[inline(always)]
+        pub fn select(m: M8, a: Self, b: Self) -> Self {
+            Self(avx!(_mm256_blendv_ps(b.0, a.0, m.0)))
+        }
+
+        /// The smallest lane (`minps` order).
+        #[inline(always)]
+        pub fn min_lane(self) -> f32 {
+            avx!({
+                let m = _mm_min_ps(
+                    _mm256_castps256_ps128(self.0),
+                    _mm256_extractf128_ps::<1>(self.0),
+                );
+                let m = _mm_min_ps(m, _mm_movehl_ps(m, m));
+                _mm_cvtss_f32(_mm_min_ss(m, _mm_shuffle_ps::<1>(m, m)))
+            })
+        }
+    }
+
+    /// IEEE single precision arithmetic lane by lane (a product is never fused with a sum:
+    /// the scalar code rounds each).
+    macro_rules! arithmetic {
+    ($($trait:ident $method:ident $intrinsic:ident),*) => {$(
+        impl std::ops::$trait for F8 {
+            type Output = F8;
+            #[inline(always)]
+            fn $method(self, o: F8) -> F8 {
+                F8(avx!($intrinsic(self.0, o.0)))
+            }
+        }
+    )*};
+}
+
+    arithmetic!(Add add _mm256_add_ps, Sub sub _mm256_sub_ps, Mul mul _mm256_mul_ps, Div div _mm256_div_ps);
+
+    impl M8 {
+        /// Lane `i` set where bit `i` of `bits` is.
+        #[inline(always)]
+        pub fn from_bits(_avx2: Avx2, bits: u32) -> Self {
+            Self::from_lanes(std::array::from_fn(|i| 0u32.wrapping_sub(bits >> i & 1)))
+        }
+
+        /// The mask of lanes `a` (each all ones or all zeros).
+        #[inline(always)]
+        fn from_lanes(a: [u32; 8]) -> Self {
+            // SAFETY: as in `Avx2::f8`: same size, every bit pattern valid.
+            Self(unsafe { std::mem::transmute::<[u32; 8], __m256>(a) })
+        }
+
+        /// Bit `i` set where lane `i` is.
+        #[inline(always)]
+        pub fn bits(self) -> u32 {
+            avx!(_mm256_movemask_ps(self.0)) as u32
+        }
+
+        lanewise! {
+            /// Both set.
+            and: M8 -> M8 = _mm256_and_ps;
+            /// Either set.
+            or: M8 -> M8 = _mm256_or_ps;
+        }
+
+        /// `self` set and `o` not.
+        #[inline(always)]
+        pub fn and_not(self, o: Self) -> Self {
+            Self(avx!(_mm256_andnot_ps(o.0, self.0)))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn lanes_compute_what_scalar_code_computes() {
+        let Some(avx) = Avx2::detect() else {
+            return; // no AVX2 here: nothing to check, callers take the scalar path
+        };
+        let a = [1.0, -2.0, f32::NAN, 0.0, -0.0, 3.5, f32::INFINITY, 1e-30];
+        let b = [2.0, -3.0, 1.0, f32::NAN, 0.0, 3.5, 1.0, -1e30];
+        let (x, y) = (avx.f8(a), avx.f8(b));
+        // Bit for bit, except that a NaN's sign and payload carry no meaning (the CPU's
+        // 0 / 0 is negative, the compiler's constant folding's positive).
+        let key = |x: f32| if x.is_nan() { u32::MAX } else { x.to_bits() };
+        let each =
+            |f: fn(f32, f32) -> f32| -> [u32; 8] { std::array::from_fn(|i| key(f(a[i], b[i]))) };
+        let bits = |v: F8| v.to_array().map(key);
+        assert_eq!(bits(x + y), each(|p, q| p + q));
+        assert_eq!(bits(x - y), each(|p, q| p - q));
+        assert_eq!(bits(x * y), each(|p, q| p * q));
+        assert_eq!(bits(x / y), each(|p, q| p / q));
+        assert_eq!(bits(x.max(y)), each(|p, q| if p > q { p } else { q }));
+        assert_eq!(bits(x.min(y)), each(|p, q| if p < q { p } else { q }));
+        let mask =
+            |f: fn(f32, f32) -> bool| (0..8).map(|i| u32::from(f(a[i], b[i])) << i).sum::<u32>();
+        assert_eq!(x.lt(y).bits(), mask(|p, q| p < q));
+        assert_eq!(x.le(y).bits(), mask(|p, q| p <= q));
+        assert_eq!(x.eq(y).bits(), mask(|p, q| p == q));
+        let m = M8::from_bits(avx, 0b1010_0110);
+        assert_eq!(m.bits(), 0b1010_0110);
+        assert_eq!(
+            avx.m8([true, false, true, true, false, false, false, true])
+                .bits(),
+            0b1000_1101
+        );
+        assert_eq!(m.and(x.lt(y)).bits(), 0b1010_0110 & mask(|p, q| p < q));
+        assert_eq!(m.or(x.lt(y)).bits(), 0b1010_0110 | mask(|p, q| p < q));
+        assert_eq!(m.and_not(x.lt(y)).bits(), 0b1010_0110 & !mask(|p, q| p < q));
+        let picked = F8::select(m, x, y).to_array();
+        for i in 0..8 {
+            let want = if 0b1010_0110 >> i & 1 != 0 {
+                a[i]
+            } else {
+                b[i]
+            };
+            assert_eq!(picked[i].to_bits(), want.to_bits());
+        }
+        assert_eq!(
+            avx.f8([4.0, 2.0, 7.0, -1.5, 9.0, 3.0, 0.5, 8.0]).min_lane(),
+            -1.5
+        );
+        assert_eq!(avx.splat(2.5).to_array(), [2.5; 8]);
+    }
+
+    #[test]
+    fn a_kernel_runs_where_the_proof_is_made() {
+        struct Sum(u32, u32);
+        impl Kernel for Sum {
+            type Output = u32;
+            #[inline(always)]
+            fn run(self, _: Avx2) -> u32 {
+                self.0 + self.1
+            }
+        }
+        if let Some(avx) = Avx2::detect() {
+            assert_eq!(avx.run(Sum(2, 2)), 4);
+        }
+    }
+}
