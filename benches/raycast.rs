@@ -1,11 +1,11 @@
 //! Ray-casting throughput on a scene of 405k triangles and 300 spheres, single-threaded (rays
-//! per second per core), the BVH build time on every core (it builds large subtrees in
+//! per second per core; camera and shadow rays also in packets of eight), the BVH build time on every core (it builds large subtrees in
 //! parallel), and one demo pass at 1 and 2 threads.
 //!
 //! Run: `cargo bench --bench raycast`. Criterion prints `thrpt` in rays (elements) per second.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use penumbra::bvh::Bvh;
+use penumbra::bvh::{Bvh, PACKET};
 use penumbra::camera::Camera;
 use penumbra::geometry::{Primitive, Shape, Sphere, Triangle};
 use penumbra::math::{Dir3, Point2, Point3, Ray};
@@ -126,6 +126,20 @@ fn bench_bvh(c: &mut Criterion) {
                 .count()
         })
     });
+    // The same rays eight at a time, as the renderer traces camera rays (the AVX2 packet
+    // kernel where the CPU has it, single rays elsewhere).
+    let far = [f32::INFINITY; PACKET];
+    g.bench_function("camera_closest_hit_packets", |b| {
+        b.iter(|| {
+            camera
+                .chunks(PACKET)
+                .map(|r| {
+                    let hits = bvh.intersect_packet(r, &far[..r.len()], &[]);
+                    hits.iter().filter(|h| h.is_some()).count()
+                })
+                .sum::<usize>()
+        })
+    });
     let incoherent = incoherent_rays();
     g.throughput(Throughput::Elements(incoherent.len() as u64));
     g.bench_function("incoherent_closest_hit", |b| {
@@ -140,6 +154,15 @@ fn bench_bvh(c: &mut Criterion) {
     g.throughput(Throughput::Elements(shadow.len() as u64));
     g.bench_function("shadow_any_hit", |b| {
         b.iter(|| shadow.iter().filter(|(r, t)| bvh.occluded(r, *t)).count())
+    });
+    let (shadow_rays, shadow_ends): (Vec<Ray>, Vec<f32>) = shadow.iter().copied().unzip();
+    g.bench_function("shadow_any_hit_packets", |b| {
+        b.iter(|| {
+            let packets = shadow_rays.chunks(PACKET).zip(shadow_ends.chunks(PACKET));
+            packets
+                .map(|(r, t)| bvh.occluded_packet(r, t).count_ones())
+                .sum::<u32>()
+        })
     });
     g.finish();
 }

@@ -398,7 +398,8 @@ fn render_row(
     // Camera rays of up to `PACKET` neighbouring pixels are traced together: they share
     // node loads. What each finds is what it would alone (see `bvh::packet`).
     for (chunk, outs) in row.chunks_mut(PACKET).enumerate() {
-        let mut traced: ArrayVec<(usize, PixelSampler, Ray), PACKET> = ArrayVec::new();
+        let mut traced: ArrayVec<(usize, PixelSampler), PACKET> = ArrayVec::new();
+        let mut rays: ArrayVec<Ray, PACKET> = ArrayVec::new();
         for (i, out) in outs.iter_mut().enumerate() {
             let x = chunk * PACKET + i;
             let pixel = y as u64 * w as u64 + x as u64;
@@ -420,21 +421,20 @@ fn render_row(
             } else {
                 camera.shutter[0]
             };
-            let ray = camera.ray(film_pos, aspect, lens_u, time);
-            traced.push((i, s, ray));
+            rays.push(camera.ray(film_pos, aspect, lens_u, time));
+            traced.push((i, s));
         }
         if traced.is_empty() {
             continue;
         }
-        let rays: ArrayVec<Ray, PACKET> = traced.iter().map(|t| t.2).collect();
         let far = [f32::INFINITY; PACKET];
         let attributes = &integrator.scene.attributes;
         let hits = integrator
             .bvh
             .intersect_packet(&rays, &far[..rays.len()], attributes);
-        for ((i, s, ray), hit) in traced.into_iter().zip(hits) {
+        for (((i, s), ray), hit) in traced.into_iter().zip(&rays).zip(hits) {
             counts.camera += 1;
-            let l = integrator.radiance_of_camera_ray(&ray, hit, &s, &mut counts);
+            let l = integrator.radiance_of_camera_ray(ray, hit, &s, &mut counts);
             outs[i] = if l.is_finite() {
                 l
             } else {

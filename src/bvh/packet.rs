@@ -23,7 +23,9 @@ pub const PACKET: usize = 8;
 /// watertight triangle test's ([`Shear`](crate::geometry::Shear)'s).
 struct Rays {
     avx: Avx2,
-    queries: ArrayVec<RayQuery, PACKET>,
+    /// Each lane's ray with its shear (lanes without a ray repeat the first), for the
+    /// primitives tested one lane at a time and the exact triangle test.
+    queries: [RayQuery; PACKET],
     origin: [F8; 3],
     inv: [F8; 3],
     inv_far: [F8; 3],
@@ -39,8 +41,9 @@ struct Rays {
 impl Rays {
     #[inline(always)]
     fn new(avx: Avx2, rays: &[Ray]) -> Self {
-        let queries: ArrayVec<RayQuery, PACKET> = rays.iter().map(|r| RayQuery::new(*r)).collect();
         // Lanes without a ray repeat the first, masked off by `valid`.
+        let queries: [RayQuery; PACKET] =
+            std::array::from_fn(|l| RayQuery::new(*rays.get(l).unwrap_or(&rays[0])));
         let mut origin = [[0.0; PACKET]; 3];
         let mut inv = [[0.0; PACKET]; 3];
         let mut inv_far = [[0.0; PACKET]; 3];
@@ -48,7 +51,7 @@ impl Rays {
         let mut axis = [[[false; PACKET]; 3]; 3];
         let mut shear = [[0.0; PACKET]; 3];
         for l in 0..PACKET {
-            let q = queries.get(l).unwrap_or(&queries[0]);
+            let q = &queries[l];
             let b = super::BoxQuery::new(&q.ray);
             for a in 0..3 {
                 origin[a][l] = b.origin[a].x;
@@ -68,7 +71,7 @@ impl Rays {
             positive: positive.map(|x| avx.m8(x)),
             axis: axis.map(|c| c.map(|x| avx.m8(x))),
             shear: shear.map(|x| avx.f8(x)),
-            valid: (1u32 << queries.len()) - 1,
+            valid: (1u32 << rays.len()) - 1,
             avx,
             queries,
         }
@@ -189,13 +192,13 @@ impl Bvh {
                 .map(|(r, &t)| self.intersect(r, t, attributes))
                 .collect();
         };
-        let walk = avx.run(Trace::<true> {
+        let (best, _) = avx.run(Trace::<true> {
             bvh: self,
             rays,
             t_max,
         });
         rays.iter()
-            .zip(walk.best)
+            .zip(best)
             .map(|(ray, best)| {
                 best.map(|(raw, nearest)| nearest.primitive().hit(ray, raw, attributes))
             })
@@ -216,12 +219,12 @@ impl Bvh {
                 .map(|(i, (r, &t))| u32::from(self.occluded(r, t)) << i)
                 .sum();
         };
-        let walk = avx.run(Trace::<false> {
+        avx.run(Trace::<false> {
             bvh: self,
             rays,
             t_max,
-        });
-        walk.done
+        })
+        .1
     }
 
     /// [`Bvh::traverse`] for a packet: visits every leaf that some live ray's boxes lead to,
@@ -361,11 +364,15 @@ struct Trace<'a, const CLOSEST: bool> {
     t_max: &'a [f32],
 }
 
+/// What a walk found: each lane's nearest hit (closest-hit walks) and the lanes blocked
+/// (any-hit walks). Returned instead of the whole [`Walk`], which is several times larger.
+type Found<'a> = ([Option<(RawHit, Nearest<'a>)>; PACKET], u32);
+
 impl<'a, const CLOSEST: bool> Kernel for Trace<'a, CLOSEST> {
-    type Output = Walk<'a>;
+    type Output = Found<'a>;
 
     #[inline(always)]
-    fn run(self, avx: Avx2) -> Walk<'a> {
+    fn run(self, avx: Avx2) -> Found<'a> {
         let mut t_max = [f32::NEG_INFINITY; PACKET];
         t_max[..self.t_max.len()].copy_from_slice(self.t_max);
         let mut walk = Walk {
@@ -375,7 +382,7 @@ impl<'a, const CLOSEST: bool> Kernel for Trace<'a, CLOSEST> {
             done: 0,
         };
         self.bvh.traverse_packet::<CLOSEST>(&mut walk);
-        walk
+        (walk.best, walk.done)
     }
 }
 
