@@ -27,14 +27,12 @@ impl Avx2 {
     }
 
     /// Runs `kernel` compiled with AVX2 and FMA enabled.
+    #[cfg(target_arch = "x86_64")]
     #[inline(always)]
     pub fn run<K: Kernel>(self, kernel: K) -> K::Output {
-        #[cfg(target_arch = "x86_64")]
         // SAFETY: `with_avx2` only enables AVX2 and FMA for the code compiled inside it,
         // and `self` exists only where `detect` found that this CPU executes both.
-        return unsafe { with_avx2(self, kernel) };
-        #[cfg(not(target_arch = "x86_64"))]
-        unreachable!("`detect` makes no proof off x86-64")
+        unsafe { with_avx2(self, kernel) }
     }
 }
 
@@ -54,6 +52,7 @@ pub trait Kernel {
 fn with_avx2<K: Kernel>(avx2: Avx2, kernel: K) -> K::Output {
     kernel.run(avx2)
 }
+
 #[cfg(target_arch = "x86_64")]
 pub use lanes::{F8, M8};
 
@@ -265,6 +264,7 @@ mod tests {
         assert_eq!(avx.splat(2.5).to_array(), [2.5; 8]);
     }
 
+    #[cfg(target_arch = "x86_64")]
     #[test]
     fn a_kernel_runs_where_the_proof_is_made() {
         struct Sum(u32, u32);

@@ -10,166 +10,18 @@
 //! A packet enters a node when any of its live rays does; a ray rides along where it
 //! missed, masked off.
 
-use super::{Bvh, Child, Leaf, Nearest, Wide, LEAF, PAIR, STACK};
-use crate::geometry::{Hit, RawHit, RayQuery, TriangleAttributes};
-use crate::math::{Interval, Ray};
-use crate::simd::{Avx2, Kernel, F8, M8};
+use super::Bvh;
+use crate::geometry::{Hit, TriangleAttributes};
+use crate::math::Ray;
+#[cfg(target_arch = "x86_64")]
+use crate::simd::Avx2;
 use arrayvec::ArrayVec;
+
+#[cfg(target_arch = "x86_64")]
+mod avx2;
 
 /// Rays in a packet: one AVX register of `f32` lanes.
 pub const PACKET: usize = 8;
-
-/// The per-ray constants of a packet, in lanes: the box test's ([`BoxQuery`]'s) and the
-/// watertight triangle test's ([`Shear`](crate::geometry::Shear)'s).
-struct Rays {
-    avx: Avx2,
-    /// Each lane's ray with its shear (lanes without a ray repeat the first), for the
-    /// primitives tested one lane at a time and the exact triangle test.
-    queries: [RayQuery; PACKET],
-    origin: [F8; 3],
-    inv: [F8; 3],
-    inv_far: [F8; 3],
-    /// Per axis: the direction is not negative, so the box's min plane is the near one.
-    positive: [M8; 3],
-    /// `axis[c][a]`: the shear's axis `k[c]` is `a`.
-    axis: [[M8; 3]; 3],
-    shear: [F8; 3],
-    /// Lanes that hold a ray.
-    valid: u32,
-}
-
-impl Rays {
-    #[inline(always)]
-    fn new(avx: Avx2, rays: &[Ray]) -> Self {
-        // Lanes without a ray repeat the first, masked off by `valid`.
-        let queries: [RayQuery; PACKET] =
-            std::array::from_fn(|l| RayQuery::new(*rays.get(l).unwrap_or(&rays[0])));
-        let mut origin = [[0.0; PACKET]; 3];
-        let mut inv = [[0.0; PACKET]; 3];
-        let mut inv_far = [[0.0; PACKET]; 3];
-        let mut positive = [[false; PACKET]; 3];
-        let mut axis = [[[false; PACKET]; 3]; 3];
-        let mut shear = [[0.0; PACKET]; 3];
-        for l in 0..PACKET {
-            let q = &queries[l];
-            let b = super::BoxQuery::new(&q.ray);
-            for a in 0..3 {
-                origin[a][l] = b.origin[a].x;
-                inv[a][l] = b.inv[a].x;
-                inv_far[a][l] = b.inv_far[a].x;
-                positive[a][l] = b.near[a] == a;
-                shear[a][l] = q.shear.s[a];
-                for (c, k) in q.shear.k.iter().enumerate() {
-                    axis[c][a][l] = *k == a;
-                }
-            }
-        }
-        Self {
-            origin: origin.map(|x| avx.f8(x)),
-            inv: inv.map(|x| avx.f8(x)),
-            inv_far: inv_far.map(|x| avx.f8(x)),
-            positive: positive.map(|x| avx.m8(x)),
-            axis: axis.map(|c| c.map(|x| avx.m8(x))),
-            shear: shear.map(|x| avx.f8(x)),
-            valid: (1u32 << rays.len()) - 1,
-            avx,
-            queries,
-        }
-    }
-
-    /// Entry distances into child `c` of `group`, and the lanes of `live` that enter it
-    /// before their `t_max`: [`BoxQuery::test4`](super::BoxQuery) lane for lane.
-    #[inline(always)]
-    fn enter(&self, group: &Wide, c: usize, t_max: F8, live: M8) -> (F8, M8) {
-        let (n0, f0) = self.slab(group, c, 0);
-        let (n1, f1) = self.slab(group, c, 1);
-        let (n2, f2) = self.slab(group, c, 2);
-        let near = n0.max(n1).max(n2.max(self.avx.splat(0.0)));
-        let far = f0.min(f1).min(f2.min(t_max));
-        (near, near.le(far).and(live))
-    }
-
-    /// The distances to child `c`'s near and far planes along `axis`.
-    #[inline(always)]
-    fn slab(&self, group: &Wide, c: usize, axis: usize) -> (F8, F8) {
-        let lo = self.avx.splat(group.bounds[axis][c]) - self.origin[axis];
-        let hi = self.avx.splat(group.bounds[axis + 3][c]) - self.origin[axis];
-        let p = self.positive[axis];
-        (
-            F8::select(p, lo, hi) * self.inv[axis],
-            F8::select(p, hi, lo) * self.inv_far[axis],
-        )
-    }
-
-    /// The shear's axis `c` of each lane's vertex offsets `rel`.
-    #[inline(always)]
-    fn pick(&self, c: usize, rel: &[F8; 3]) -> F8 {
-        let k = &self.axis[c];
-        F8::select(k[0], rel[0], F8::select(k[1], rel[1], rel[2]))
-    }
-
-    /// Vertex `v` in each lane's sheared frame.
-    #[inline(always)]
-    fn vertex(&self, v: [f32; 3]) -> [F8; 3] {
-        let rel = [
-            self.avx.splat(v[0]) - self.origin[0],
-            self.avx.splat(v[1]) - self.origin[1],
-            self.avx.splat(v[2]) - self.origin[2],
-        ];
-        let z = self.pick(2, &rel);
-        [
-            self.pick(0, &rel) - self.shear[0] * z,
-            self.pick(1, &rel) - self.shear[1] * z,
-            self.shear[2] * z,
-        ]
-    }
-
-    /// A triangle against every ray: [`Triangle::intersect`](crate::geometry::Triangle)
-    /// lane for lane. Returns the edge functions, determinant and ray parameter, the lanes
-    /// of `live` that hit before their `t_max`, and those an edge function of exactly 0
-    /// leaves to the exact scalar test.
-    #[inline(always)]
-    fn triangle(&self, tri: [[f32; 3]; 3], t_max: F8, live: u32) -> ([F8; 5], u32, u32) {
-        let [ax, ay, az] = self.vertex(tri[0]);
-        let [bx, by, bz] = self.vertex(tri[1]);
-        let [cx, cy, cz] = self.vertex(tri[2]);
-        let u = cx * by - cy * bx;
-        let v = ax * cy - ay * cx;
-        let w = bx * ay - by * ax;
-        let det = u + v + w;
-        let t = (u * az + v * bz + w * cz) / det;
-        let zero = self.avx.splat(0.0);
-        let negative = u.lt(zero).or(v.lt(zero)).or(w.lt(zero));
-        let positive = zero.lt(u).or(zero.lt(v)).or(zero.lt(w));
-        let inside = zero
-            .lt(t)
-            .and(t.lt(t_max))
-            .and_not(negative.and(positive).or(det.eq(zero)));
-        let exact = u.eq(zero).or(v.eq(zero)).or(w.eq(zero)).bits() & live;
-        ([u, v, w, det, t], inside.bits() & live & !exact, exact)
-    }
-}
-
-/// The lanes set in `mask`, lowest first.
-fn lanes(mut mask: u32) -> impl Iterator<Item = usize> {
-    std::iter::from_fn(move || {
-        let l = (mask != 0).then(|| mask.trailing_zeros() as usize)?;
-        mask &= mask - 1;
-        Some(l)
-    })
-}
-
-/// A packet's traversal state: each lane's range end (narrowed by hits) and the lanes
-/// still wanting answers.
-struct Walk<'a> {
-    rays: Rays,
-    /// Kept in memory rather than a register: hits change single lanes.
-    t_max: [f32; PACKET],
-    /// The nearest hit so far per lane (closest-hit queries).
-    best: [Option<(RawHit, Nearest<'a>)>; PACKET],
-    /// Lanes already answered (any-hit queries: blocked).
-    done: u32,
-}
 
 impl Bvh {
     /// The nearest hit of each of up to [`PACKET`] rays with `t < t_max[i]`: what
@@ -186,22 +38,19 @@ impl Bvh {
         attributes: &[TriangleAttributes],
     ) -> ArrayVec<Option<Hit>, PACKET> {
         check(rays, t_max);
-        let Some(avx) = Avx2::detect() else {
-            let each = rays.iter().zip(t_max);
-            return each
-                .map(|(r, &t)| self.intersect(r, t, attributes))
+        #[cfg(target_arch = "x86_64")]
+        if let Some(avx) = Avx2::detect() {
+            let (best, _) = avx2::trace::<true>(avx, self, rays, t_max);
+            return rays
+                .iter()
+                .zip(best)
+                .map(|(ray, best)| {
+                    best.map(|(raw, nearest)| nearest.primitive().hit(ray, raw, attributes))
+                })
                 .collect();
-        };
-        let (best, _) = avx.run(Trace::<true> {
-            bvh: self,
-            rays,
-            t_max,
-        });
-        rays.iter()
-            .zip(best)
-            .map(|(ray, best)| {
-                best.map(|(raw, nearest)| nearest.primitive().hit(ray, raw, attributes))
-            })
+        }
+        let each = rays.iter().zip(t_max);
+        each.map(|(r, &t)| self.intersect(r, t, attributes))
             .collect()
     }
 
@@ -213,140 +62,13 @@ impl Bvh {
     /// As [`Bvh::intersect_packet`].
     pub fn occluded_packet(&self, rays: &[Ray], t_max: &[f32]) -> u32 {
         check(rays, t_max);
-        let Some(avx) = Avx2::detect() else {
-            let each = rays.iter().zip(t_max).enumerate();
-            return each
-                .map(|(i, (r, &t))| u32::from(self.occluded(r, t)) << i)
-                .sum();
-        };
-        avx.run(Trace::<false> {
-            bvh: self,
-            rays,
-            t_max,
-        })
-        .1
-    }
-
-    /// [`Bvh::traverse`] for a packet: visits every leaf that some live ray's boxes lead to,
-    /// near to far by the nearest entry among the lanes when `CLOSEST`. A stacked subtree is
-    /// skipped when popped if every lane that entered it has since found a nearer hit; an
-    /// any-hit walk drops a lane once it is blocked and stops when all are.
-    #[inline(always)]
-    fn traverse_packet<'a, const CLOSEST: bool>(&'a self, walk: &mut Walk<'a>) {
-        // Each stacked child with the lanes' entry distances, infinite where a lane missed.
-        let mut stack: ArrayVec<(Child, F8), STACK> = ArrayVec::new();
-        let avx = walk.rays.avx;
-        let inf = avx.splat(f32::INFINITY);
-        let mut current = (self.root, walk.rays.valid);
-        loop {
-            let (node, live) = current;
-            if let Some(leaf) = node.leaf() {
-                self.visit_leaf::<CLOSEST>(walk, leaf, live);
-                if !CLOSEST && walk.done == walk.rays.valid {
-                    return;
-                }
-            } else {
-                let first = node.index as usize;
-                let groups = 1 + usize::from(node.meta & PAIR != 0);
-                // Entered children go on the stack farthest first (by their nearest
-                // lane's entry) and the nearest is taken next, as in `Bvh::traverse`.
-                let base = stack.len();
-                let t_max = avx.f8(walk.t_max);
-                let live_lanes = M8::from_bits(avx, live);
-                for group in &self.nodes[first..first + groups] {
-                    for c in 0..4 {
-                        if group.meta[c] == LEAF {
-                            continue; // an unused slot
-                        }
-                        let (near, entered) = walk.rays.enter(group, c, t_max, live_lanes);
-                        if entered.bits() == 0 {
-                            continue;
-                        }
-                        let near = F8::select(entered, near, inf);
-                        let child = Child {
-                            index: group.child[c],
-                            meta: group.meta[c],
-                        };
-                        stack.push((child, near));
-                        let mut i = stack.len() - 1;
-                        while CLOSEST && i > base && stack[i - 1].1.min_lane() < near.min_lane() {
-                            stack.swap(i - 1, i);
-                            i -= 1;
-                        }
-                    }
-                }
-                if stack.len() > base {
-                    let (child, near) = stack.pop().expect("a child was pushed");
-                    current = (child, near.lt(inf).bits());
-                    continue;
-                }
-            }
-            loop {
-                let Some((next, near)) = stack.pop() else {
-                    return;
-                };
-                let live = near.le(avx.f8(walk.t_max)).bits() & !walk.done;
-                if live != 0 {
-                    current = (next, live);
-                    break;
-                }
-            }
+        #[cfg(target_arch = "x86_64")]
+        if let Some(avx) = Avx2::detect() {
+            return avx2::trace::<false>(avx, self, rays, t_max).1;
         }
-    }
-
-    /// Tests the `live` lanes against a leaf's primitives, narrowing each lane's range on a
-    /// hit (`CLOSEST`) or marking it blocked.
-    #[inline(always)]
-    fn visit_leaf<'a, const CLOSEST: bool>(&'a self, walk: &mut Walk<'a>, leaf: Leaf, live: u32) {
-        match leaf {
-            Leaf::Packets(range) => {
-                for p in &self.packets[range] {
-                    for j in 0..4 {
-                        let live = live & !walk.done;
-                        let tri = p.tris.vertices(j);
-                        let t_max = walk.rays.avx.f8(walk.t_max);
-                        let (found, hit, exact) = walk.rays.triangle(tri, t_max, live);
-                        let [u, v, w, det, t] = if hit != 0 {
-                            found.map(F8::to_array)
-                        } else {
-                            [[0.0; PACKET]; 5]
-                        };
-                        for l in lanes(hit) {
-                            let inv = 1.0 / det[l];
-                            let raw = RawHit {
-                                t: t[l],
-                                bary: [u[l] * inv, v[l] * inv, w[l] * inv],
-                            };
-                            walk.record::<CLOSEST>(l, raw, Nearest::Packed(p, j));
-                        }
-                        for l in lanes(exact) {
-                            let range = Interval::new(0.0, walk.t_max[l]);
-                            let shear = &walk.rays.queries[l].shear;
-                            if let Some((t, bary)) = p.tris.lane(j).intersect(shear, range) {
-                                walk.record::<CLOSEST>(
-                                    l,
-                                    RawHit { t, bary },
-                                    Nearest::Packed(p, j),
-                                );
-                            }
-                        }
-                    }
-                }
-            }
-            Leaf::Prims(range) => {
-                for l in lanes(live) {
-                    for p in &self.prims[range.clone()] {
-                        if walk.done >> l & 1 != 0 {
-                            break;
-                        }
-                        let q = &walk.rays.queries[l];
-                        if let Some(raw) = p.intersect(q, Interval::new(0.0, walk.t_max[l])) {
-                            walk.record::<CLOSEST>(l, raw, Nearest::Prim(p));
-                        }
-                    }
-                }
-            }
-        }
+        let each = rays.iter().zip(t_max).enumerate();
+        each.map(|(i, (r, &t))| u32::from(self.occluded(r, t)) << i)
+            .sum()
     }
 }
 
@@ -355,49 +77,6 @@ fn check(rays: &[Ray], t_max: &[f32]) {
         (1..=PACKET).contains(&rays.len()) && rays.len() == t_max.len(),
         "a packet holds 1 to {PACKET} rays, each with its range"
     );
-}
-
-/// A packet's walk as a [`Kernel`], so that it is compiled with AVX2.
-struct Trace<'a, const CLOSEST: bool> {
-    bvh: &'a Bvh,
-    rays: &'a [Ray],
-    t_max: &'a [f32],
-}
-
-/// What a walk found: each lane's nearest hit (closest-hit walks) and the lanes blocked
-/// (any-hit walks). Returned instead of the whole [`Walk`], which is several times larger.
-type Found<'a> = ([Option<(RawHit, Nearest<'a>)>; PACKET], u32);
-
-impl<'a, const CLOSEST: bool> Kernel for Trace<'a, CLOSEST> {
-    type Output = Found<'a>;
-
-    #[inline(always)]
-    fn run(self, avx: Avx2) -> Found<'a> {
-        let mut t_max = [f32::NEG_INFINITY; PACKET];
-        t_max[..self.t_max.len()].copy_from_slice(self.t_max);
-        let mut walk = Walk {
-            rays: Rays::new(avx, self.rays),
-            t_max,
-            best: [const { None }; PACKET],
-            done: 0,
-        };
-        self.bvh.traverse_packet::<CLOSEST>(&mut walk);
-        (walk.best, walk.done)
-    }
-}
-
-impl<'a> Walk<'a> {
-    /// Lane `l` hit `nearest` at `raw`, nearer than its range end.
-    #[inline(always)]
-    fn record<const CLOSEST: bool>(&mut self, l: usize, raw: RawHit, nearest: Nearest<'a>) {
-        if CLOSEST {
-            self.t_max[l] = raw.t;
-            self.best[l] = Some((raw, nearest));
-        } else {
-            self.t_max[l] = f32::NEG_INFINITY;
-            self.done |= 1 << l;
-        }
-    }
 }
 
 #[cfg(test)]
