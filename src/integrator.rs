@@ -200,19 +200,8 @@ pub struct Integrator<'a> {
 }
 
 impl Integrator<'_> {
-    /// Radiance arriving at a ray's origin along it; `depth` counts bounces so far.
-    pub fn radiance(
-        &self,
-        ray: &Ray,
-        depth: u32,
-        sampler: &PixelSampler,
-        counts: &mut RayCounts,
-    ) -> Rgb {
-        self.radiance_from(ray, depth, None, sampler, counts)
-    }
-
-    /// [`Self::radiance`] of a camera ray whose nearest hit has been found already (traced
-    /// in a packet with its neighbours').
+    /// Radiance arriving at a camera ray's origin along it, given its nearest hit (which
+    /// the renderer finds for a packet of neighbouring camera rays at once).
     pub fn radiance_of_camera_ray(
         &self,
         ray: &Ray,
@@ -223,8 +212,8 @@ impl Integrator<'_> {
         self.shade(ray, hit, 0, None, sampler, counts)
     }
 
-    /// [`Self::radiance`] of a ray that, leaving a [`Glossy`] lobe, weighs a light it hits
-    /// as `mis` says.
+    /// Radiance arriving at a ray's origin along it, `depth` bounces from the camera; a ray
+    /// leaving a [`Glossy`] lobe weighs a light it hits as `mis` says.
     fn radiance_from(
         &self,
         ray: &Ray,

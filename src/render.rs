@@ -391,9 +391,6 @@ fn render_row(
     (pass, y, sample_time): (u32, u32, bool),
     (row, rates): (&mut [Rgb], Option<&[f32]>),
 ) -> RayCounts {
-    let aspect = w as f32 / h as f32;
-    let camera = &integrator.scene.camera;
-    let lens = camera.has_lens();
     let mut counts = RayCounts::default();
     // Camera rays of up to `PACKET` neighbouring pixels are traced together: they share
     // node loads. What each finds is what it would alone (see `bvh::packet`).
@@ -408,20 +405,13 @@ fn render_row(
                 continue;
             }
             let s = sampler.pixel(pixel, pass);
-            let u = s.get(Effect::Pixel, DIM_PIXEL);
-            let film_pos = Point2::new((x as f32 + u.x) / w as f32, (y as f32 + u.y) / h as f32);
-            // A scene pays only for the effects it uses: no lens or time sample otherwise.
-            let lens_u = if lens {
-                s.get(Effect::Lens, DIM_LENS)
-            } else {
-                Point2::splat(0.5)
-            };
-            let time = if sample_time {
-                camera.time(s.get(Effect::Time, DIM_TIME).x)
-            } else {
-                camera.shutter[0]
-            };
-            rays.push(camera.ray(film_pos, aspect, lens_u, time));
+            rays.push(camera_ray(
+                integrator,
+                &s,
+                (x as u32, y),
+                (w, h),
+                sample_time,
+            ));
             traced.push((i, s));
         }
         if traced.is_empty() {
@@ -444,6 +434,31 @@ fn render_row(
         }
     }
     counts
+}
+
+/// The camera ray of pixel `(x, y)` of an image of `(w, h)` for sampler `s`'s sample.
+fn camera_ray(
+    integrator: &Integrator,
+    s: &PixelSampler,
+    (x, y): (u32, u32),
+    (w, h): (u32, u32),
+    sample_time: bool,
+) -> Ray {
+    let camera = &integrator.scene.camera;
+    let u = s.get(Effect::Pixel, DIM_PIXEL);
+    let film_pos = Point2::new((x as f32 + u.x) / w as f32, (y as f32 + u.y) / h as f32);
+    // A scene pays only for the effects it uses: no lens or time sample otherwise.
+    let lens_u = if camera.has_lens() {
+        s.get(Effect::Lens, DIM_LENS)
+    } else {
+        Point2::splat(0.5)
+    };
+    let time = if sample_time {
+        camera.time(s.get(Effect::Time, DIM_TIME).x)
+    } else {
+        camera.shutter[0]
+    };
+    camera.ray(film_pos, w as f32 / h as f32, lens_u, time)
 }
 
 #[cfg(test)]

@@ -177,8 +177,9 @@ impl Bvh {
     /// any-hit walk drops a lane once it is blocked and stops when all are.
     #[inline(always)]
     fn traverse_packet<'a, const CLOSEST: bool>(&'a self, walk: &mut Walk<'a>) {
-        // Each stacked child with the lanes' entry distances, infinite where a lane missed.
-        let mut stack: ArrayVec<(Child, F8), STACK> = ArrayVec::new();
+        // Each stacked child with the lanes' entry distances (infinite where a lane missed)
+        // and the nearest of them, its place in the near-to-far order.
+        let mut stack: ArrayVec<(Child, F8, f32), STACK> = ArrayVec::new();
         let avx = walk.rays.avx;
         let inf = avx.splat(f32::INFINITY);
         let mut current = (self.root, walk.rays.valid);
@@ -211,22 +212,23 @@ impl Bvh {
                             index: group.child[c],
                             meta: group.meta[c],
                         };
-                        stack.push((child, near));
+                        let key = if CLOSEST { near.min_lane() } else { 0.0 };
+                        stack.push((child, near, key));
                         let mut i = stack.len() - 1;
-                        while CLOSEST && i > base && stack[i - 1].1.min_lane() < near.min_lane() {
+                        while CLOSEST && i > base && stack[i - 1].2 < key {
                             stack.swap(i - 1, i);
                             i -= 1;
                         }
                     }
                 }
                 if stack.len() > base {
-                    let (child, near) = stack.pop().expect("a child was pushed");
+                    let (child, near, _) = stack.pop().expect("a child was pushed");
                     current = (child, near.lt(inf).bits());
                     continue;
                 }
             }
             loop {
-                let Some((next, near)) = stack.pop() else {
+                let Some((next, near, _)) = stack.pop() else {
                     return;
                 };
                 let live = near.le(avx.f8(walk.t_max)).bits() & !walk.done;
