@@ -31,15 +31,20 @@ impl Fixed {
     /// it stay below 2^122 units, inside `i128`.
     pub const MAX_SAMPLE: f64 = (1u64 << 50) as f64;
 
-    /// A sample, rounded to the nearest unit (clamped to [`Self::MAX_SAMPLE`]; NaN to 0).
+    /// A sample, rounded to the nearest unit, ties away from zero (clamped to
+    /// [`Self::MAX_SAMPLE`]; NaN to 0).
     pub fn of(c: Rgb) -> Self {
+        const EXACT_HALVES: f64 = (1u64 << 52) as f64;
         let unit = |v: f32| {
-            let units =
-                ((v as f64).clamp(-Self::MAX_SAMPLE, Self::MAX_SAMPLE) / Self::QUANTUM).round();
-            // Exact either way (`as` maps NaN to 0); through i64, a hardware conversion,
-            // for every sample below 2^23, rather than the slow software one to i128.
-            if units.abs() < 9.2e18 {
-                units as i64 as i128
+            let units = (v as f64).clamp(-Self::MAX_SAMPLE, Self::MAX_SAMPLE) / Self::QUANTUM;
+            // `f64::round` is a libm call on baseline x86-64 (a few percent of a cheap
+            // pass); adding a half and truncating (one instruction, through i64) rounds the
+            // same way wherever adding the half is exact, which it is below 2^52 units (an
+            // `f32`'s 24 bits and the half then span at most an `f64`'s 53). Above, the
+            // units are whole already (and past i64 for the largest, hence i128). `as`
+            // maps NaN to 0.
+            if units.abs() < EXACT_HALVES {
+                (units + 0.5f64.copysign(units)) as i64 as i128
             } else {
                 units as i128
             }
@@ -471,6 +476,34 @@ mod tests {
         // 2^32 passes of the largest sample stay inside i128.
         let big = Fixed::of(Rgb::splat(1e30)).0[0];
         assert!(big.checked_mul(1 << 32).is_some());
+    }
+
+    /// The fast rounding must be `f64::round`'s, bit for bit, or films made before and
+    /// after it would not merge: checked on every power of two's neighbourhood, the ties
+    /// and the boundary where the fast path ends.
+    #[test]
+    fn fixed_point_rounding_is_round_half_away_from_zero() {
+        let reference = |v: f32| {
+            let units = (v as f64).clamp(-Fixed::MAX_SAMPLE, Fixed::MAX_SAMPLE) / Fixed::QUANTUM;
+            units.round() as i128
+        };
+        let mut values = vec![0.0f32, -0.0, f32::MIN_POSITIVE, 1e-45];
+        for e in -149..128 {
+            let p = 2f32.powi(e);
+            for k in 0..8u32 {
+                let near = f32::from_bits(p.to_bits().wrapping_add(k).wrapping_sub(4));
+                values.extend([near, -near]);
+            }
+        }
+        // Ties: odd multiples of half a quantum, and the fast path's upper end, 2^12.
+        for n in [1u32, 3, 5, 4095, 1 << 23] {
+            let tie = (n as f64 * 0.5 * Fixed::QUANTUM) as f32;
+            values.extend([tie, -tie]);
+        }
+        values.extend([4096.0, -4096.0, 4_095.999_8, 8_191.999]);
+        for v in values.into_iter().filter(|v| v.is_finite()) {
+            assert_eq!(Fixed::of(Rgb::splat(v)).0[0], reference(v), "{v:e}");
+        }
     }
 
     #[test]

@@ -103,13 +103,14 @@ impl SphereLight {
     /// A point light gives nothing at its own centre (`None`).
     pub fn sample(&self, p: Point3, u: Point2) -> Option<LightSample> {
         let to_center = self.center - p;
-        let d = to_center.length();
+        let d2 = to_center.length_squared();
+        let d = d2.sqrt();
         let r = self.radius;
         let (axis, cone, weight) = if d >= r && d > 0.0 {
-            let cone = Cone::subtended_by_sphere(r, d);
+            let cone = Cone::subtended_by_sphere(r, d2);
             // L_e * solid angle = I / (pi r^2) * 2 pi (1 - cos) = 2 I / (d^2 (1 + cos)),
             // written without dividing by r so that r = 0 is the point light exactly.
-            let weight = self.intensity * (2.0 / (d * d * (1.0 + cone.cos_max())));
+            let weight = self.intensity * (2.0 / (d2 * (1.0 + cone.cos_max())));
             (to_center / d, cone, weight)
         } else {
             // L_e * 4 pi; not finite only for a radius whose radiance overflows.
@@ -120,7 +121,9 @@ impl SphereLight {
             (Dir3::Z, Cone::from_half_angle(std::f32::consts::PI), weight)
         };
         let local = cone.sample(u);
-        let dir = Frame::from_z(axis).to_world(local).normalize();
+        // An orthonormal frame keeps the unit sample unit to a few ulp: normalising again
+        // would put a square root and a division on the shadow ray's critical path.
+        let dir = Frame::from_z(axis).to_world(local);
         let distance = if d >= r {
             // Where the direction at angle theta off the axis meets the near side, without a
             // general ray-sphere test: d cos(theta) - sqrt(r^2 - d^2 sin^2(theta)), the sine
@@ -212,7 +215,7 @@ impl SphereLight {
         let d = to_p.length();
         if method == LightSampling::Cone || self.radius == 0.0 || d < self.radius {
             let cone = if d >= self.radius && d > 0.0 {
-                Cone::subtended_by_sphere(self.radius, d)
+                Cone::subtended_by_sphere(self.radius, to_p.length_squared())
             } else {
                 Cone::from_half_angle(std::f32::consts::PI)
             };
@@ -352,6 +355,24 @@ mod tests {
             let s = l.sample(Point3::ZERO, u).unwrap();
             let q = s.dir * s.distance;
             assert!(((q - l.center).length() - 0.5).abs() < 1e-4);
+            // Unit without a final normalisation: a few ulp (1.2e-7 each) off at most.
+            assert!((s.dir.length() - 1.0).abs() < 6e-7, "{}", s.dir.length());
+        }
+        // Axes where the frame's terms cancel most (near -z, where its sign flips).
+        for axis in [
+            Dir3::new(1e-4, 2e-4, -1.0),
+            Dir3::new(0.6, -0.8, 1e-6),
+            Dir3::Y,
+        ] {
+            let l = SphereLight {
+                center: 3.0 * axis,
+                ..light(0.9)
+            };
+            for i in 0..100 {
+                let u = Point2::new((i as f32 * 0.618) % 1.0, i as f32 / 100.0);
+                let len = l.sample(Point3::ZERO, u).unwrap().dir.length();
+                assert!((len - 1.0).abs() < 6e-7, "{axis}: {len}");
+            }
         }
     }
 

@@ -25,12 +25,14 @@ impl Cone {
         }
     }
 
-    /// The cone that a sphere of radius `r` subtends from distance `d > r` to its centre.
+    /// The cone that a sphere of radius `r` subtends from squared distance `d2 > r^2` to
+    /// its centre. Squared, because `(r/d)^2` needs no square root: a light sample can
+    /// start on its cone while the distance's root is still being taken.
     ///
     /// `1 - sqrt(1 - x) = x / (1 + sqrt(1 - x))` with `x = (r/d)^2` is exact and stable, so
     /// the solid angle tends smoothly to the small-angle form `pi r^2 / d^2` as `r -> 0`.
-    pub fn subtended_by_sphere(r: f32, d: f32) -> Self {
-        let x = ((r / d) * (r / d)).min(1.0);
+    pub fn subtended_by_sphere(r: f32, d2: f32) -> Self {
+        let x = (r * r / d2).min(1.0);
         Self {
             one_minus_cos: x / (1.0 + (1.0 - x).sqrt()),
         }
@@ -156,7 +158,7 @@ mod tests {
     fn sphere_cone_meets_the_point_light_limit() {
         // Solid angle -> pi r^2 / d^2 as r -> 0, with no cancellation to 0 in f32.
         for r in [1e-1f32, 1e-3, 1e-6, 1e-12] {
-            let cone = Cone::subtended_by_sphere(r, 2.0);
+            let cone = Cone::subtended_by_sphere(r, 4.0);
             let small = std::f32::consts::PI * r * r / 4.0;
             assert!((cone.solid_angle() / small - 1.0).abs() < 0.01, "r = {r}");
         }
