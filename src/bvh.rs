@@ -575,9 +575,12 @@ impl Bvh {
 /// order. A leaf mixing static triangles with other primitives is split by kind, so that
 /// every leaf is either all packets or all primitives.
 fn build_binary(items: &mut [BuildItem], first: usize, depth: usize) -> BinNode {
-    let bounds = items.iter().fold(Aabb::EMPTY, |b, it| b.union(it.bounds));
+    // Both boxes in one sweep: the node's, and its centroids', which the bins divide.
+    let (bounds, centroids) = items.iter().fold((Aabb::EMPTY, Aabb::EMPTY), |(b, c), it| {
+        (b.union(it.bounds), c.grow(it.centroid))
+    });
     let split = if depth < MAX_DEPTH {
-        choose_split(items, bounds)
+        choose_split(items, bounds, centroids)
     } else {
         None
     };
@@ -683,28 +686,31 @@ impl Bvh {
     }
 }
 
-/// Picks the binned-SAH split and partitions `items` around it, returning the size of the
-/// first part; `None` makes a leaf.
-fn choose_split(items: &mut [BuildItem], bounds: Aabb) -> Option<usize> {
+/// Picks the binned-SAH split of `items` (in `bounds`, with centroids in `centroids`) and
+/// partitions them around it, returning the size of the first part; `None` makes a leaf.
+fn choose_split(items: &mut [BuildItem], bounds: Aabb, centroids: Aabb) -> Option<usize> {
     if items.len() <= 1 {
         return None;
     }
-    let cbounds = items.iter().fold(Aabb::EMPTY, |b, it| b.grow(it.centroid));
-    let extent = cbounds.max - cbounds.min;
+    let extent = centroids.max - centroids.min;
     let scale = Point3::splat(BINS as f32) / extent;
     let bin_of = |axis: usize, c: Point3| {
-        (((c[axis] - cbounds.min[axis]) * scale[axis]) as usize).min(BINS - 1)
+        (((c[axis] - centroids.min[axis]) * scale[axis]) as usize).min(BINS - 1)
     };
-    // Bin along every axis with any spread and keep the cheapest split.
+    // All three axes binned in one sweep over the items, which is where a build spends its
+    // time (an axis without spread bins everything into bin 0, NaN cast to 0, unused).
+    let mut bins = [[(Aabb::EMPTY, Counts::default()); BINS]; 3];
+    for it in items.iter() {
+        for (axis, bins) in bins.iter_mut().enumerate() {
+            let b = &mut bins[bin_of(axis, it.centroid)];
+            *b = (b.0.union(it.bounds), b.1.add(it));
+        }
+    }
+    // The cheapest split along any axis with spread.
     let Some((best_cost, axis, best_bin)) = (0..3)
         .filter(|&axis| extent[axis] > 0.0)
         .map(|axis| {
-            let mut bins = [(Aabb::EMPTY, Counts::default()); BINS];
-            for it in items.iter() {
-                let b = &mut bins[bin_of(axis, it.centroid)];
-                *b = (b.0.union(it.bounds), b.1.add(it));
-            }
-            let (cost, bin) = best_bin_split(&bins);
+            let (cost, bin) = best_bin_split(&bins[axis]);
             (cost, axis, bin)
         })
         .min_by(|a, b| a.0.total_cmp(&b.0))
