@@ -212,10 +212,11 @@ impl SphereLight {
     /// that meets the light first at `distance`.
     pub fn pdf(&self, method: LightSampling, p: Point3, dir: Dir3, distance: f32) -> f32 {
         let to_p = p - self.center;
-        let d = to_p.length();
+        let d2 = to_p.length_squared();
+        let d = d2.sqrt();
         if method == LightSampling::Cone || self.radius == 0.0 || d < self.radius {
             let cone = if d >= self.radius && d > 0.0 {
-                Cone::subtended_by_sphere(self.radius, to_p.length_squared())
+                Cone::subtended_by_sphere(self.radius, d2)
             } else {
                 Cone::from_half_angle(std::f32::consts::PI)
             };

@@ -6,7 +6,8 @@
 //! of coherent rays (camera rays of neighbouring pixels) shares those loads. Each ray keeps
 //! its own range, so the answers are the single-ray ones: the same nearest distance bit
 //! for bit (the box and triangle arithmetic is the single-ray box test's and
-//! [`Triangle::intersect`](crate::geometry::Triangle::intersect)'s, lane for lane), and the same primitive unless two are hit at exactly that distance.
+//! [`Triangle::intersect`](crate::geometry::Triangle::intersect)'s, lane for lane), and
+//! the same primitive unless two are hit at exactly that distance.
 //! A packet enters a node when any of its live rays does; a ray rides along where it
 //! missed, masked off.
 
