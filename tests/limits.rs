@@ -88,10 +88,13 @@ fn radius_to_zero_converges_to_the_point_light_image() {
     let point = render_src(&scene(0.05, 0.0), 32, 7);
     // The shadow edge moves by sub-pixel amounts at small radii, so the distance falls like
     // sqrt(radius) (a count of flipped shadow rays) with some noise: steps of 5x keep each
-    // step clearly below the last.
+    // step clearly below the last. Over the 625x from first to last radius that law gives
+    // 25x; at the last the count is a handful of rays, whose luck moves the distance by a
+    // factor of 2 either way (one sample pattern gave 1460x with no ray flipped, the next
+    // 16.5x), so 10x is asked.
     let d: Vec<f64> = [0.8f32, 0.16, 0.032, 0.0064, 0.00128]
         .iter()
         .map(|&r| rmse(&render_src(&scene(0.05, r), 32, 7), &point))
         .collect();
-    assert_converges(&d, 20.0, "radius");
+    assert_converges(&d, 10.0, "radius");
 }

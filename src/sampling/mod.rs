@@ -25,7 +25,7 @@ use rng::{hash_dim, hash_with, unit_f32, unit_pair, Divisor, Permutation};
 use std::sync::Arc;
 
 /// The dimension the adaptive choice hashes: far past any the integrator numbers.
-const ROULETTE_DIM: u32 = u32::MAX;
+const ROULETTE_DIM: u64 = u64::MAX;
 
 /// The largest `f32` below 1.
 const ONE_MINUS_ULP: f32 = 1.0 - f32::EPSILON / 2.0;
@@ -155,6 +155,12 @@ impl Half {
         }
     }
 
+    /// The keys of pixel `pixel` (row-major) and of its pass `index` of this half.
+    fn keys(&self, pixel: u64, index: u32) -> [u64; 2] {
+        let pixel_key = hash_with(self.seed, pixel);
+        [pixel_key, hash_dim(pixel_key, index as u64)]
+    }
+
     /// Passes of the half in one set of its pattern.
     fn set_size(&self) -> u32 {
         self.deal.size()
@@ -175,7 +181,11 @@ enum Shuffle {
     /// Small grids, the interactive sample counts: row `key mod TABLE_ROWS` of a table
     /// of random permutations, a load where Kensler's permutation is a chain of a dozen
     /// dependent multiplies (it was most of a jittered point's cost).
-    Table { cells: u32, rows: Arc<[u8]> },
+    /// Entry `index * TABLE_ROWS + row` is row `row`'s cell for pass `index`: stored by
+    /// pass, as every pixel of a pass reads only its pass's `TABLE_ROWS` bytes (stored by
+    /// row, a 32-cell half's table was 32 KiB read at random, most of a point's time in
+    /// L1 misses on a 64-sample render).
+    Table { cells: u32, by_pass: Arc<[u8]> },
     /// Larger grids: Kensler's permutation, computed.
     Hashed(Permutation),
 }
@@ -186,21 +196,24 @@ impl Shuffle {
             return Shuffle::Hashed(Permutation::new(cells));
         }
         let n = cells as usize;
-        let mut rows = vec![0u8; TABLE_ROWS * n];
-        for (r, row) in rows.chunks_exact_mut(n).enumerate() {
-            for (i, c) in row.iter_mut().enumerate() {
-                *c = i as u8;
-            }
+        let mut by_pass = vec![0u8; TABLE_ROWS * n];
+        let mut row: Vec<u8> = Vec::with_capacity(n);
+        for r in 0..TABLE_ROWS {
+            row.clear();
+            row.extend(0..cells as u8);
             // Fisher-Yates, from the half's seed.
             let key = hash_with(seed ^ 0x5eed_7ab1e, r as u64);
             for i in (1..n).rev() {
                 let j = (hash_with(key, i as u64) % (i as u64 + 1)) as usize;
                 row.swap(i, j);
             }
+            for (i, &c) in row.iter().enumerate() {
+                by_pass[i * TABLE_ROWS + r] = c;
+            }
         }
         Shuffle::Table {
             cells,
-            rows: rows.into(),
+            by_pass: by_pass.into(),
         }
     }
 
@@ -216,12 +229,15 @@ impl Shuffle {
     #[inline]
     fn cell(&self, index: u32, key: u32) -> u32 {
         match self {
-            Shuffle::Table { cells, rows } => {
-                let row = (key as usize % TABLE_ROWS) * *cells as usize;
-                rows[row + index as usize] as u32
-            }
+            Shuffle::Table { by_pass, .. } => Self::tabled(by_pass, index, key),
             Shuffle::Hashed(p) => p.apply(index, key),
         }
+    }
+
+    /// [`Self::cell`] of a [`Shuffle::Table`].
+    #[inline]
+    fn tabled(by_pass: &[u8], index: u32, key: u32) -> u32 {
+        by_pass[index as usize * TABLE_ROWS + key as usize % TABLE_ROWS] as u32
     }
 }
 
@@ -235,32 +251,58 @@ struct Layout {
     /// Per column, then per row: the largest value inside it, which a point whose sum
     /// rounds up is held to, so it stays in its cell (and below 1).
     tops: [Vec<f32>; 2],
+    /// For grids of up to [`TABLED_CELLS`] cells, the interactive sample counts, each
+    /// cell's [`Self::corner`], so a point is one load away from its cell rather than a
+    /// division and two more loads; empty for larger grids.
+    corners: Vec<Corner>,
 }
+
+/// A cell's column and row, then the top of each (see [`Layout::tops`]).
+type Corner = [f32; 4];
 
 impl Layout {
     fn new(cols: u32, rows: u32) -> Self {
         let inv = [1.0 / cols as f32, 1.0 / rows as f32];
         let tops = |n: u32, inv: f32| (1..=n).map(|c| (c as f32 * inv).next_down()).collect();
-        Self {
+        let mut layout = Self {
             cols: Divisor::new(cols),
             inv,
             tops: [tops(cols, inv[0]), tops(rows, inv[1])],
+            corners: Vec::new(),
+        };
+        if cols * rows <= TABLED_CELLS {
+            layout.corners = (0..cols * rows).map(|c| layout.corner(c)).collect();
         }
+        layout
     }
 
-    /// The point at `jitter` in cell `cell` (row-major), strictly inside it.
-    #[inline]
-    fn point(&self, cell: u32, jitter: [f32; 2]) -> Point2 {
+    /// Cell `cell`'s (row-major) column and row, and their tops.
+    fn corner(&self, cell: u32) -> Corner {
         let (row, col) = (self.cols.quotient(cell), self.cols.remainder(cell));
-        let below = |axis: usize, c: u32, j: f32| {
-            let (v, top) = ((c as f32 + j) * self.inv[axis], self.tops[axis][c as usize]);
+        let [tops_x, tops_y] = &self.tops;
+        [
+            col as f32,
+            row as f32,
+            tops_x[col as usize],
+            tops_y[row as usize],
+        ]
+    }
+
+    /// The point at `jitter` in the cell of `corner`, strictly inside it.
+    #[inline]
+    fn point(&self, [x, y, top_x, top_y]: Corner, jitter: [f32; 2]) -> Point2 {
+        let below = |c: f32, j: f32, inv: f32, top: f32| {
+            let v = (c + j) * inv;
             if v < top {
                 v
             } else {
                 top
             }
         };
-        Point2::new(below(0, col, jitter[0]), below(1, row, jitter[1]))
+        Point2::new(
+            below(x, jitter[0], self.inv[0], top_x),
+            below(y, jitter[1], self.inv[1], top_y),
+        )
     }
 }
 
@@ -312,21 +354,22 @@ impl SamplerSetup {
     /// and without making the pixel's sampler, which a skipped pixel does not need.
     pub fn roulette(&self, pixel: u64, pass: u32) -> f32 {
         let half = &self.halves[(pass % 2) as usize];
-        let sample_key = hash_with(hash_with(half.seed, pixel), (pass / 2) as u64);
-        unit_f32(hash_dim(sample_key, ROULETTE_DIM))
+        unit_f32(hash_dim(half.keys(pixel, pass / 2)[1], ROULETTE_DIM))
     }
 
     /// The sampler of one pixel (row-major index) in one pass.
     pub fn pixel(&self, pixel: u64, pass: u32) -> PixelSampler<'_> {
         let half = &self.halves[(pass % 2) as usize];
         let index = pass / 2;
-        let pixel_key = hash_with(half.seed, pixel);
+        let [pixel_key, sample_key] = half.keys(pixel, index);
         // Which set of passes this one belongs to, and its place in it, once per pixel
         // rather than per dimension (integer division is slow).
         let set_size = half.set_size();
         let set = index / set_size;
         // The key of the set's permutations (and Poisson shifts), once per pixel and pass
-        // rather than per dimension; jittered and Poisson sets are keyed apart.
+        // rather than per dimension; jittered and Poisson sets keyed apart. A murmur hash,
+        // unrelated to the pass's key: with [`hash_dim`] of the same pixel key, set 0 would
+        // share the pass's hashes, and of a key with flipped bits, correlate with them.
         let tag = match self.kind {
             SamplerKind::Poisson => 1 << 62,
             _ => 1 << 63,
@@ -340,7 +383,7 @@ impl SamplerSetup {
             },
             half,
             pixel_key,
-            sample_key: hash_with(pixel_key, index as u64),
+            sample_key,
             set_key: hash_with(pixel_key, ((set as u64) << 32) | tag),
             index,
             in_set: index % set_size,
@@ -370,7 +413,9 @@ impl PixelSampler<'_> {
     /// another effect is isolated.
     pub fn get(&self, effect: Effect, dim: u32) -> Point2 {
         match self.isolate {
-            Some(only) if only != effect => Point2::from(unit_pair(hash_dim(self.frozen_key, dim))),
+            Some(only) if only != effect => {
+                Point2::from(unit_pair(hash_dim(self.frozen_key, dim as u64)))
+            }
             _ => self.get_2d(dim),
         }
     }
@@ -380,12 +425,9 @@ impl PixelSampler<'_> {
         match (self.kind, &self.half.pattern) {
             (SamplerKind::Jittered, _) => self.jittered(dim),
             (SamplerKind::Poisson, Some(pattern)) => self.poisson(dim, pattern),
-            (SamplerKind::Sobol, _) => {
-                let [a, b] = sobol::scrambled_2d(self.index, hash_dim(self.pixel_key, dim));
-                Point2::new(unit_f32((a as u64) << 32), unit_f32((b as u64) << 32))
-            }
+            (SamplerKind::Sobol, _) => self.sobol(dim),
             (SamplerKind::Random | SamplerKind::Poisson, _) => {
-                Point2::from(unit_pair(hash_dim(self.sample_key, dim)))
+                Point2::from(unit_pair(hash_dim(self.sample_key, dim as u64)))
             }
         }
     }
@@ -395,22 +437,48 @@ impl PixelSampler<'_> {
     /// sample target raised past one set keeps adding stratified sets. An oblong grid lies
     /// along x or y as the same key says, so neither axis is favoured.
     fn jittered(&self, dim: u32) -> Point2 {
-        let jitter = unit_pair(hash_dim(self.sample_key, dim));
-        let perm_key = hash_dim(self.set_key, dim);
+        let perm_key = hash_dim(self.set_key, dim as u64);
         let layout = &self.half.layouts[(perm_key >> 63) as usize];
+        let Shuffle::Table { by_pass, .. } = &self.half.deal else {
+            return self.jittered_large(layout, perm_key, dim);
+        };
+        // A tabled set's grid has its corners tabled too: both hold at most TABLED_CELLS.
+        let cell = Shuffle::tabled(by_pass, self.in_set, perm_key as u32);
+        self.jitter_in(layout, layout.corners[cell as usize], dim)
+    }
+
+    /// [`Self::jittered`] in a grid too large for tables: apart and out of line, so the
+    /// tabled path, the interactive sample counts, saves no registers for its calls.
+    #[inline(never)]
+    fn jittered_large(&self, layout: &Layout, perm_key: u64, dim: u32) -> Point2 {
         let cell = self.half.deal.cell(self.in_set, perm_key as u32);
-        layout.point(cell, jitter)
+        self.jitter_in(layout, layout.corner(cell), dim)
+    }
+
+    /// The pass's point of dimension `dim` in the cell of `corner`.
+    #[inline]
+    fn jitter_in(&self, layout: &Layout, corner: Corner, dim: u32) -> Point2 {
+        layout.point(corner, unit_pair(hash_dim(self.sample_key, dim as u64)))
+    }
+
+    /// The pass's point of the pixel's scrambled Sobol sequence for dimension `dim`.
+    #[inline(never)]
+    fn sobol(&self, dim: u32) -> Point2 {
+        let [a, b] = sobol::scrambled_2d(self.index, hash_dim(self.pixel_key, dim as u64));
+        Point2::new(unit_f32((a as u64) << 32), unit_f32((b as u64) << 32))
     }
 
     /// The half's pass `k` takes point `perm(k mod n)` of its pattern, shifted on the torus;
     /// each further run of `n` passes draws a fresh order and shift.
+    #[inline(never)]
     fn poisson(&self, dim: u32, pattern: &Pattern) -> Point2 {
-        let key = hash_dim(self.set_key, dim);
+        let key = hash_dim(self.set_key, dim as u64);
         let p = pattern.points[self.half.deal.cell(self.in_set, key as u32) as usize];
         let shift = Point2::from(unit_pair(hash_with(key, 1)));
-        // Both terms are below 1, so one subtraction wraps; the min guards the sum rounding
-        // to exactly 1.0.
-        let wrap = |v: f32| (if v >= 1.0 { v - 1.0 } else { v }).min(ONE_MINUS_ULP);
+        // Both terms are below 1, so subtracting the sum's whole part (0 or 1) wraps it;
+        // the min guards the sum rounding to exactly 1.0. Arithmetic, not a comparison:
+        // half the sums wrap, at random, and a branch there cost this sampler half its speed.
+        let wrap = |v: f32| (v - v as i32 as f32).min(ONE_MINUS_ULP);
         Point2::new(wrap(p.x + shift.x), wrap(p.y + shift.y))
     }
 }
@@ -446,18 +514,21 @@ mod tests {
 
     #[test]
     fn small_grids_deal_from_a_table_of_true_permutations() {
-        let Shuffle::Table { cells, rows } = Shuffle::new(8, 3) else {
+        let Shuffle::Table { cells, by_pass } = Shuffle::new(8, 3) else {
             panic!("8 cells are tabled");
         };
-        assert_eq!((cells, rows.len()), (8, 8 * TABLE_ROWS));
-        for row in rows.chunks_exact(8) {
+        assert_eq!((cells, by_pass.len()), (8, 8 * TABLE_ROWS));
+        let rows: Vec<Vec<u8>> = (0..TABLE_ROWS)
+            .map(|r| (0..8).map(|i| by_pass[i * TABLE_ROWS + r]).collect())
+            .collect();
+        for row in &rows {
             let mut sorted = row.to_vec();
             sorted.sort_unstable();
             assert_eq!(sorted, (0..8).collect::<Vec<u8>>());
         }
         // The rows differ: of 1024 random permutations of 8 (40320 in all), about 13 pairs
         // coincide by chance; far fewer distinct rows would mean a broken shuffle.
-        let distinct: std::collections::HashSet<&[u8]> = rows.chunks_exact(8).collect();
+        let distinct: std::collections::HashSet<&Vec<u8>> = rows.iter().collect();
         assert!(distinct.len() > 990, "{} distinct rows", distinct.len());
         assert!(matches!(Shuffle::new(65, 3), Shuffle::Hashed(_)));
     }

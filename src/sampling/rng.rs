@@ -15,29 +15,23 @@ pub fn hash_with(key: u64, value: u64) -> u64 {
     mix64(key ^ mix64(value.wrapping_add(0x9e37_79b9_7f4a_7c15)))
 }
 
-/// [`hash_with`] for a small `value` (a sample dimension), the same function, with the
-/// inner mix of the first [`DIMENSIONS`] values read from a table: the samplers hash
-/// every dimension of every pixel in every pass, and the inner mix was half of it.
+/// The hash of `index` under `key`: term `index + 1` of a Weyl sequence started at `key`,
+/// folded through wyrand's 128-bit multiply (Wang Yi's generator, which passes BigCrush and
+/// PractRand): one multiply where [`hash_with`] chains four. The samplers take one or two
+/// of these per dimension of every pixel in every pass, and hashing was most of a point's
+/// cost. `key` must itself be a hash output, unrelated to any other key: a key with a few
+/// bits flipped gives correlated outputs (the multiply does not avalanche the key's low
+/// bits as a murmur finaliser does), and two keys a few Weyl steps apart share terms, which
+/// for unrelated 64-bit keys has a chance of about `2^-58` per pair.
 #[inline]
-pub fn hash_dim(key: u64, value: u32) -> u64 {
-    match DIM_MIX.get(value as usize) {
-        Some(&m) => mix64(key ^ m),
-        None => hash_with(key, value as u64),
-    }
+pub fn hash_dim(key: u64, index: u64) -> u64 {
+    let s = key.wrapping_add(index.wrapping_add(1).wrapping_mul(WEYL));
+    let t = s as u128 * (s ^ 0xe703_7ed1_a0b4_28db) as u128;
+    (t >> 64) as u64 ^ t as u64
 }
 
-/// How many dimensions [`hash_dim`] has in its table.
-pub const DIMENSIONS: usize = 64;
-
-const DIM_MIX: [u64; DIMENSIONS] = {
-    let mut t = [0; DIMENSIONS];
-    let mut i = 0;
-    while i < DIMENSIONS {
-        t[i] = mix64((i as u64).wrapping_add(0x9e37_79b9_7f4a_7c15));
-        i += 1;
-    }
-    t
-};
+/// wyrand's increment: odd, with its bits spread, so successive terms differ in most bits.
+const WEYL: u64 = 0xa076_1d64_78bd_642f;
 
 /// A divisor with its 64-bit reciprocal, for the quotients and remainders the samplers
 /// take per dimension without a hardware division (Lemire, Kaser and Kurz, "Faster
@@ -201,12 +195,79 @@ mod tests {
         }
     }
 
+    /// Pearson's chi-square of 100k points of `[0, 1)^2` in 10 x 10 bins.
+    fn chi_square(points: impl Iterator<Item = [f32; 2]>) -> f64 {
+        let mut bins = [0u32; 100];
+        let mut n = 0;
+        for [x, y] in points {
+            bins[(y * 10.0) as usize * 10 + (x * 10.0) as usize] += 1;
+            n += 1;
+        }
+        let expected = n as f64 / 100.0;
+        bins.iter()
+            .map(|&b| (b as f64 - expected).powi(2) / expected)
+            .sum()
+    }
+
     #[test]
-    fn the_dimension_table_is_hash_with() {
-        for dim in [0u32, 1, 17, 63, 64, 65, 1000, u32::MAX] {
-            for key in [0u64, 7, u64::MAX] {
-                assert_eq!(hash_dim(key, dim), hash_with(key, dim as u64), "{dim}");
+    fn dimension_hashes_are_jointly_uniform() {
+        // With 99 degrees of freedom chi-square has mean 99 and sd 14: 170 is 5 sd. The
+        // pairs are what the samplers combine: one dimension's two floats, two successive
+        // dimensions of one key, one dimension of successive pixels' keys (which a Weyl
+        // step apart would repeat), and the low bits the permutation rows are picked by.
+        let key = |k: u64| hash_dim(hash_with(1, 0), k);
+        let low = |h: u64| (h & 0x3ff) as f32 / 1024.0;
+        type Pair<'a> = Box<dyn Fn(u64) -> [f32; 2] + 'a>;
+        let cases: [(&str, Pair); 4] = [
+            (
+                "one dimension's pair",
+                Box::new(|k| unit_pair(hash_dim(key(k), 3))),
+            ),
+            (
+                "successive dimensions",
+                Box::new(|k| [unit_f32(hash_dim(key(k), 3)), unit_f32(hash_dim(key(k), 4))]),
+            ),
+            (
+                "successive pixels",
+                Box::new(|k| {
+                    [
+                        unit_f32(hash_dim(key(k), 0)),
+                        unit_f32(hash_dim(key(k + 1), 0)),
+                    ]
+                }),
+            ),
+            (
+                "row bits of successive dimensions",
+                Box::new(|k| [low(hash_dim(key(k), 0)), low(hash_dim(key(k), 1))]),
+            ),
+        ];
+        for (name, case) in cases {
+            let chi = chi_square((0..100_000).map(case));
+            assert!(chi < 170.0, "{name}: chi-square {chi:.0}");
+        }
+    }
+
+    #[test]
+    fn every_bit_of_the_index_moves_every_output_bit() {
+        // Flipping an index bit flips each output bit in half the trials: 4000 trials give
+        // an sd of 0.008, and 0.44..0.56 is 7.5 sd. A Weyl step alone (no multiply) moves
+        // no bit below the flipped one, and fails. (A key bit does not avalanche so, which
+        // is why keys must be unrelated hash outputs, never one key with bits flipped.)
+        const TRIALS: u64 = 4000;
+        for bit in 0..20 {
+            let mut counts = [0u32; 64];
+            for t in 0..TRIALS {
+                let (key, index) = (hash_with(9, t), t % 64);
+                let diff = hash_dim(key, index) ^ hash_dim(key, index ^ 1 << bit);
+                for (b, c) in counts.iter_mut().enumerate() {
+                    *c += (diff >> b & 1) as u32;
+                }
             }
+            let rates = counts.map(|c| c as f64 / TRIALS as f64);
+            assert!(
+                rates.iter().all(|r| (0.44..0.56).contains(r)),
+                "bit {bit}: {rates:?}"
+            );
         }
     }
 
