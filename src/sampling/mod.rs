@@ -474,6 +474,8 @@ impl PixelSampler<'_> {
     fn poisson(&self, dim: u32, pattern: &Pattern) -> Point2 {
         let key = hash_dim(self.set_key, dim as u64);
         let p = pattern.points[self.half.deal.cell(self.in_set, key as u32) as usize];
+        // A murmur hash of the key, not [`hash_dim`]: its multiply would leave the shift
+        // correlated with the key's low bits, which pick the permutation (so the point).
         let shift = Point2::from(unit_pair(hash_with(key, 1)));
         // Both terms are below 1, so subtracting the sum's whole part (0 or 1) wraps it;
         // the min guards the sum rounding to exactly 1.0. Arithmetic, not a comparison:
