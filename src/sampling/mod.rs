@@ -168,8 +168,9 @@ impl Half {
 }
 
 /// Sets of at most this many strata (grid cells, Poisson points) are dealt from a table of
-/// permutations.
-const TABLED_CELLS: u32 = 64;
+/// permutations: sample targets up to 2048. A table holds `TABLE_ROWS` entries of 2 bytes
+/// per stratum, 2 MiB at the most, and a pass reads 2 KiB of it.
+const TABLED_CELLS: u32 = 1024;
 /// Permutations in such a table: two dimensions of a pixel share one with probability
 /// 1/1024 (and are then correlated, though each stays stratified and unbiased).
 const TABLE_ROWS: usize = 1024;
@@ -178,14 +179,15 @@ const TABLE_ROWS: usize = 1024;
 /// dimension) picked by its key.
 #[derive(Clone, Debug, PartialEq)]
 enum Shuffle {
-    /// Small grids, the interactive sample counts: row `key mod TABLE_ROWS` of a table
-    /// of random permutations, a load where Kensler's permutation is a chain of a dozen
-    /// dependent multiplies (it was most of a jittered point's cost).
+    /// Grids of up to [`TABLED_CELLS`] cells: row `key mod TABLE_ROWS` of a table of
+    /// random permutations, a load where Kensler's permutation is a chain of a dozen
+    /// dependent multiplies (it was most of a jittered point's cost, and a fifth of a
+    /// 576-sample render's).
     /// Entry `index * TABLE_ROWS + row` is row `row`'s cell for pass `index`: stored by
-    /// pass, as every pixel of a pass reads only its pass's `TABLE_ROWS` bytes (stored by
+    /// pass, as every pixel of a pass reads only its pass's `TABLE_ROWS` entries (stored by
     /// row, a 32-cell half's table was 32 KiB read at random, most of a point's time in
     /// L1 misses on a 64-sample render).
-    Table { cells: u32, by_pass: Arc<[u8]> },
+    Table { cells: u32, by_pass: Arc<[u16]> },
     /// Larger grids: Kensler's permutation, computed.
     Hashed(Permutation),
 }
@@ -196,16 +198,17 @@ impl Shuffle {
             return Shuffle::Hashed(Permutation::new(cells));
         }
         let n = cells as usize;
-        let mut by_pass = vec![0u8; TABLE_ROWS * n];
-        let mut row: Vec<u8> = Vec::with_capacity(n);
+        let mut by_pass = vec![0u16; TABLE_ROWS * n];
+        let mut row: Vec<u16> = Vec::with_capacity(n);
         for r in 0..TABLE_ROWS {
             row.clear();
-            row.extend(0..cells as u8);
-            // Fisher-Yates, from the half's seed.
+            row.extend(0..cells as u16);
+            // Fisher-Yates, from the half's seed; `j` by multiply and shift (Lemire), as a
+            // 1024-cell table takes a million of them.
             let key = hash_with(seed ^ 0x5eed_7ab1e, r as u64);
             for i in (1..n).rev() {
-                let j = (hash_with(key, i as u64) % (i as u64 + 1)) as usize;
-                row.swap(i, j);
+                let j = ((hash_dim(key, i as u64) >> 32) * (i as u64 + 1)) >> 32;
+                row.swap(i, j as usize);
             }
             for (i, &c) in row.iter().enumerate() {
                 by_pass[i * TABLE_ROWS + r] = c;
@@ -236,7 +239,7 @@ impl Shuffle {
 
     /// [`Self::cell`] of a [`Shuffle::Table`].
     #[inline]
-    fn tabled(by_pass: &[u8], index: u32, key: u32) -> u32 {
+    fn tabled(by_pass: &[u16], index: u32, key: u32) -> u32 {
         by_pass[index as usize * TABLE_ROWS + key as usize % TABLE_ROWS] as u32
     }
 }
@@ -515,24 +518,38 @@ mod tests {
     }
 
     #[test]
-    fn small_grids_deal_from_a_table_of_true_permutations() {
-        let Shuffle::Table { cells, by_pass } = Shuffle::new(8, 3) else {
-            panic!("8 cells are tabled");
+    fn grids_up_to_1024_cells_deal_from_a_table_of_true_permutations() {
+        let rows_of = |n: usize| -> Vec<Vec<u16>> {
+            let Shuffle::Table { cells, by_pass } = Shuffle::new(n as u32, 3) else {
+                panic!("{n} cells are tabled");
+            };
+            assert_eq!((cells as usize, by_pass.len()), (n, n * TABLE_ROWS));
+            (0..TABLE_ROWS)
+                .map(|r| (0..n).map(|i| by_pass[i * TABLE_ROWS + r]).collect())
+                .collect()
         };
-        assert_eq!((cells, by_pass.len()), (8, 8 * TABLE_ROWS));
-        let rows: Vec<Vec<u8>> = (0..TABLE_ROWS)
-            .map(|r| (0..8).map(|i| by_pass[i * TABLE_ROWS + r]).collect())
-            .collect();
-        for row in &rows {
-            let mut sorted = row.to_vec();
-            sorted.sort_unstable();
-            assert_eq!(sorted, (0..8).collect::<Vec<u8>>());
+        for n in [8, 300, 1024] {
+            let rows = rows_of(n);
+            for row in &rows {
+                let mut sorted = row.to_vec();
+                sorted.sort_unstable();
+                assert!(sorted.iter().copied().eq(0..n as u16), "{n} cells");
+            }
+            // Where a pass lands is uniform over the cells: the mean of 1024 rows' first
+            // cells is (n - 1) / 2, with an sd of n / sqrt(12 * 1024); 6 sd allowed.
+            let mean = rows.iter().map(|r| r[0] as f64).sum::<f64>() / TABLE_ROWS as f64;
+            let sd = n as f64 / (12.0 * TABLE_ROWS as f64).sqrt();
+            assert!(
+                (mean - (n as f64 - 1.0) / 2.0).abs() < 6.0 * sd,
+                "{n}: {mean}"
+            );
         }
         // The rows differ: of 1024 random permutations of 8 (40320 in all), about 13 pairs
         // coincide by chance; far fewer distinct rows would mean a broken shuffle.
-        let distinct: std::collections::HashSet<&Vec<u8>> = rows.iter().collect();
+        let rows = rows_of(8);
+        let distinct: std::collections::HashSet<&Vec<u16>> = rows.iter().collect();
         assert!(distinct.len() > 990, "{} distinct rows", distinct.len());
-        assert!(matches!(Shuffle::new(65, 3), Shuffle::Hashed(_)));
+        assert!(matches!(Shuffle::new(1025, 3), Shuffle::Hashed(_)));
     }
 
     #[test]
@@ -569,7 +586,8 @@ mod tests {
 
     #[test]
     fn jittered_puts_one_point_in_each_stratum_of_every_dimension_in_each_half() {
-        for samples in [32u32, 18, 20, 9, 256, 7] {
+        // 256 and 600 deal from tables of 128 and 300 cells, 2100 by Kensler's permutation.
+        for samples in [32u32, 18, 20, 9, 256, 7, 600, 2100] {
             for dim in 0..4 {
                 let all = points(SamplerKind::Jittered, samples, 11, dim);
                 for h in 0..2 {
