@@ -422,10 +422,11 @@ fn render_row(
         let hits = integrator
             .bvh
             .intersect_packet(&rays, &far[..rays.len()], attributes);
-        for (((i, s), ray), hit) in traced.into_iter().zip(&rays).zip(hits) {
+        // By reference: moved, the samplers and hits were a 0.5 KiB copy each per packet.
+        for (((i, s), ray), hit) in traced.iter().zip(&rays).zip(&hits) {
             counts.camera += 1;
-            let l = integrator.radiance_of_camera_ray(ray, hit, &s, &mut counts);
-            outs[i] = if l.is_finite() {
+            let l = integrator.radiance_of_camera_ray(ray, *hit, s, &mut counts);
+            outs[*i] = if l.is_finite() {
                 l
             } else {
                 counts.invalid += 1;
