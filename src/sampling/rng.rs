@@ -213,8 +213,9 @@ mod tests {
     fn dimension_hashes_are_jointly_uniform() {
         // With 99 degrees of freedom chi-square has mean 99 and sd 14: 170 is 5 sd. The
         // pairs are what the samplers combine: one dimension's two floats, two successive
-        // dimensions of one key, one dimension of successive pixels' keys (which a Weyl
-        // step apart would repeat), and the low bits the permutation rows are picked by.
+        // dimensions of one key, one dimension of successive passes' keys (one pixel key's
+        // hashes of the pass index, which a Weyl step apart would repeat terms), and the low
+        // bits the permutation rows are picked by.
         let key = |k: u64| hash_dim(hash_with(1, 0), k);
         let low = |h: u64| (h & 0x3ff) as f32 / 1024.0;
         type Pair<'a> = Box<dyn Fn(u64) -> [f32; 2] + 'a>;
@@ -228,7 +229,7 @@ mod tests {
                 Box::new(|k| [unit_f32(hash_dim(key(k), 3)), unit_f32(hash_dim(key(k), 4))]),
             ),
             (
-                "successive pixels",
+                "successive passes",
                 Box::new(|k| {
                     [
                         unit_f32(hash_dim(key(k), 0)),
