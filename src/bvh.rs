@@ -6,11 +6,12 @@
 //!
 //! A node is one or two groups of four children, 128 bytes each (two cache lines,
 //! aligned): nodes low in the tree rarely have more than four children and do not pay for
-//! eight. Unused child slots hold inverted boxes that no ray can enter. Leaves hold either
-//! static triangles, packed four to a [`Triangle4`] and tested at once, or other primitives
-//! (spheres, moving shapes) tested one by one; the SAH counts a packet as one test, so it
-//! makes leaves of four triangles. A hit on a packed triangle is resolved from the packet
-//! itself (vertices, material, attribute index), so a ray touches no other primitive data.
+//! eight. Unused child slots hold inverted boxes that no ray can enter. Leaves hold one kind
+//! of primitive: static triangles, packed four to a [`Triangle4`], or static spheres, four
+//! to a [`Sphere4`], each packet tested at once; or moving shapes, tested one by one. The
+//! SAH counts a packet as one test, so it makes leaves of four. A hit on a packed shape is
+//! resolved from the packet itself (vertices, material, attribute index), so a ray touches
+//! no other primitive data.
 //!
 //! Camera rays are traced eight at a time where the CPU has AVX2 (`bvh::packet`), with the
 //! same answers.
@@ -21,7 +22,8 @@
 //! ray, not fewer instructions.
 
 use crate::geometry::{
-    Hit, Primitive, RawHit, RayQuery, Shape, Triangle, Triangle4, TriangleAttributes,
+    sphere_hit, triangle_hit, Hit, Primitive, RawHit, RayQuery, Shape, Sphere, Sphere4, Triangle,
+    Triangle4, TriangleAttributes,
 };
 use crate::math::{Aabb, Interval, Point3, Ray};
 use crate::scene::MaterialId;
@@ -54,6 +56,8 @@ const STACK: usize = (WIDTH - 1) * (MAX_DEPTH + 2);
 const LEAF: u32 = 1 << 31;
 /// With [`LEAF`]: the leaf's count is of [`Packet`]s, not of primitives.
 const PACKETS: u32 = 1 << 30;
+/// With [`LEAF`]: the leaf's count is of [`SpherePacket`]s.
+const SPHERES: u32 = 1 << 28;
 /// Interior child `meta`: the node has more than four children, in two consecutive
 /// [`Wide`] groups. Nodes low in the tree mostly have four or fewer, and take one group.
 const PAIR: u32 = 1 << 29;
@@ -83,28 +87,68 @@ struct Packet {
 }
 
 impl Packet {
-    /// The primitive in `lane`.
-    fn primitive(&self, lane: usize) -> Primitive {
-        Primitive {
-            shape: Shape::Triangle(self.tris.lane(lane)),
-            material: self.material[lane],
-            attributes: self.attributes[lane],
+    /// Packs one to four static triangles (padded by repeating the first).
+    fn new(prims: &[&Primitive]) -> Self {
+        let tris: ArrayVec<Triangle, 4> = prims
+            .iter()
+            .filter_map(|p| p.static_triangle().copied())
+            .collect();
+        let lane = |l: usize| prims.get(l).unwrap_or(&prims[0]);
+        Self {
+            tris: Triangle4::new(&tris),
+            material: [0, 1, 2, 3].map(|l| lane(l).material),
+            attributes: [0, 1, 2, 3].map(|l| lane(l).attributes),
         }
     }
 }
 
-/// The nearest hit's primitive so far; a packed triangle is unpacked only once traversal
-/// has found the nearest.
+/// Up to four static spheres of one leaf with their materials.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct SpherePacket {
+    spheres: Sphere4,
+    material: [MaterialId; 4],
+}
+
+impl SpherePacket {
+    /// Packs one to four static spheres (padding lanes keep the first's material).
+    fn new(prims: &[&Primitive]) -> Self {
+        let spheres: ArrayVec<Sphere, 4> = prims
+            .iter()
+            .filter_map(|p| match p.shape {
+                Shape::Sphere(s) => Some(s),
+                _ => None,
+            })
+            .collect();
+        let lane = |l: usize| prims.get(l).unwrap_or(&prims[0]);
+        Self {
+            spheres: Sphere4::new(&spheres),
+            material: [0, 1, 2, 3].map(|l| lane(l).material),
+        }
+    }
+}
+
+/// The nearest hit's primitive so far; a packed shape is unpacked only once traversal has
+/// found the nearest.
 enum Nearest<'a> {
     Packed(&'a Packet, usize),
+    Sphere(&'a SpherePacket, usize),
     Prim(&'a Primitive),
 }
 
 impl Nearest<'_> {
-    fn primitive(&self) -> Primitive {
+    /// The shading record of `ray`'s hit `raw` on this primitive, resolved from the packet
+    /// itself where the shape is packed; `attributes` is the scene's table.
+    #[inline]
+    fn hit(&self, ray: &Ray, raw: RawHit, attributes: &[TriangleAttributes]) -> Hit {
         match *self {
-            Nearest::Packed(p, lane) => p.primitive(lane),
-            Nearest::Prim(p) => *p,
+            Nearest::Packed(p, lane) => {
+                let attr = attributes.get(p.attributes[lane] as usize);
+                triangle_hit(&p.tris.lane(lane), ray, raw, attr, p.material[lane])
+            }
+            Nearest::Sphere(p, lane) => {
+                sphere_hit(&p.spheres.lane(lane), ray, raw.t, p.material[lane])
+            }
+            Nearest::Prim(p) => p.hit(ray, raw, attributes),
         }
     }
 }
@@ -116,9 +160,10 @@ struct Child {
     meta: u32,
 }
 
-/// What a leaf holds: a range of [`Bvh::packets`] or of [`Bvh::prims`].
+/// What a leaf holds: a range of [`Bvh::packets`], [`Bvh::spheres`] or [`Bvh::prims`].
 enum Leaf {
     Packets(Range<usize>),
+    Spheres(Range<usize>),
     Prims(Range<usize>),
 }
 
@@ -128,9 +173,11 @@ impl Child {
             return None;
         }
         let first = self.index as usize;
-        let range = first..first + (self.meta & !(LEAF | PACKETS)) as usize;
+        let range = first..first + (self.meta & !(LEAF | PACKETS | SPHERES)) as usize;
         Some(if self.meta & PACKETS != 0 {
             Leaf::Packets(range)
+        } else if self.meta & SPHERES != 0 {
+            Leaf::Spheres(range)
         } else {
             Leaf::Prims(range)
         })
@@ -144,7 +191,9 @@ pub struct Bvh {
     nodes: Vec<Wide>,
     /// The static triangles, packed, in leaf order.
     packets: Vec<Packet>,
-    /// The other primitives, in leaf order.
+    /// The static spheres, packed, in leaf order.
+    spheres: Vec<SpherePacket>,
+    /// The other primitives (moving shapes), in leaf order.
     prims: Vec<Primitive>,
 }
 
@@ -229,40 +278,53 @@ struct BuildItem {
     bounds: Aabb,
     centroid: Point3,
     index: u32,
-    /// A static triangle, which goes into a packet.
-    packable: bool,
+    kind: Kind,
 }
 
-/// How many static triangles and other primitives a set holds, for the SAH's leaf cost.
-#[derive(Clone, Copy, Debug, Default)]
-struct Counts {
-    tris: usize,
-    others: usize,
+/// The kinds of primitive a leaf holds only one of.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Kind {
+    /// Static triangles, packed four to a [`Packet`].
+    Triangle = 0,
+    /// Static spheres, packed four to a [`SpherePacket`].
+    Sphere = 1,
+    /// Moving shapes, tested one by one.
+    Other = 2,
 }
+
+impl Kind {
+    fn of(p: &Primitive) -> Self {
+        match p.shape {
+            Shape::Triangle(_) => Kind::Triangle,
+            Shape::Sphere(_) => Kind::Sphere,
+            Shape::MovingSphere(..) | Shape::MovingTriangle(..) => Kind::Other,
+        }
+    }
+}
+
+/// How many primitives of each [`Kind`] a set holds, for the SAH's leaf cost.
+#[derive(Clone, Copy, Debug, Default)]
+struct Counts([usize; 3]);
 
 impl Counts {
     fn of(items: &[BuildItem]) -> Self {
         items.iter().fold(Self::default(), |c, it| c.add(it))
     }
 
-    fn add(self, it: &BuildItem) -> Self {
-        Self {
-            tris: self.tris + usize::from(it.packable),
-            others: self.others + usize::from(!it.packable),
-        }
+    fn add(mut self, it: &BuildItem) -> Self {
+        self.0[it.kind as usize] += 1;
+        self
     }
 
     fn union(self, o: Self) -> Self {
-        Self {
-            tris: self.tris + o.tris,
-            others: self.others + o.others,
-        }
+        Self(std::array::from_fn(|k| self.0[k] + o.0[k]))
     }
 
-    /// Intersection tests a leaf of these takes: one per packet of four triangles, one per
-    /// other primitive.
+    /// Intersection tests a leaf of these takes: one per packet of four, one per other
+    /// primitive.
     fn tests(self) -> f32 {
-        (self.tris.div_ceil(4) + self.others) as f32
+        let [tris, spheres, others] = self.0;
+        (tris.div_ceil(4) + spheres.div_ceil(4) + others) as f32
     }
 }
 
@@ -303,6 +365,7 @@ pub struct Plan {
 struct Sizes {
     groups: usize,
     packets: usize,
+    spheres: usize,
     prims: usize,
     pairs: usize,
 }
@@ -311,13 +374,11 @@ impl Sizes {
     /// Adds what `node` collapses into, as [`Bvh::collapse`] collapses it.
     fn count(&mut self, node: &BinNode, items: &[BuildItem]) {
         match node {
-            BinNode::Leaf { first, count, .. } => {
-                if items.get(*first).is_some_and(|it| it.packable) {
-                    self.packets += count.div_ceil(4);
-                } else {
-                    self.prims += count;
-                }
-            }
+            BinNode::Leaf { first, count, .. } => match items.get(*first).map(|it| it.kind) {
+                Some(Kind::Triangle) => self.packets += count.div_ceil(4),
+                Some(Kind::Sphere) => self.spheres += count.div_ceil(4),
+                Some(Kind::Other) | None => self.prims += count,
+            },
             BinNode::Interior { children, .. } => {
                 self.pairs += 1;
                 self.count(&children[0], items);
@@ -341,6 +402,7 @@ impl Sizes {
         use std::mem::size_of;
         (self.groups * size_of::<Wide>()
             + self.packets * size_of::<Packet>()
+            + self.spheres * size_of::<SpherePacket>()
             + self.prims * size_of::<Primitive>()) as u64
     }
 }
@@ -365,6 +427,7 @@ impl Plan {
             root: Child::default(),
             nodes: Vec::with_capacity(self.sizes.groups),
             packets: Vec::with_capacity(self.sizes.packets),
+            spheres: Vec::with_capacity(self.sizes.spheres),
             prims: Vec::with_capacity(self.sizes.prims),
         };
         bvh.root = bvh.collapse(&self.tree, &self.items, prims);
@@ -411,7 +474,7 @@ impl Bvh {
                     bounds,
                     centroid: bounds.centroid(),
                     index: i as u32,
-                    packable: p.static_triangle().is_some(),
+                    kind: Kind::of(p),
                 }
             })
             .collect();
@@ -437,6 +500,7 @@ impl Bvh {
         use std::mem::size_of;
         (self.nodes.capacity() * size_of::<Wide>()
             + self.packets.capacity() * size_of::<Packet>()
+            + self.spheres.capacity() * size_of::<SpherePacket>()
             + self.prims.capacity() * size_of::<Primitive>()) as u64
     }
 
@@ -466,6 +530,15 @@ impl Bvh {
                         }
                     }
                 }
+                Leaf::Spheres(spheres) => {
+                    for p in &self.spheres[spheres] {
+                        if let Some((lane, t)) = p.spheres.intersect(ray, *range) {
+                            range.max = t;
+                            let raw = RawHit { t, bary: [0.0; 3] };
+                            best = Some((raw, Nearest::Sphere(p, lane)));
+                        }
+                    }
+                }
                 Leaf::Prims(prims) => {
                     for p in &self.prims[prims] {
                         if let Some(raw) = p.intersect(&q, *range) {
@@ -477,7 +550,7 @@ impl Bvh {
             }
             false
         });
-        best.map(|(raw, nearest)| nearest.primitive().hit(ray, raw, attributes))
+        best.map(|(raw, nearest)| nearest.hit(ray, raw, attributes))
     }
 
     /// Whether anything blocks `ray` before `t_max` (stops at the first blocker).
@@ -490,6 +563,9 @@ impl Bvh {
                 Leaf::Packets(packets) => self.packets[packets]
                     .iter()
                     .any(|p| p.tris.occludes(&q.shear, *range)),
+                Leaf::Spheres(spheres) => self.spheres[spheres]
+                    .iter()
+                    .any(|p| p.spheres.occludes(ray, *range)),
                 Leaf::Prims(prims) => self.prims[prims]
                     .iter()
                     .any(|p| p.intersect(&q, *range).is_some()),
@@ -572,8 +648,7 @@ impl Bvh {
 }
 
 /// The binned-SAH binary tree over `items`, whose primitives start at `first` in the final
-/// order. A leaf mixing static triangles with other primitives is split by kind, so that
-/// every leaf is either all packets or all primitives.
+/// order. A leaf mixing kinds of primitive is split by kind, so that every leaf holds one.
 fn build_binary(items: &mut [BuildItem], first: usize, depth: usize) -> BinNode {
     // Both boxes in one sweep: the node's, and its centroids', which the bins divide.
     let (bounds, centroids) = items.iter().fold((Aabb::EMPTY, Aabb::EMPTY), |(b, c), it| {
@@ -587,15 +662,16 @@ fn build_binary(items: &mut [BuildItem], first: usize, depth: usize) -> BinNode 
     let mid = match split {
         Some(mid) => mid,
         None => {
-            let tris = partition(items, |it| it.packable);
-            if tris == 0 || tris == items.len() {
+            let kind = items.first().map(|it| it.kind);
+            let same = partition(items, |it| Some(it.kind) == kind);
+            if same == items.len() {
                 return BinNode::Leaf {
                     bounds,
                     first,
                     count: items.len(),
                 };
             }
-            tris
+            same
         }
     };
     let parallel = items.len() >= PARALLEL_BUILD;
@@ -655,33 +731,34 @@ impl Bvh {
         }
     }
 
-    /// The reference to a new leaf over the primitives of `items` (all static triangles or
-    /// none), packing triangles four to a packet.
+    /// The reference to a new leaf over the primitives of `items` (all of one [`Kind`]),
+    /// packing static triangles and spheres four to a packet.
     fn leaf(&mut self, items: &[BuildItem], prims: &[Primitive]) -> Child {
         let prim = |it: &BuildItem| &prims[it.index as usize];
-        if items.first().is_none_or(|it| !it.packable) {
-            self.prims.extend(items.iter().map(prim));
-            return Child {
-                index: (self.prims.len() - items.len()) as u32,
-                meta: LEAF | items.len() as u32,
-            };
-        }
-        let first = self.packets.len();
-        for chunk in items.chunks(4) {
-            let tris: Vec<Triangle> = chunk
-                .iter()
-                .filter_map(|it| prim(it).static_triangle().copied())
-                .collect();
-            let lane = |l: usize| prim(chunk.get(l).unwrap_or(&chunk[0]));
-            self.packets.push(Packet {
-                tris: Triangle4::new(&tris),
-                material: [0, 1, 2, 3].map(|l| lane(l).material),
-                attributes: [0, 1, 2, 3].map(|l| lane(l).attributes),
-            });
-        }
+        let fours = || {
+            items
+                .chunks(4)
+                .map(move |c| c.iter().map(prim).collect::<ArrayVec<&Primitive, 4>>())
+        };
+        let (first, flag, count) = match items.first().map(|it| it.kind) {
+            Some(Kind::Triangle) => {
+                let first = self.packets.len();
+                self.packets.extend(fours().map(|c| Packet::new(&c)));
+                (first, PACKETS, self.packets.len() - first)
+            }
+            Some(Kind::Sphere) => {
+                let first = self.spheres.len();
+                self.spheres.extend(fours().map(|c| SpherePacket::new(&c)));
+                (first, SPHERES, self.spheres.len() - first)
+            }
+            Some(Kind::Other) | None => {
+                self.prims.extend(items.iter().map(prim));
+                (self.prims.len() - items.len(), 0, items.len())
+            }
+        };
         Child {
             index: first as u32,
-            meta: LEAF | PACKETS | (self.packets.len() - first) as u32,
+            meta: LEAF | flag | count as u32,
         }
     }
 }
@@ -791,7 +868,6 @@ mod tests {
             .collect()
     }
 
-    /// The answer a linear scan gives, to check the tree against.
     /// A scene of every kind: random triangles of all sizes, spheres, and moving shapes,
     /// so that leaves mix kinds and packets are padded. Material `i` marks primitive `i`.
     pub(super) fn mixed(n: u64) -> Vec<Primitive> {
@@ -858,6 +934,43 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// Static spheres go four to a packet, as static triangles do, and moving shapes into
+    /// leaves of their own kind: the demo's five spheres (one rolling) and five triangles
+    /// make two triangle packets, one sphere packet and one primitive, under a root of one
+    /// group of four.
+    #[test]
+    fn static_spheres_and_triangles_are_packed_by_kind() {
+        let sphere = |x: f32, y: f32, z: f32, radius: f32| Sphere {
+            center: Point3::new(x, y, z),
+            radius,
+        };
+        let mut prims: Vec<Primitive> = [
+            sphere(-2.1, 0.8, 0.2, 0.8),
+            sphere(-0.2, 1.0, -0.8, 1.0),
+            sphere(1.8, 0.7, 0.6, 0.7),
+            sphere(-0.9, 0.45, 2.2, 0.45),
+        ]
+        .map(|s| Primitive::new(Shape::Sphere(s), 0))
+        .into();
+        let rolling = sphere(0.3, 0.35, 1.9, 0.35);
+        prims.push(Primitive::new(Shape::MovingSphere(rolling, Dir3::X), 0));
+        let (floor, wall) = (
+            Point3::new(-10.0, 0.0, -10.0),
+            Point3::new(-10.0, 8.0, -4.0),
+        );
+        for k in 0..5 {
+            let o = if k < 2 { floor } else { wall };
+            let v = [o, o + Point3::X * (k as f32 + 1.0), o + Point3::Z];
+            prims.push(Primitive::new(Shape::Triangle(Triangle { v }), 0));
+        }
+        let bvh = Bvh::build(&prims, [0.0, 1.0]);
+        assert_eq!(bvh.spheres.len(), 1, "four static spheres, one packet");
+        assert_eq!(bvh.prims.len(), 1, "the moving sphere alone");
+        assert_eq!(bvh.packets.len(), 2, "five triangles, two packets");
+        assert_eq!(bvh.nodes.len(), 1, "four leaves under one group");
+        check_against_brute_force(&prims);
     }
 
     #[test]

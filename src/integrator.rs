@@ -429,6 +429,9 @@ impl Integrator<'_> {
     /// From all lights, by the block's shadow rays per light (averaged): the irradiance at
     /// `hit` before the `albedo / pi` (where `diffuse`), and the light-sampled part of the
     /// `glossy` lobe's mean radiance, weighted against its reflection rays (see [`Mis`]).
+    // Inlined into `shade`, its one caller: the two colours it returned through memory were
+    // read back with wider loads than they were written with, which stalls store forwarding.
+    #[inline(always)]
     fn direct(
         &self,
         hit: &Hit,

@@ -101,6 +101,10 @@ impl SphereLight {
     /// which rays see from inside as from outside, so the whole sphere of directions is
     /// sampled and the irradiance is `pi L_e`, the limit of `pi L_e (r / d)^2` at `d = r`.
     /// A point light gives nothing at its own centre (`None`).
+    // Inlined (with `sample_by`) into the shadow-ray loop: returned through memory, the
+    // sample's direction was written four bytes at a time and read back eight, which stalls
+    // store forwarding.
+    #[inline(always)]
     pub fn sample(&self, p: Point3, u: Point2) -> Option<LightSample> {
         let to_center = self.center - p;
         let d2 = to_center.length_squared();
@@ -157,6 +161,7 @@ impl SphereLight {
     }
 
     /// A shadow ray's direction by `method`: [`Self::sample`] or [`Self::sample_surface`].
+    #[inline(always)]
     pub fn sample_by(&self, method: LightSampling, p: Point3, u: Point2) -> Option<LightSample> {
         match method {
             LightSampling::Cone => self.sample(p, u),

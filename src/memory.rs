@@ -134,7 +134,6 @@ impl Estimate {
     }
 }
 
-/// Heap bytes of the scene's geometry, attributes and textures.
 /// Heap bytes of the scene's primitives, triangle attributes and textures.
 pub fn scene_bytes(scene: &Scene) -> u64 {
     let size = |n: usize, each: usize| (n * each) as u64;

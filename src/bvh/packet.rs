@@ -45,9 +45,7 @@ impl Bvh {
             return rays
                 .iter()
                 .zip(best)
-                .map(|(ray, best)| {
-                    best.map(|(raw, nearest)| nearest.primitive().hit(ray, raw, attributes))
-                })
+                .map(|(ray, best)| best.map(|(raw, nearest)| nearest.hit(ray, raw, attributes)))
                 .collect();
         }
         let each = rays.iter().zip(t_max);

@@ -8,7 +8,7 @@ pub mod sphere;
 pub mod triangle;
 
 pub use hit::{Hit, Surface, TexCoords};
-pub use sphere::Sphere;
+pub use sphere::{Sphere, Sphere4};
 pub use triangle::{Shear, Triangle, Triangle4};
 
 use crate::math::{Aabb, Dir3, Interval, Point2, Point3, Ray};
@@ -139,17 +139,15 @@ impl Primitive {
 
     /// Resolves a raw hit into a shading record; `attributes` is the scene's table.
     pub fn hit(&self, ray: &Ray, raw: RawHit, attributes: &[TriangleAttributes]) -> Hit {
+        let attr = || attributes.get(self.attributes as usize);
         let (surface, offset) = match &self.shape {
-            Shape::Sphere(s) => (sphere_surface(s, ray.at(raw.t)), Dir3::ZERO),
+            Shape::Sphere(s) => return sphere_hit(s, ray, raw.t, self.material),
+            Shape::Triangle(t) => return triangle_hit(t, ray, raw, attr(), self.material),
             Shape::MovingSphere(s, v) => {
                 let shift = *v * ray.time;
                 (sphere_surface(s, ray.at(raw.t) - shift), shift)
             }
-            Shape::Triangle(t) => (self.triangle_surface(t, raw.bary, attributes), Dir3::ZERO),
-            Shape::MovingTriangle(t, v) => (
-                self.triangle_surface(t, raw.bary, attributes),
-                *v * ray.time,
-            ),
+            Shape::MovingTriangle(t, v) => (triangle_surface(t, raw.bary, attr()), *v * ray.time),
         };
         let surface = Surface {
             point: surface.point + offset,
@@ -157,32 +155,51 @@ impl Primitive {
         };
         Hit::new(ray, raw.t, surface, self.material)
     }
+}
 
-    fn triangle_surface(
-        &self,
-        t: &Triangle,
-        b: [f32; 3],
-        attributes: &[TriangleAttributes],
-    ) -> Surface {
-        let outward = t.area_vector().normalize();
-        let attr = attributes.get(self.attributes as usize);
-        let uv = attr
-            .and_then(|a| a.uvs)
-            .map_or(Point2::new(b[1], b[2]), |uv| {
-                b[0] * uv[0] + b[1] * uv[1] + b[2] * uv[2]
-            });
-        let shading = attr
-            .and_then(|a| a.normals)
-            .map(|n| (b[0] * n[0] + b[1] * n[1] + b[2] * n[2]).normalize_or_zero())
-            .filter(|n| *n != Dir3::ZERO)
-            // Vertex normals are authored for the outside; keep them on the geometric side.
-            .map_or(outward, |n| if n.dot(outward) < 0.0 { -n } else { n });
-        Surface {
-            point: t.point_at(b),
-            outward,
-            shading,
-            uv: TexCoords::At(uv),
-        }
+/// The shading record of `ray` meeting the static sphere `s` at `t`: what
+/// [`Primitive::hit`] gives, for a sphere that the hierarchy keeps packed.
+#[inline]
+pub fn sphere_hit(s: &Sphere, ray: &Ray, t: f32, material: MaterialId) -> Hit {
+    Hit::new(ray, t, sphere_surface(s, ray.at(t)), material)
+}
+
+/// The shading record of `ray` meeting the static triangle `t` at `raw`, with its vertex
+/// attributes `attr` if it has any: what [`Primitive::hit`] gives, for a triangle that the
+/// hierarchy keeps packed.
+#[inline]
+pub fn triangle_hit(
+    t: &Triangle,
+    ray: &Ray,
+    raw: RawHit,
+    attr: Option<&TriangleAttributes>,
+    material: MaterialId,
+) -> Hit {
+    Hit::new(ray, raw.t, triangle_surface(t, raw.bary, attr), material)
+}
+
+// Inlined, so that a triangle gathered from a packet's lanes stays in registers: spilled,
+// its eight-byte reloads of four-byte stores stalled store forwarding (the hottest load of
+// a demo pass's hit resolution).
+#[inline(always)]
+fn triangle_surface(t: &Triangle, b: [f32; 3], attr: Option<&TriangleAttributes>) -> Surface {
+    let outward = t.area_vector().normalize();
+    let uv = attr
+        .and_then(|a| a.uvs)
+        .map_or(Point2::new(b[1], b[2]), |uv| {
+            b[0] * uv[0] + b[1] * uv[1] + b[2] * uv[2]
+        });
+    let shading = attr
+        .and_then(|a| a.normals)
+        .map(|n| (b[0] * n[0] + b[1] * n[1] + b[2] * n[2]).normalize_or_zero())
+        .filter(|n| *n != Dir3::ZERO)
+        // Vertex normals are authored for the outside; keep them on the geometric side.
+        .map_or(outward, |n| if n.dot(outward) < 0.0 { -n } else { n });
+    Surface {
+        point: t.point_at(b),
+        outward,
+        shading,
+        uv: TexCoords::At(uv),
     }
 }
 

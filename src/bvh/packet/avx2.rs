@@ -279,6 +279,22 @@ impl Bvh {
                     }
                 }
             }
+            Leaf::Spheres(range) => {
+                // Four spheres against one ray at a time: camera rays meet few spheres.
+                for l in lanes(live) {
+                    let ray = walk.rays.queries[l].ray;
+                    for p in &self.spheres[range.clone()] {
+                        if walk.done >> l & 1 != 0 {
+                            break;
+                        }
+                        let range = Interval::new(0.0, walk.t_max[l]);
+                        if let Some((lane, t)) = p.spheres.intersect(&ray, range) {
+                            let raw = RawHit { t, bary: [0.0; 3] };
+                            walk.record::<CLOSEST>(l, raw, Nearest::Sphere(p, lane));
+                        }
+                    }
+                }
+            }
             Leaf::Prims(range) => {
                 for l in lanes(live) {
                     for p in &self.prims[range.clone()] {
