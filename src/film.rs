@@ -16,7 +16,7 @@
 //! RMS difference estimates the RMSE of their mean. Halves go by the pass's index in the
 //! render's whole pattern, so a film of passes 5..9 holds passes 6 and 8 as even.
 
-use crate::color::{luminance, Rgb};
+use crate::color::Rgb;
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -58,14 +58,32 @@ impl Fixed {
         }
     }
 
-    /// The value in radiance units. Two `i64`-sized conversions rather than one of the
-    /// whole `i128`, which is a slow software routine; within 2 ulp of exact.
+    /// The value in radiance units; see [`Fixed::units`].
     pub fn to_dvec3(self) -> DVec3 {
-        let f = |v: i128| {
-            let (hi, lo) = ((v >> 64) as i64, v as u64);
-            (hi as f64 * 18_446_744_073_709_551_616.0 + lo as f64) * Self::QUANTUM
-        };
-        DVec3::new(f(self.0[0]), f(self.0[1]), f(self.0[2]))
+        let [r, g, b] = self.0.map(|v| Self::units(v) * Self::QUANTUM);
+        DVec3::new(r, g, b)
+    }
+
+    /// The luminance of the value in radiance units, as [`crate::color::luminance`] weighs the channels,
+    /// in `f64`.
+    fn luminance(self) -> f64 {
+        let [r, g, b] = self.0.map(Self::units);
+        (0.2126 * r + 0.7152 * g + 0.0722 * b) * Self::QUANTUM
+    }
+
+    /// One channel's count of units, within 2 ulp of exact: two `i64`-sized conversions
+    /// rather than one of the whole `i128`, which is a slow software routine. A count in
+    /// `0..2^63` (nearly every sum) takes one instruction; it rounds as the two-part form
+    /// does there, since that form's high part is then 0.
+    #[inline(always)]
+    fn units(v: i128) -> f64 {
+        match i64::try_from(v) {
+            Ok(small) if small >= 0 => small as f64,
+            _ => {
+                let (hi, lo) = ((v >> 64) as i64, v as u64);
+                hi as f64 * 18_446_744_073_709_551_616.0 + lo as f64
+            }
+        }
     }
 }
 
@@ -295,7 +313,8 @@ impl Moments {
 /// What each pixel's share of the [`Moments`] needs from the pass counts.
 #[derive(Clone, Copy)]
 struct Kernel {
-    counts: [f64; 2],
+    /// One over the passes in each half (one over 1 for an empty half).
+    inv_counts: [f64; 2],
     /// One over all passes.
     inv_total: f64,
     /// Var(mean of all) / Var(even - odd), with both halves holding passes.
@@ -308,7 +327,7 @@ impl Kernel {
         // Var(even - odd) = s2/ne + s2/no; Var(mean of all) = s2/(ne + no).
         let error_ratio = (!counts.contains(&0)).then(|| (1.0 / (ne + no)) / (1.0 / ne + 1.0 / no));
         Self {
-            counts: [ne, no],
+            inv_counts: [1.0 / ne.max(1.0), 1.0 / no.max(1.0)],
             inv_total: 1.0 / (ne + no).max(1.0),
             error_ratio,
         }
@@ -316,12 +335,15 @@ impl Kernel {
 
     /// A pixel's squared resolved luminance and squared half difference of luminance
     /// scaled to the variance of the mean of all passes (0 without both halves).
-    #[inline]
+    // Inlined: returned from a call, the pair was stored as two halves and reloaded
+    // whole, which stalls store forwarding.
+    #[inline(always)]
     fn pixel(&self, even: &Fixed, odd: &Fixed) -> [f64; 2] {
-        let (e, o) = (even.to_dvec3(), odd.to_dvec3());
-        let l = luminance(((e + o) * self.inv_total).as_vec3()) as f64;
+        // Luminance is linear: each half's sum is weighed once, in f64.
+        let (e, o) = (even.luminance(), odd.luminance());
+        let l = (e + o) * self.inv_total;
         let error = self.error_ratio.map_or(0.0, |ratio| {
-            let d = luminance((e / self.counts[0] - o / self.counts[1]).as_vec3()) as f64;
+            let d = e * self.inv_counts[0] - o * self.inv_counts[1];
             d * d * ratio
         });
         [l * l, error]
@@ -504,6 +526,35 @@ mod tests {
         for v in values.into_iter().filter(|v| v.is_finite()) {
             assert_eq!(Fixed::of(Rgb::splat(v)).0[0], reference(v), "{v:e}");
         }
+    }
+
+    /// The one-instruction conversion of a count in `0..2^63` gives what the two-part form
+    /// gives, so resolved images are unchanged by it: at the edges of the range, where
+    /// `f64` rounds (odd counts past 2^53), and past it.
+    #[test]
+    fn the_short_conversion_of_a_count_agrees_with_the_two_part_one() {
+        let two_part = |v: i128| {
+            let (hi, lo) = ((v >> 64) as i64, v as u64);
+            hi as f64 * 18_446_744_073_709_551_616.0 + lo as f64
+        };
+        let big = 1i128 << 63;
+        for v in [
+            0,
+            1,
+            (1 << 53) + 1,
+            (1 << 60) + 3,
+            big - 1,
+            big,
+            big + 1,
+            -1,
+            -big,
+            1 << 100,
+        ] {
+            assert_eq!(Fixed::units(v).to_bits(), two_part(v).to_bits(), "{v}");
+        }
+        let c = Fixed::of(Rgb::new(0.25, 2.0, 7.5));
+        let exact = 0.2126 * 0.25 + 0.7152 * 2.0 + 0.0722 * 7.5;
+        assert!((c.luminance() - exact).abs() < 1e-12, "{}", c.luminance());
     }
 
     #[test]
