@@ -410,7 +410,10 @@ impl Integrator<'_> {
         sampler: &PixelSampler,
         counts: &mut RayCounts,
     ) -> Option<Rgb> {
-        let dir = Frame::from_z(axis).to_world(m.lobe().sample(u)).normalize();
+        // The axis is unit (a mirrored or a normalised refracted direction) and the frame
+        // orthonormal, so the direction is unit to a few ulp, and reflection keeps a length:
+        // normalising again put a square root and a division on every lobe ray's path.
+        let dir = Frame::from_z(axis).to_world(m.lobe().sample(u));
         if (dir.dot(hit.normal) > 0.0) != above {
             return None;
         }
