@@ -77,12 +77,18 @@ pub fn sin_cos_turns(t: f32) -> (f32, f32) {
     let r2 = r * r;
     let s = r * (S[0] + r2 * (S[1] + r2 * (S[2] + r2 * S[3])));
     let c = 1.0 + r2 * (C[0] + r2 * (C[1] + r2 * (C[2] + r2 * C[3])));
-    match q & 3 {
-        0 => (s, c),
-        1 => (c, -s),
-        2 => (-s, -c),
-        _ => (-c, s),
-    }
+    // Quarter turns on by bits, not by `match`: the quadrant of a sample is random, and a
+    // jump on it was mispredicted three times in four. Odd quarters swap the pair; the
+    // first is negated in quarters 2 and 3, the second in 1 and 2.
+    let swap = 0u32.wrapping_sub((q & 1) as u32);
+    let (sb, cb) = (s.to_bits(), c.to_bits());
+    let first = (sb & !swap) | (cb & swap);
+    let second = (cb & !swap) | (sb & swap);
+    let sign = |bit: i32| ((bit & 2) as u32) << 30;
+    (
+        f32::from_bits(first ^ sign(q)),
+        f32::from_bits(second ^ sign(q + 1)),
+    )
 }
 
 /// Shirley and Chiu's concentric map of `u` in `[0, 1)^2` onto the unit disk: area
@@ -93,12 +99,12 @@ pub fn concentric_disk(u: Point2) -> Point2 {
     if o == Point2::ZERO {
         return Point2::ZERO;
     }
-    // The angle in turns: pi/4 (y/x), or pi/2 - pi/4 (x/y), over 2 pi.
-    let (r, turns) = if o.x.abs() > o.y.abs() {
-        (o.x, 0.125 * (o.y / o.x))
-    } else {
-        (o.y, 0.25 - 0.125 * (o.x / o.y))
-    };
+    // The angle in turns: pi/4 (y/x), or pi/2 - pi/4 (x/y), over 2 pi. One division and
+    // selects, where two branches on random signs were mispredicted half the time.
+    let x_major = o.x.abs() > o.y.abs();
+    let (r, other) = if x_major { (o.x, o.y) } else { (o.y, o.x) };
+    let q = 0.125 * (other / r);
+    let turns = if x_major { q } else { 0.25 - q };
     // Negative angles are a whole turn on, where the quadrant arithmetic expects them.
     let (s, c) = sin_cos_turns(if turns < 0.0 { turns + 1.0 } else { turns });
     Point2::new(r * c, r * s)
