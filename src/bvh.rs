@@ -56,7 +56,8 @@ const STACK: usize = (WIDTH - 1) * (MAX_DEPTH + 2);
 const LEAF: u32 = 1 << 31;
 /// With [`LEAF`]: the leaf's count is of [`Packet`]s, not of primitives.
 const PACKETS: u32 = 1 << 30;
-/// With [`LEAF`]: the leaf's count is of [`SpherePacket`]s.
+/// With [`LEAF`]: the leaf's count is of [`SpherePacket`]s. Counts stay below it: 2^28
+/// packets of any kind would be over 20 GiB, far past what a scene may load.
 const SPHERES: u32 = 1 << 28;
 /// Interior child `meta`: the node has more than four children, in two consecutive
 /// [`Wide`] groups. Nodes low in the tree mostly have four or fewer, and take one group.

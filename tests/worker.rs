@@ -6,7 +6,7 @@ use penumbra::bvh::Bvh;
 use penumbra::driver::{Frame, Job, Lane, Worker};
 use penumbra::render::RenderSession;
 use penumbra::scene::Scene;
-use std::sync::Arc;
+use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// A scene whose passes take tens of milliseconds, so there is time to interrupt one.
@@ -178,12 +178,28 @@ fn a_restart_shows_coarse_previews_first_and_they_leave_the_film_alone() {
     // which match a render that never previewed, bit for bit.
     let scene = slow_scene(0.8, 3);
     let bvh = Arc::new(Bvh::build(&scene.primitives, scene.camera.shutter));
-    let worker = Worker::spawn(2, || {});
+    // The worker's notification waits until the test has taken the frame it announces, so
+    // no frame is replaced unseen by the next, however fast the previews render (polling
+    // alone missed the 1/8 preview once it took under a millisecond).
+    let (published, announced) = mpsc::sync_channel::<()>(0);
+    let (taken, acknowledged) = mpsc::sync_channel::<()>(0);
+    let acknowledged = Mutex::new(acknowledged);
+    let worker = Worker::spawn(2, move || {
+        if published.send(()).is_ok() {
+            let _ = acknowledged.lock().unwrap().recv();
+        }
+    });
     worker.start(job(1, scene.clone(), &bvh));
     // Every frame up to the first of the render itself.
     let mut sizes = Vec::new();
     loop {
-        let f = wait_for(&worker, |_| true);
+        announced
+            .recv_timeout(Duration::from_secs(20))
+            .expect("a frame within 20 s");
+        let f = worker
+            .take_frame(Lane::A)
+            .expect("the frame just announced");
+        taken.send(()).unwrap();
         sizes.push((f.width, f.height, f.preview));
         if !f.preview {
             break;
@@ -191,6 +207,8 @@ fn a_restart_shows_coarse_previews_first_and_they_leave_the_film_alone() {
         assert_eq!((f.full_size, f.stats.passes), ((320, 240), 0));
         assert!(f.pixel_error.is_empty() && f.estimated_rmse.is_none());
     }
+    // From here frames are polled: the worker no longer waits for the test.
+    drop((announced, taken));
     assert_eq!(
         sizes[0],
         (40, 30, true),

@@ -178,6 +178,8 @@ pub fn triangle_hit(
     Hit::new(ray, raw.t, triangle_surface(t, raw.bary, attr), material)
 }
 
+/// The surface of `t` at barycentrics `b`: point, geometric normal, and the shading normal
+/// and uv of its vertex attributes `attr` where it has them.
 // Inlined, so that a triangle gathered from a packet's lanes stays in registers: spilled,
 // its eight-byte reloads of four-byte stores stalled store forwarding (the hottest load of
 // a demo pass's hit resolution).
