@@ -1,0 +1,64 @@
+#!/usr/bin/env python3
+"""Two builds of penumbra side by side: the same render, alternating, so both meet the
+machine in the same state.
+
+usage: python3 benches/compare/builds.py OLD NEW ROUNDS SCENE [RENDER FLAGS...]
+e.g.   git worktree add /tmp/old e78b0ac && (cd /tmp/old && cargo build --release)
+       python3 benches/compare/builds.py /tmp/old/target/release/penumbra \\
+           target/release/penumbra 10 scenes/demo.toml --threads 2 --samples 32
+
+Runs `BINARY render SCENE FLAGS` with each binary in turn, ROUNDS times (the first of each
+pair alternates, so neither always runs second), and reads the render's own time from
+`--stats-json`, which leaves out loading and writing. Prints each build's minimum and
+median seconds and the median of the pairs' ratios new / old: on a host whose speed
+drifts within minutes, the pairs' ratio is the figure to read. Each image goes to a
+temporary folder, which is removed after. Not part of `cargo test`.
+"""
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+
+
+def render(binary, scene, flags, folder):
+    stats = os.path.join(folder, "stats.json")
+    out = os.path.join(folder, "out.pfm")
+    cmd = [binary, "render", scene, "-o", out, "--stats-json", stats] + flags
+    try:
+        done = subprocess.run(cmd, capture_output=True, text=True)
+    except OSError as e:
+        sys.exit(f"cannot run {binary}: {e.strerror}")
+    if done.returncode != 0:
+        sys.exit(f"{binary} failed ({done.returncode}): {done.stderr.strip()}")
+    with open(stats) as f:
+        return json.load(f)["seconds"]
+
+
+def main():
+    if len(sys.argv) < 5:
+        sys.exit(__doc__)
+    old, new, rounds, scene = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4]
+    if not rounds.isdigit() or int(rounds) < 1:
+        sys.exit(f"ROUNDS must be a whole number of at least 1, not {rounds!r}")
+    rounds = int(rounds)
+    flags = sys.argv[5:]
+    times = {old: [], new: []}
+    ratios = []
+    with tempfile.TemporaryDirectory() as folder:
+        for r in range(rounds):
+            pair = {}
+            for binary in ([old, new] if r % 2 == 0 else [new, old]):
+                pair[binary] = render(binary, scene, flags, folder)
+                times[binary].append(pair[binary])
+            ratios.append(pair[new] / pair[old])
+    for name, binary in (("old", old), ("new", new)):
+        t = times[binary]
+        print(f"{name}: minimum {min(t):.3f} s, median {statistics.median(t):.3f} s ({binary})")
+    print(f"new / old, median of {rounds} pairs: {statistics.median(ratios):.3f}"
+          f" (pairs: {' '.join(f'{x:.3f}' for x in ratios)})")
+
+
+if __name__ == "__main__":
+    main()
