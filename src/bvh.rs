@@ -94,13 +94,17 @@ impl Packet {
             .iter()
             .filter_map(|p| p.static_triangle().copied())
             .collect();
-        let lane = |l: usize| prims.get(l).unwrap_or(&prims[0]);
         Self {
             tris: Triangle4::new(&tris),
-            material: [0, 1, 2, 3].map(|l| lane(l).material),
-            attributes: [0, 1, 2, 3].map(|l| lane(l).attributes),
+            material: lanes(prims, |p| p.material),
+            attributes: lanes(prims, |p| p.attributes),
         }
     }
+}
+
+/// `field` of each of a packet's one to four primitives, padding lanes repeating the first's.
+fn lanes(prims: &[&Primitive], field: impl Fn(&Primitive) -> u32) -> [u32; 4] {
+    [0, 1, 2, 3].map(|l| field(prims.get(l).unwrap_or(&prims[0])))
 }
 
 /// Up to four static spheres of one leaf with their materials.
@@ -120,10 +124,9 @@ impl SpherePacket {
                 _ => None,
             })
             .collect();
-        let lane = |l: usize| prims.get(l).unwrap_or(&prims[0]);
         Self {
             spheres: Sphere4::new(&spheres),
-            material: [0, 1, 2, 3].map(|l| lane(l).material),
+            material: lanes(prims, |p| p.material),
         }
     }
 }

@@ -187,7 +187,7 @@ enum Shuffle {
     /// pass, as every pixel of a pass reads only its pass's `TABLE_ROWS` entries (stored by
     /// row, a 32-cell half's table was 32 KiB read at random, most of a point's time in
     /// L1 misses on a 64-sample render).
-    Table { cells: u32, by_pass: Arc<[u16]> },
+    Table { by_pass: Arc<[u16]> },
     /// Larger grids: Kensler's permutation, computed.
     Hashed(Permutation),
 }
@@ -215,7 +215,6 @@ impl Shuffle {
             }
         }
         Shuffle::Table {
-            cells,
             by_pass: by_pass.into(),
         }
     }
@@ -223,7 +222,8 @@ impl Shuffle {
     /// How many strata a set deals to.
     fn size(&self) -> u32 {
         match self {
-            Shuffle::Table { cells, .. } => *cells,
+            // `TABLE_ROWS` entries per stratum.
+            Shuffle::Table { by_pass } => (by_pass.len() / TABLE_ROWS) as u32,
             Shuffle::Hashed(p) => p.size(),
         }
     }
@@ -232,7 +232,7 @@ impl Shuffle {
     #[inline]
     fn cell(&self, index: u32, key: u32) -> u32 {
         match self {
-            Shuffle::Table { by_pass, .. } => Self::tabled(by_pass, index, key),
+            Shuffle::Table { by_pass } => Self::tabled(by_pass, index, key),
             Shuffle::Hashed(p) => p.apply(index, key),
         }
     }
@@ -442,7 +442,7 @@ impl PixelSampler<'_> {
     fn jittered(&self, dim: u32) -> Point2 {
         let perm_key = hash_dim(self.set_key, dim as u64);
         let layout = &self.half.layouts[(perm_key >> 63) as usize];
-        let Shuffle::Table { by_pass, .. } = &self.half.deal else {
+        let Shuffle::Table { by_pass } = &self.half.deal else {
             return self.jittered_large(layout, perm_key, dim);
         };
         // A tabled set's grid has its corners tabled too: both hold at most TABLED_CELLS.
@@ -520,10 +520,11 @@ mod tests {
     #[test]
     fn grids_up_to_1024_cells_deal_from_a_table_of_true_permutations() {
         let rows_of = |n: usize| -> Vec<Vec<u16>> {
-            let Shuffle::Table { cells, by_pass } = Shuffle::new(n as u32, 3) else {
+            let deal = Shuffle::new(n as u32, 3);
+            let Shuffle::Table { by_pass } = &deal else {
                 panic!("{n} cells are tabled");
             };
-            assert_eq!((cells as usize, by_pass.len()), (n, n * TABLE_ROWS));
+            assert_eq!((deal.size() as usize, by_pass.len()), (n, n * TABLE_ROWS));
             (0..TABLE_ROWS)
                 .map(|r| (0..n).map(|i| by_pass[i * TABLE_ROWS + r]).collect())
                 .collect()

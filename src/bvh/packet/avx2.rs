@@ -279,34 +279,18 @@ impl Bvh {
                     }
                 }
             }
+            // Four spheres, or one moving shape, against one ray at a time: camera rays
+            // meet few of them.
             Leaf::Spheres(range) => {
-                // Four spheres against one ray at a time: camera rays meet few spheres.
-                for l in lanes(live) {
-                    let ray = walk.rays.queries[l].ray;
-                    for p in &self.spheres[range.clone()] {
-                        if walk.done >> l & 1 != 0 {
-                            break;
-                        }
-                        let range = Interval::new(0.0, walk.t_max[l]);
-                        if let Some((lane, t)) = p.spheres.intersect(&ray, range) {
-                            let raw = RawHit { t, bary: [0.0; 3] };
-                            walk.record::<CLOSEST>(l, raw, Nearest::Sphere(p, lane));
-                        }
-                    }
-                }
+                walk.lane_by_lane::<CLOSEST, _>(live, &self.spheres[range], |p, q, range| {
+                    let (lane, t) = p.spheres.intersect(&q.ray, range)?;
+                    Some((RawHit { t, bary: [0.0; 3] }, Nearest::Sphere(p, lane)))
+                })
             }
             Leaf::Prims(range) => {
-                for l in lanes(live) {
-                    for p in &self.prims[range.clone()] {
-                        if walk.done >> l & 1 != 0 {
-                            break;
-                        }
-                        let q = &walk.rays.queries[l];
-                        if let Some(raw) = p.intersect(q, Interval::new(0.0, walk.t_max[l])) {
-                            walk.record::<CLOSEST>(l, raw, Nearest::Prim(p));
-                        }
-                    }
-                }
+                walk.lane_by_lane::<CLOSEST, _>(live, &self.prims[range], |p, q, range| {
+                    Some((p.intersect(q, range)?, Nearest::Prim(p)))
+                })
             }
         }
     }
@@ -342,6 +326,28 @@ impl<'a, const CLOSEST: bool> Kernel for Trace<'a, CLOSEST> {
 }
 
 impl<'a> Walk<'a> {
+    /// Tests each of the `live` lanes, one ray at a time, against `items` by `test`, which
+    /// gives a hit in a lane's range and what it hit; a lane stops once it is answered.
+    #[inline(always)]
+    fn lane_by_lane<const CLOSEST: bool, T>(
+        &mut self,
+        live: u32,
+        items: &'a [T],
+        test: impl Fn(&'a T, &RayQuery, Interval) -> Option<(RawHit, Nearest<'a>)>,
+    ) {
+        for l in lanes(live) {
+            for item in items {
+                if self.done >> l & 1 != 0 {
+                    break;
+                }
+                let range = Interval::new(0.0, self.t_max[l]);
+                if let Some((raw, nearest)) = test(item, &self.rays.queries[l], range) {
+                    self.record::<CLOSEST>(l, raw, nearest);
+                }
+            }
+        }
+    }
+
     /// Lane `l` hit `nearest` at `raw`, nearer than its range end.
     #[inline(always)]
     fn record<const CLOSEST: bool>(&mut self, l: usize, raw: RawHit, nearest: Nearest<'a>) {
