@@ -50,8 +50,10 @@ pub enum Edit {
     LightSampling(LightSampling),
     /// `glossy_lights`.
     GlossyLights(GlossyLights),
-    /// `adaptive`.
+    /// `adaptive` (on, with the error estimate it plans by).
     Adaptive(bool),
+    /// `error_estimate` (off, every pixel in every pass: nothing to plan by).
+    ErrorEstimate(bool),
 }
 
 impl Edit {
@@ -64,6 +66,7 @@ impl Edit {
             Edit::LightSampling(m) => format!("light_sampling={}", m.name()),
             Edit::GlossyLights(m) => format!("glossy_lights={}", m.name()),
             Edit::Adaptive(on) => format!("adaptive={on}"),
+            Edit::ErrorEstimate(on) => format!("error_estimate={on}"),
         }
     }
 }
@@ -98,7 +101,14 @@ impl Curve {
             Edit::ShadowRays(k) => s.shadow_rays = k,
             Edit::LightSampling(m) => s.light_sampling = m,
             Edit::GlossyLights(m) => s.glossy_lights = m,
-            Edit::Adaptive(on) => s.adaptive = on,
+            Edit::Adaptive(on) => {
+                s.adaptive = on;
+                s.error_estimate |= on;
+            }
+            Edit::ErrorEstimate(on) => {
+                s.error_estimate = on;
+                s.adaptive &= on;
+            }
         }
         scene
     }

@@ -89,6 +89,11 @@ struct RenderArgs {
     /// pixel renders in a share of the passes that follows its noise.
     #[arg(long)]
     adaptive: bool,
+    /// Make no error estimate (sets [render] error_estimate = false): every pass follows
+    /// one pattern of the whole target, which lowers the error at edges for the same
+    /// samples; the report and --stats-json then carry no estimate.
+    #[arg(long, conflicts_with = "adaptive")]
+    no_estimate: bool,
     /// Worker threads (default: one per core), at most 256.
     #[arg(long, value_parser = clap::value_parser!(u16).range(Count::THREADS.flag_range()))]
     threads: Option<u16>,
@@ -226,6 +231,9 @@ enum Compare {
     GlossyLights,
     /// Every pixel every pass against adaptive sampling (`adaptive = true`), likewise.
     Adaptive,
+    /// Passes in two independent halves, which estimate the error (`error_estimate =
+    /// true`), against one pattern of the whole target (`false`), likewise.
+    ErrorEstimate,
 }
 
 /// The budgets `--compare reflection-rays` and `shadow-rays` chart: Cook's one ray a
@@ -251,6 +259,10 @@ fn curves(compare: Compare, samplers: &[SamplerKind], scene: &scene::Scene) -> V
             .map(|(m, _)| chart::Edit::GlossyLights(*m))
             .collect(),
         Compare::Adaptive => vec![chart::Edit::Adaptive(false), chart::Edit::Adaptive(true)],
+        Compare::ErrorEstimate => vec![
+            chart::Edit::ErrorEstimate(true),
+            chart::Edit::ErrorEstimate(false),
+        ],
         Compare::LightSampling | Compare::Samplers => LightSampling::ALL
             .iter()
             .map(|(m, _)| chart::Edit::LightSampling(*m))
@@ -431,6 +443,7 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
         sampler: scene.settings.sampler.name().to_string(),
         seed: scene.settings.seed,
         adaptive: scene.settings.adaptive,
+        error_estimate: scene.settings.error_estimate,
         ..settings
     };
     let provenance = Provenance::of(&scene, &args.scene, &settings);
@@ -826,6 +839,17 @@ fn apply_overrides(s: &mut RenderSettings, args: &RenderArgs) -> Result<(), Fail
     s.sampler = args.sampler.unwrap_or(s.sampler);
     s.seed = args.seed.unwrap_or(s.seed);
     s.adaptive |= args.adaptive;
+    s.error_estimate &= !args.no_estimate;
+    if s.adaptive && !s.error_estimate {
+        let flag = if args.adaptive {
+            "--adaptive: the scene sets render.error_estimate = false"
+        } else {
+            "--no-estimate: the scene samples adaptively (render.adaptive = true)"
+        };
+        return Err(Failure::Input(format!(
+            "{flag}, and adaptive sampling plans by the error estimate"
+        )));
+    }
     s.width = args.width.unwrap_or(s.width);
     s.height = args.height.unwrap_or(s.height);
     RenderSettings::check_size(s.width, s.height)

@@ -14,7 +14,9 @@
 //! The even/odd split gives an error estimate without a reference image: the halves are
 //! independent estimates (the samplers give each half a pattern of its own), so half their
 //! RMS difference estimates the RMSE of their mean. Halves go by the pass's index in the
-//! render's whole pattern, so a film of passes 5..9 holds passes 6 and 8 as even.
+//! render's whole pattern, so a film of passes 5..9 holds passes 6 and 8 as even. A film
+//! of passes that follow one pattern of the whole target ([`Film::estimating`] false) has
+//! halves that are not independent, and makes no estimate.
 
 use crate::color::Rgb;
 use glam::DVec3;
@@ -98,6 +100,8 @@ pub struct Film {
     counts: [u32; 2],
     /// The index, in the render's whole pattern, of the next pass added.
     next: u32,
+    /// Whether the halves are independent, so that their difference estimates the error.
+    estimating: bool,
 }
 
 impl Film {
@@ -123,6 +127,7 @@ impl Film {
             sums: [zeros()?, zeros()?],
             counts: [0, 0],
             next: first,
+            estimating: true,
         })
     }
 
@@ -145,7 +150,22 @@ impl Film {
             sums,
             counts,
             next,
+            estimating: true,
         })
+    }
+
+    /// This film, estimating its error from its halves (the default) only if `on`: a film
+    /// of passes that follow one pattern of the whole target
+    /// ([`crate::sampling::SamplerSetup::whole`]) has halves that are not independent, and
+    /// their difference would be no estimate of the error.
+    pub fn estimating(mut self, on: bool) -> Self {
+        self.estimating = on;
+        self
+    }
+
+    /// Whether the film estimates its error ([`Film::estimating`]).
+    pub fn is_estimating(&self) -> bool {
+        self.estimating
     }
 
     /// Width in pixels.
@@ -189,7 +209,7 @@ impl Film {
         let half = (self.next % 2) as usize;
         self.counts[half] += 1;
         self.next += 1;
-        let kernel = Kernel::of(self.counts);
+        let kernel = Kernel::of(self.counts, self.estimating);
         let [even, odd] = &mut self.sums;
         let (mine, other) = if half == 0 {
             (even, &*odd)
@@ -217,7 +237,7 @@ impl Film {
 
     /// The image-wide sums of the error estimate, as [`Film::add_pass`] returns them.
     pub fn moments(&self) -> Moments {
-        let kernel = Kernel::of(self.counts);
+        let kernel = Kernel::of(self.counts, self.estimating);
         let parts: Vec<[f64; 2]> = self.sums[0]
             .par_chunks(CHUNK)
             .zip(self.sums[1].par_chunks(CHUNK))
@@ -234,6 +254,9 @@ impl Film {
                 "a film of {} x {} cannot be added to one of {} x {}",
                 other.width, other.height, self.width, self.height
             ));
+        }
+        if other.estimating != self.estimating {
+            return Err("a film of independent halves and one of a whole pattern are not parts of one render".into());
         }
         for (mine, theirs) in self.sums.iter_mut().zip(&other.sums) {
             for (a, b) in mine.iter_mut().zip(theirs) {
@@ -272,7 +295,7 @@ impl Film {
     /// Each pixel's own estimate of its error (the same estimate from one pixel: noisy, but
     /// its square is unbiased), row-major; empty until each half holds a pass.
     pub fn pixel_errors(&self) -> Vec<f32> {
-        let kernel = Kernel::of(self.counts);
+        let kernel = Kernel::of(self.counts, self.estimating);
         if kernel.error_ratio.is_none() {
             return Vec::new();
         }
@@ -322,10 +345,12 @@ struct Kernel {
 }
 
 impl Kernel {
-    fn of(counts: [u32; 2]) -> Self {
+    /// The kernel of halves of `counts` passes, estimating the error only if `estimating`.
+    fn of(counts: [u32; 2], estimating: bool) -> Self {
         let [ne, no] = counts.map(f64::from);
         // Var(even - odd) = s2/ne + s2/no; Var(mean of all) = s2/(ne + no).
-        let error_ratio = (!counts.contains(&0)).then(|| (1.0 / (ne + no)) / (1.0 / ne + 1.0 / no));
+        let error_ratio =
+            (estimating && !counts.contains(&0)).then(|| (1.0 / (ne + no)) / (1.0 / ne + 1.0 / no));
         Self {
             inv_counts: [1.0 / ne.max(1.0), 1.0 / no.max(1.0)],
             inv_total: 1.0 / (ne + no).max(1.0),
@@ -471,6 +496,27 @@ mod tests {
             })
             .count();
         assert!(differ > 0, "f64 sums would have differed somewhere");
+    }
+
+    #[test]
+    fn a_film_of_a_whole_pattern_resolves_alike_and_estimates_nothing() {
+        // The same passes into a film of halves and one of a whole pattern: the same sums
+        // and image; the first estimates its error, the other has none, not even per
+        // pixel, and the two are not parts of one render.
+        let pass = |k: u32| [Rgb::splat(k as f32), Rgb::splat(1.0 + (k % 3) as f32)];
+        let mut split = Film::new(2, 1).unwrap();
+        let mut whole = Film::new(2, 1).unwrap().estimating(false);
+        for k in 0..6 {
+            split.add_pass(&pass(k));
+            assert_eq!(whole.add_pass(&pass(k)).estimated_rmse(), None);
+        }
+        assert_eq!(split.resolve(), whole.resolve());
+        assert_eq!(split.rms_luminance(), whole.rms_luminance());
+        assert!(split.estimated_rmse().is_some() && !split.pixel_errors().is_empty());
+        assert_eq!(whole.estimated_rmse(), None);
+        assert!(whole.pixel_errors().is_empty());
+        assert!(!whole.is_estimating() && split.is_estimating());
+        assert!(split.absorb(&whole).is_err() && whole.absorb(&split).is_err());
     }
 
     #[test]

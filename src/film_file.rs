@@ -268,7 +268,8 @@ fn read_checked(path: &Path) -> Result<(Header, Film), String> {
         return Err("damaged or edited: its SHA-256 does not match its contents".into());
     }
     let next = header.passes.last().map_or(0, |r| r[1]);
-    let film = Film::from_sums((p.width, p.height), sums, header.half_passes(), next)?;
+    let film = Film::from_sums((p.width, p.height), sums, header.half_passes(), next)?
+        .estimating(p.settings.error_estimate);
     Ok((header, film))
 }
 

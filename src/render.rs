@@ -163,7 +163,10 @@ impl RenderSession {
     pub fn from_pass(scene: Scene, bvh: Arc<Bvh>, first: u32) -> Result<Self, String> {
         let s = scene.settings;
         RenderSettings::check_size(s.width, s.height)?;
-        let film = Film::starting_at(s.width, s.height, first)?;
+        if s.adaptive && !s.error_estimate {
+            return Err("adaptive sampling plans by the error estimate, which error_estimate = false turns off".into());
+        }
+        let film = Film::starting_at(s.width, s.height, first)?.estimating(s.error_estimate);
         let mut pass_buffer = Vec::new();
         pass_buffer
             .try_reserve_exact(film.width() as usize * film.height() as usize)
@@ -175,7 +178,11 @@ impl RenderSession {
             .transpose()?;
         Ok(Self {
             adaptive,
-            sampler: SamplerSetup::new(s.sampler, s.samples, s.seed).isolating(s.isolate),
+            sampler: match s.error_estimate {
+                true => SamplerSetup::new(s.sampler, s.samples, s.seed),
+                false => SamplerSetup::whole(s.sampler, s.samples, s.seed),
+            }
+            .isolating(s.isolate),
             sample_time: scene.camera.has_motion() && scene.has_motion(),
             scene,
             bvh,

@@ -55,6 +55,16 @@ pub struct Settings {
     /// in a share of the passes that follows its noise. (Absent from older snapshots.)
     #[serde(default)]
     pub adaptive: bool,
+    /// Whether the passes split into independent halves that estimate the error (the
+    /// default); off, they follow one pattern of the whole target: less error at edges,
+    /// no estimate, so neither adaptive sampling nor an error goal. (Absent from older
+    /// snapshots: on.)
+    #[serde(default = "on")]
+    pub error_estimate: bool,
+}
+
+fn on() -> bool {
+    true
 }
 
 /// The [`Settings::noise_from`] that renders every effect.
@@ -85,6 +95,7 @@ impl Settings {
             error_goal_percent: 0.0,
             noise_from: all_effects(),
             adaptive: s.adaptive,
+            error_estimate: s.error_estimate,
         }
     }
 
@@ -127,13 +138,18 @@ impl Settings {
             aperture: Bound::LENGTH.clamp(self.aperture, base.aperture),
             focus_distance: Bound::FOCUS.clamp(self.focus_distance, base.focus_distance),
             shutter_length: Bound::LENGTH.clamp(self.shutter_length, base.shutter_length),
-            error_goal_percent: Bound::ERROR_GOAL.clamp(self.error_goal_percent, 0.0),
+            // Both read the estimate: without one, they are off.
+            error_goal_percent: match self.error_estimate {
+                true => Bound::ERROR_GOAL.clamp(self.error_goal_percent, 0.0),
+                false => 0.0,
+            },
             noise_from: if Effect::from_name(&self.noise_from).is_some() {
                 self.noise_from.clone()
             } else {
                 all_effects()
             },
-            adaptive: self.adaptive,
+            adaptive: self.adaptive && self.error_estimate,
+            error_estimate: self.error_estimate,
         }
     }
 
@@ -185,6 +201,16 @@ impl Settings {
         Bound::FOCUS.check(self.focus_distance, "focus_distance")?;
         Bound::LENGTH.check(self.shutter_length, "shutter_length")?;
         Bound::ERROR_GOAL.check(self.error_goal_percent, "error_goal_percent")?;
+        if !self.error_estimate && (self.adaptive || self.error_goal_percent > 0.0) {
+            return Err(format!(
+                "error_estimate: false leaves nothing to read for {}",
+                if self.adaptive {
+                    "adaptive sampling (adaptive: true)"
+                } else {
+                    "the error goal (error_goal_percent)"
+                }
+            ));
+        }
         if self.noise_from != ALL_EFFECTS && Effect::from_name(&self.noise_from).is_none() {
             let names: Vec<&str> = Effect::ALL.iter().map(|(_, n)| *n).collect();
             return Err(format!(
@@ -233,6 +259,7 @@ impl Settings {
             max_depth: s.max_depth,
             seed: s.seed,
             adaptive: s.adaptive,
+            error_estimate: s.error_estimate,
             ..base.settings
         };
         for (m, spread) in scene.materials.iter_mut().zip(&s.spreads) {
@@ -313,6 +340,11 @@ impl Settings {
                 self.adaptive
             } else {
                 new.adaptive
+            },
+            error_estimate: if old.error_estimate == new.error_estimate {
+                self.error_estimate
+            } else {
+                new.error_estimate
             },
             spreads: Self::by_name(
                 (&old_base.material_names, &new_base.material_names),
@@ -431,6 +463,37 @@ material = "chrome"
         assert!(bad(|s| s.spreads.push(0.1)).contains("are for 2 material(s)"));
         assert!(bad(|s| s.focus_distance = 0.0).starts_with("focus_distance"));
         assert!(bad(|s| s.resolution_scale = 0.3).starts_with("resolution_scale"));
+        let adaptive = bad(|s| (s.error_estimate, s.adaptive) = (false, true));
+        assert!(adaptive.contains("adaptive sampling"), "{adaptive}");
+        let goal = bad(|s| (s.error_estimate, s.error_goal_percent) = (false, 1.0));
+        assert!(goal.contains("error goal"), "{goal}");
+    }
+
+    #[test]
+    fn without_an_estimate_adaptive_sampling_and_the_error_goal_clamp_off() {
+        // The previewer's checkboxes can hold any combination; what renders is consistent.
+        let base = scene(SRC);
+        let mut s = Settings::from_scene(&base);
+        (s.adaptive, s.error_goal_percent) = (true, 2.0);
+        let on = s.clamped(&base);
+        assert_eq!((on.adaptive, on.error_goal_percent), (true, 2.0));
+        s.error_estimate = false;
+        let off = s.clamped(&base);
+        assert_eq!((off.adaptive, off.error_goal_percent), (false, 0.0));
+        let scene = s.apply(&base);
+        assert!(!scene.settings.error_estimate && !scene.settings.adaptive);
+        assert!(
+            Settings::from_scene(&base).restart_needed(&off),
+            "a new pattern"
+        );
+        // A snapshot of an older penumbra has no such field: it estimated.
+        let mut json = serde_json::to_value(Settings::from_scene(&base)).unwrap();
+        json.as_object_mut().unwrap().remove("error_estimate");
+        assert!(
+            serde_json::from_value::<Settings>(json)
+                .unwrap()
+                .error_estimate
+        );
     }
 
     #[test]

@@ -34,13 +34,18 @@ fn files(d: &Path) -> Vec<String> {
 /// Least-squares log-log slope of the root mean square RMSE over seeds against samples,
 /// for one sampler, from the CSV's own columns.
 fn slope(csv: &str, sampler: &str) -> f64 {
+    slope_of(csv, ("sampler", sampler))
+}
+
+/// [`slope`] of the rows whose `column` holds `value`.
+fn slope_of(csv: &str, (column, value): (&str, &str)) -> f64 {
     let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
-    let (s, n, e) = (col("sampler"), col("samples"), col("rmse"));
+    let (s, n, e) = (col(column), col("samples"), col("rmse"));
     let mut by_count: std::collections::BTreeMap<u32, Vec<f64>> = Default::default();
     for line in csv.lines().skip(1) {
         let f: Vec<&str> = line.split(',').collect();
-        if f[s] == sampler {
+        if f[s] == value {
             let rmse: f64 = f[e].parse().unwrap();
             by_count
                 .entry(f[n].parse().unwrap())
@@ -54,6 +59,35 @@ fn slope(csv: &str, sampler: &str) -> f64 {
         .map(|(&n, sq)| (n as f64, (sq.iter().sum::<f64>() / sq.len() as f64).sqrt()))
         .unzip();
     common::log_log_slope(&xs, &ys)
+}
+
+/// The CSV of `penumbra chart edges.toml --compare COMPARE` up to `max` samples, `seeds`
+/// seeds each, rendered in a fresh folder named by `tag`.
+fn compare_csv(tag: &str, compare: &str, (max, seeds): (u32, u32)) -> String {
+    let d = setup(tag);
+    let (max, seeds) = (max.to_string(), seeds.to_string());
+    let args = [
+        "edges.toml",
+        "--compare",
+        compare,
+        "--max-samples",
+        &max,
+        "--seeds",
+        &seeds,
+        "--csv",
+        "c.csv",
+    ];
+    let (out, err) = chart(&args, &d);
+    assert!(out.status.success(), "{err}");
+    std::fs::read_to_string(d.join("c.csv")).unwrap()
+}
+
+/// The CSV's rows past its header, split into fields.
+fn csv_rows(csv: &str) -> Vec<Vec<&str>> {
+    csv.lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect()
 }
 
 #[test]
@@ -210,26 +244,8 @@ fn bad_flags_and_outputs_are_refused_before_any_work() {
 
 #[test]
 fn compare_charts_one_curve_per_ray_budget() {
-    let d = setup("compare");
-    let args = [
-        "edges.toml",
-        "--compare",
-        "shadow-rays",
-        "--max-samples",
-        "8",
-        "--seeds",
-        "2",
-        "--csv",
-        "c.csv",
-    ];
-    let (out, err) = chart(&args, &d);
-    assert!(out.status.success(), "{err}");
-    let csv = std::fs::read_to_string(d.join("c.csv")).unwrap();
-    let rows: Vec<Vec<&str>> = csv
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').collect())
-        .collect();
+    let csv = compare_csv("compare", "shadow-rays", (8, 2));
+    let rows = csv_rows(&csv);
     assert_eq!(
         rows.len(),
         3 * 4 * 2,
@@ -251,15 +267,10 @@ fn compare_charts_one_curve_per_ray_budget() {
 
     // The paper's light sampling against the cone: the same rays, more noise in the
     // penumbra (half its points lie on the light's far side, the rest unevenly).
-    let mut args = args.to_vec();
-    args[2] = "light-sampling";
-    let (out, err) = chart(&args, &d);
-    assert!(out.status.success(), "{err}");
-    let csv = std::fs::read_to_string(d.join("c.csv")).unwrap();
+    let csv = compare_csv("light-sampling", "light-sampling", (8, 2));
+    let lit = csv_rows(&csv);
     let rmse = |setting: &str| -> f64 {
-        csv.lines()
-            .skip(1)
-            .map(|l| l.split(',').collect::<Vec<_>>())
+        lit.iter()
             .filter(|r| r[0] == setting && r[2] == "8")
             .map(|r| r[6].parse::<f64>().unwrap())
             .sum()
@@ -274,25 +285,10 @@ fn compare_charts_one_curve_per_ray_budget() {
 #[test]
 fn compare_adaptive_charts_every_pixel_against_adaptive_sampling() {
     // 32 passes: the 8 of the warm-up alike, then adaptive sampling traces fewer rays.
-    let d = setup("adaptive");
-    let args = [
-        "edges.toml",
-        "--compare",
-        "adaptive",
-        "--max-samples",
-        "32",
-        "--seeds",
-        "1",
-        "--csv",
-        "c.csv",
-    ];
-    let (out, err) = chart(&args, &d);
-    assert!(out.status.success(), "{err}");
-    let csv = std::fs::read_to_string(d.join("c.csv")).unwrap();
+    let csv = compare_csv("adaptive", "adaptive", (32, 1));
+    let rows = csv_rows(&csv);
     let rays = |setting: &str, samples: &str| -> u64 {
-        csv.lines()
-            .skip(1)
-            .map(|l| l.split(',').collect::<Vec<_>>())
+        rows.iter()
             .filter(|r| r[0] == setting && r[2] == samples)
             .map(|r| r[5].parse::<u64>().unwrap())
             .sum()
@@ -308,4 +304,38 @@ fn compare_adaptive_charts_every_pixel_against_adaptive_sampling() {
         adaptive < all * 9 / 10,
         "{adaptive} rays adaptively, {all} for every pixel"
     );
+}
+
+#[test]
+fn one_whole_pattern_has_less_error_than_independent_halves_and_no_estimate() {
+    // The edge scene at 64 passes, 6 seeds: one pattern of 8 x 8 strata against two
+    // halves of 8 x 4. Where strata meet an edge the variance falls as m^-1.5 with m
+    // strata, so the halves' RMSE is 2^0.25 = 1.19 times the whole set's (1.20 measured);
+    // 1.1 is required. Both are unbiased, so both keep falling: a biased one would level
+    // off at its bias and its slope flatten past -0.5.
+    let csv = compare_csv("whole", "error-estimate", (64, 6));
+    let rows = csv_rows(&csv);
+    let rmse_at = |setting: &str, samples: &str| -> f64 {
+        let sq: Vec<f64> = rows
+            .iter()
+            .filter(|r| r[0] == setting && r[2] == samples)
+            .map(|r| r[6].parse::<f64>().unwrap().powi(2))
+            .collect();
+        (sq.iter().sum::<f64>() / sq.len() as f64).sqrt()
+    };
+    let (split, whole) = (
+        rmse_at("error_estimate=true", "64"),
+        rmse_at("error_estimate=false", "64"),
+    );
+    assert!(split > 1.1 * whole, "halves {split:.3e}, whole {whole:.3e}");
+    let whole_slope = slope_of(&csv, ("setting", "error_estimate=false"));
+    assert!(whole_slope < -0.55, "slope {whole_slope}");
+    for r in &rows {
+        let (whole, one_pass) = (r[0] == "error_estimate=false", r[2] == "1");
+        assert_eq!(
+            r[8].is_empty(),
+            whole || one_pass,
+            "estimate column of {r:?}"
+        );
+    }
 }

@@ -173,18 +173,76 @@ fn adaptive_sampling_from_the_flag_skips_pixels_and_is_recorded() {
         "{later} camera rays in the 16 adaptive passes"
     );
     assert_eq!(stats["camera_rays"], 8 * 192 + later);
-    let decoder = png::Decoder::new(std::io::BufReader::new(
-        std::fs::File::open(d.join("out.png")).unwrap(),
-    ));
-    let reader = decoder.read_info().unwrap();
-    let settings = reader
-        .info()
-        .uncompressed_latin1_text
-        .iter()
-        .find(|t| t.keyword == "penumbra.settings")
-        .map(|t| t.text.clone())
-        .unwrap();
+    let settings = png_settings(&d.join("out.png"));
     assert!(settings.contains("\"adaptive\":true"), "{settings}");
+}
+
+/// The settings a PNG that penumbra wrote records.
+fn png_settings(path: &Path) -> String {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let reader = decoder.read_info().unwrap();
+    let text = &reader.info().uncompressed_latin1_text;
+    let settings = text.iter().find(|t| t.keyword == "penumbra.settings");
+    settings.map(|t| t.text.clone()).unwrap()
+}
+
+#[test]
+fn without_an_estimate_the_render_reports_none_and_refuses_adaptive_sampling() {
+    let (out, d, err) = run(
+        "no-estimate",
+        SCENE,
+        &["--no-estimate", "--stats-json", "s.json"],
+    );
+    assert!(out.status.success(), "{err}");
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("s.json")).unwrap()).unwrap();
+    assert!(stats["estimated_rmse"].is_null(), "{stats}");
+    assert!(stats["history"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|p| p["estimated_rmse"].is_null()));
+    let settings = png_settings(&d.join("out.png"));
+    assert!(settings.contains("\"error_estimate\":false"), "{settings}");
+    // The snapshot's settings reproduce it: the same pattern, so the same image.
+    let again = penumbra(
+        &[
+            "render",
+            "scene.toml",
+            "-o",
+            "again.png",
+            "--settings-from",
+            "out.png",
+        ],
+        &d,
+    );
+    assert!(again.status.success());
+    let pixels = |f: &Path| image::open(f).unwrap().to_rgb8().into_raw();
+    assert_eq!(pixels(&d.join("again.png")), pixels(&d.join("out.png")));
+    let (_, split, _) = run("estimate", SCENE, &[]);
+    assert_ne!(
+        pixels(&split.join("out.png")),
+        pixels(&d.join("out.png")),
+        "halves and a whole pattern place their samples apart"
+    );
+    refused(
+        "no-estimate-adaptive",
+        &SCENE.replace("[render]\n", "[render]\nadaptive = true\n"),
+        &["--no-estimate"],
+        "--no-estimate: the scene samples adaptively (render.adaptive = true), and adaptive sampling plans by the error estimate",
+    );
+    refused(
+        "adaptive-no-estimate",
+        &SCENE.replace("[render]\n", "[render]\nerror_estimate = false\n"),
+        &["--adaptive"],
+        "--adaptive: the scene sets render.error_estimate = false",
+    );
+    refused(
+        "both-flags",
+        SCENE,
+        &["--adaptive", "--no-estimate"],
+        "cannot be used with",
+    );
 }
 
 #[test]

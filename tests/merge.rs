@@ -278,6 +278,20 @@ fn overlapping_foreign_and_damaged_parts_are_refused() {
     part(&d, "12..21", "q.pfilm", &["--adaptive"]);
     let merged = ok(&["merge", "q.pfilm", "p.pfilm", "-o", "adaptive.png"], &d);
     assert!(merged.contains("all 21 passes"), "{merged}");
+    // So is the pattern: parts of one whole pattern merge, and estimate nothing.
+    part(&d, "8..12", "x.pfilm", &["--no-estimate"]);
+    refused(
+        &["a.pfilm", "x.pfilm"],
+        &d,
+        "x.pfilm: cannot be merged: its settings differ from the first part's (error_estimate false)",
+    );
+    part(&d, "0..12", "p.pfilm", &["--no-estimate"]);
+    part(&d, "12..21", "q.pfilm", &["--no-estimate"]);
+    let merged = ok(&["merge", "q.pfilm", "p.pfilm", "-o", "whole.png"], &d);
+    assert!(merged.contains("all 21 passes"), "{merged}");
+    assert!(!merged.contains("estimated RMSE"), "{merged}");
+    let halves = ok(&["merge", "a.pfilm", "c.pfilm", "-o", "m.png"], &d);
+    assert!(halves.contains("estimated RMSE"), "{halves}");
     // Another scene: the same file edited between the parts.
     let edited = SCENE.replace("intensity = 40", "intensity = 41");
     std::fs::write(d.join("scene.toml"), edited).unwrap();

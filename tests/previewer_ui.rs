@@ -4,7 +4,7 @@
 #![cfg(feature = "gui")]
 
 use egui::accesskit::Role;
-use egui_kittest::kittest::Queryable;
+use egui_kittest::kittest::{NodeT, Queryable};
 use egui_kittest::Harness;
 use penumbra::app::Previewer;
 use std::path::Path;
@@ -657,6 +657,35 @@ fn the_adaptive_checkbox_restarts_and_the_status_counts_samples_per_pixel() {
     let per_pixel = frame.stats.rays.camera as f64 / (64.0 * 48.0);
     assert!((8.0..24.0).contains(&per_pixel), "{per_pixel}");
     h.get_by_label_contains(&format!("· {per_pixel:.1} samples/pixel (adaptive)"));
+}
+
+#[test]
+fn unticking_the_error_estimate_restarts_without_one_and_turns_adaptive_off() {
+    let path = scene_file("estimate", SCENE);
+    let mut h = harness(&path);
+    step_until(&mut h, |a| a.frame().is_some_and(|f| f.stats.passes == 6));
+    h.get_by_label_contains("· est. RMSE");
+    h.get_by_label("Adaptive sampling").click();
+    h.step();
+    assert!(h.state().settings.adaptive);
+    let generation = h.state().generation();
+    h.get_by_label("Error estimate").click();
+    h.step();
+    let s = &h.state().settings;
+    assert!(
+        !s.error_estimate && !s.adaptive,
+        "adaptive sampling goes with it"
+    );
+    assert_eq!(h.state().generation(), generation + 1, "a restart");
+    step_until(&mut h, |a| {
+        a.frame()
+            .is_some_and(|f| f.generation == generation + 1 && f.stats.passes == 6)
+    });
+    assert_eq!(h.state().frame().unwrap().estimated_rmse, None);
+    h.get_by_label_contains("· no error estimate");
+    assert!(h.query_by_label_contains("est. RMSE").is_none());
+    let adaptive = h.get_by_label("Adaptive sampling");
+    assert!(adaptive.accesskit_node().is_disabled(), "greyed out");
 }
 
 #[test]

@@ -13,8 +13,9 @@ the same reflectance, `sphere` shapes with `area` emitters of radiance intensity
 (penumbra's sphere lights), a `perspective` sensor with the same vertical field of view
 (and, with --dof, a `thinlens` one with the same aperture radius and focus distance), the
 `direct` integrator and the `stratified` sampler (penumbra: jittered). Each renderer is
-measured against its own 4096-sample reference (penumbra twice: rendering every pixel
-in every pass, and with `--adaptive`, where the counts are passes) at a series of sample counts, three seeds
+measured against its own 4096-sample reference (penumbra three times: rendering every pixel
+in every pass, with `--adaptive`, where the counts are passes, and with `--no-estimate`,
+one pattern over all passes) at a series of sample counts, three seeds
 each, 256 x 192, both cores; the time to reach the target relative RMSE (RMSE over the
 reference's RMS luminance) is read off the fitted error-against-time line. The difference
 of the two references shows that the scenes agree. Mitsuba's times are of renders after a
@@ -89,10 +90,13 @@ def rel_rmse(img, ref):
     return math.sqrt(float(np.mean(luminance(img - ref) ** 2))) / scale
 
 
-def run_penumbra(work, dof, samples, seed, adaptive=False):
+PENUMBRA_FLAGS = {"penumbra": [], "adaptive": ["--adaptive"], "whole": ["--no-estimate"]}
+
+
+def run_penumbra(work, dof, samples, seed, curve="penumbra"):
     toml, pfm, stats = (os.path.join(work, f) for f in ("s.toml", "s.pfm", "s.json"))
     penumbra_scene(toml, dof, samples, seed)
-    flags = ["--adaptive"] if adaptive else []
+    flags = PENUMBRA_FLAGS[curve]
     subprocess.run(["target/release/penumbra", "render", toml, "-o", pfm, "--stats-json", stats] + flags,
                    check=True, capture_output=True)
     return read_pfm(pfm), json.load(open(stats))["seconds"]
@@ -136,14 +140,13 @@ def main():
     run_mitsuba(mi, dr, scene, 16, 0)  # compiles the kernels
     ref_m, _ = run_mitsuba(mi, dr, scene, 4096, 1000)
     ref_p, _ = run_penumbra(work, args.dof, 4096, 1000)
-    curves = {"penumbra": [], "adaptive": [], "mitsuba": []}
+    curves = {name: [] for name in list(PENUMBRA_FLAGS) + ["mitsuba"]}
     # Squares: Mitsuba's stratified sampler rounds a count up to one.
     for samples in (16, 36, 64, 144, 256, 576):
         for seed in (1, 2, 3):
-            img, secs = run_penumbra(work, args.dof, samples, seed)
-            curves["penumbra"].append((secs, rel_rmse(img, ref_p), samples))
-            img, secs = run_penumbra(work, args.dof, samples, seed, adaptive=True)
-            curves["adaptive"].append((secs, rel_rmse(img, ref_p), samples))
+            for name in PENUMBRA_FLAGS:
+                img, secs = run_penumbra(work, args.dof, samples, seed, name)
+                curves[name].append((secs, rel_rmse(img, ref_p), samples))
             img, secs = run_mitsuba(mi, dr, scene, samples, seed)
             curves["mitsuba"].append((secs, rel_rmse(img, ref_m), samples))
     cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "?")
@@ -155,7 +158,7 @@ def main():
         at576 = [p for p in pts if p[2] == 576]
         print(f"{name:9} time to {100 * args.target:.1f}%: {times[name]:.3f} s (slope {slope:.2f}); "
               f"at 576 spp {np.mean([p[0] for p in at576]):.3f} s, {100 * np.mean([p[1] for p in at576]):.3f}%")
-    for name in ("penumbra", "adaptive"):
+    for name in PENUMBRA_FLAGS:
         print(f"ratio (Mitsuba's time / {name}'s): {times['mitsuba'] / times[name]:.2f}x")
 
 

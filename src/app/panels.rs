@@ -146,7 +146,15 @@ pub fn controls(
             .text("Samples per pixel"),
     );
     reset(ui, r, &mut settings.samples, file.samples);
-    ui.horizontal(|ui| {
+    ui.checkbox(&mut settings.error_estimate, "Error estimate")
+        .on_hover_text("Even and odd passes follow independent patterns, whose difference estimates the error (shown, charted, and read by the error goal and adaptive sampling). Off: every pass follows one pattern of the whole target, less noise at edges for the same samples, and no estimate");
+    if !settings.error_estimate {
+        // Both read the estimate; unticked here, not just clamped off, so they show off.
+        settings.adaptive = false;
+        settings.error_goal_percent = 0.0;
+    }
+    let estimating = settings.error_estimate;
+    ui.add_enabled_ui(estimating, |ui| ui.horizontal(|ui| {
         let label = ui.label("Stop at est. error (%)");
         let r = ui
             .add(
@@ -160,7 +168,7 @@ pub fn controls(
             .labelled_by(label.id)
             .on_hover_text("Render until the estimated relative error is this low (or the target is reached); 0 = off");
         reset(ui, r, &mut settings.error_goal_percent, 0.0);
-    });
+    }));
     ComboBox::from_label("Noise from")
         .selected_text(settings.noise_from.clone())
         .show_ui(ui, |ui| {
@@ -179,7 +187,7 @@ pub fn controls(
                 ui.selectable_value(&mut settings.sampler, name.to_string(), name);
             }
         });
-    ui.checkbox(&mut settings.adaptive, "Adaptive sampling")
+    ui.add_enabled(estimating, egui::Checkbox::new(&mut settings.adaptive, "Adaptive sampling"))
         .on_hover_text("After the first 8 passes, each pixel renders in a share of the passes that follows its noise (at least 1 in 16), weighted so the image stays unbiased; the target then counts passes");
     ui.horizontal(|ui| {
         let label = ui.label("Seed");

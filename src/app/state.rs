@@ -1070,12 +1070,17 @@ impl Previewer {
                 "{name}paused: the image shows the settings before the last change"
             ));
         }
-        let rmse = frame.estimated_rmse.map_or(String::new(), |e| {
-            let relative = frame
-                .relative_error
-                .map_or(String::new(), |r| format!(" ({:.2}%)", 100.0 * r));
-            format!(" · est. RMSE {e:.4}{relative}")
-        });
+        let rmse = match frame.estimated_rmse {
+            Some(e) => {
+                let relative = frame
+                    .relative_error
+                    .map_or(String::new(), |r| format!(" ({:.2}%)", 100.0 * r));
+                format!(" · est. RMSE {e:.4}{relative}")
+            }
+            // Two passes make an estimate, unless the passes follow one whole pattern.
+            None if frame.stats.passes >= 2 && !frame.preview => " · no error estimate".into(),
+            None => String::new(),
+        };
         let goal = frame.error_goal.map_or(String::new(), |(g, reached)| {
             let when = reached.map_or("not yet".to_string(), |t| {
                 format!("reached after {:.1} s", t.as_secs_f64())

@@ -12,7 +12,13 @@
 //! independent estimates, which the film's error estimate needs (with one pattern for
 //! all passes the halves are correlated, and the estimate came out 1.7 to 6 times the
 //! true error for jittered, Poisson and Sobol samples; `tests/estimate.rs`). A target of
-//! 16 jittered samples is two interleaved sets of 8 (3 x 3 strata, 8 of them used).
+//! 16 jittered samples is two interleaved sets of 8 (4 x 2 strata each).
+//!
+//! That independence has a price: two stratified sets of `n/2` integrate an edge worse
+//! than one of `n` (with `m` strata the variance at an edge falls as `m^-1.5`, so two
+//! halves hold about 1.4 times the variance of one whole set). A render that needs no
+//! estimate can have every pass follow one pattern of the whole target instead
+//! ([`SamplerSetup::whole`], `[render] error_estimate = false`).
 
 pub mod poisson;
 pub mod rng;
@@ -106,23 +112,23 @@ impl Effect {
     }
 }
 
-/// What every pixel's sampler shares: the kind and each half's pattern.
+/// What every pixel's sampler shares: the kind and the patterns the passes follow.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SamplerSetup {
     kind: SamplerKind,
-    /// The even passes' pattern, then the odd passes'.
-    halves: [Half; 2],
+    /// The even passes' pattern, then the odd passes'; or one that every pass follows.
+    shares: Box<[Share]>,
     /// Where set, every other effect's dimensions are frozen (see [`Self::isolating`]).
     isolate: Option<Effect>,
     seed: u64,
 }
 
-/// The pattern one half of the passes follows.
+/// The pattern one share of the passes follows: the even or the odd half, or all of them.
 #[derive(Clone, Debug, PartialEq)]
-struct Half {
+struct Share {
     /// The stratification grid of [`grid`], `[long, short]` cells, lying along x (`long`
     /// columns), then along y, with what a point in a cell needs of it worked out once. A
-    /// set is `long * short` of the half's passes.
+    /// set is `long * short` of the share's passes.
     layouts: [Layout; 2],
     /// How each dimension deals a set's passes to its strata: the grid's cells, or the
     /// Poisson-disk pattern's points.
@@ -132,7 +138,7 @@ struct Half {
     seed: u64,
 }
 
-impl Half {
+impl Share {
     fn new(kind: SamplerKind, samples: u64, seed: u64) -> Self {
         let pattern = (kind == SamplerKind::Poisson).then(|| {
             let n = samples.min(poisson::MAX_POINTS as u64) as usize;
@@ -155,13 +161,13 @@ impl Half {
         }
     }
 
-    /// The keys of pixel `pixel` (row-major) and of its pass `index` of this half.
+    /// The keys of pixel `pixel` (row-major) and of its pass `index` of this share.
     fn keys(&self, pixel: u64, index: u32) -> [u64; 2] {
         let pixel_key = hash_with(self.seed, pixel);
         [pixel_key, hash_dim(pixel_key, index as u64)]
     }
 
-    /// Passes of the half in one set of its pattern.
+    /// Passes of the share in one set of its pattern.
     fn set_size(&self) -> u32 {
         self.deal.size()
     }
@@ -203,7 +209,7 @@ impl Shuffle {
         for r in 0..TABLE_ROWS {
             row.clear();
             row.extend(0..cells as u16);
-            // Fisher-Yates, from the half's seed; `j` by multiply and shift (Lemire), as a
+            // Fisher-Yates, from the share's seed; `j` by multiply and shift (Lemire), as a
             // 1024-cell table takes a million of them.
             let key = hash_with(seed ^ 0x5eed_7ab1e, r as u64);
             for i in (1..n).rev() {
@@ -329,17 +335,44 @@ fn grid(n: u32) -> [u32; 2] {
 }
 
 impl SamplerSetup {
-    /// A setup for `samples` samples per pixel (at least 1): `ceil(samples / 2)` for the
-    /// even passes, the rest (at least 1) for the odd ones.
+    /// A setup for `samples` samples per pixel (at least 1) in two halves: a pattern of
+    /// `ceil(samples / 2)` for the even passes, one of the rest (at least 1) for the odd
+    /// ones, each with a seed of its own, so that the film's error estimate holds.
     pub fn new(kind: SamplerKind, samples: u32, seed: u64) -> Self {
         let samples = samples.max(1) as u64;
-        let half = |h: u64| Half::new(kind, ((samples + 1 - h) / 2).max(1), hash_with(seed, h));
+        let half = |h: u64| Share::new(kind, ((samples + 1 - h) / 2).max(1), hash_with(seed, h));
+        Self::of(kind, [half(0), half(1)].into(), seed)
+    }
+
+    /// A setup for `samples` samples per pixel (at least 1) in one pattern that every pass
+    /// follows: stratified over the whole target, but its halves are not independent, so
+    /// the film's error estimate does not hold (see the module's notes).
+    pub fn whole(kind: SamplerKind, samples: u32, seed: u64) -> Self {
+        let share = Share::new(kind, samples.max(1) as u64, hash_with(seed, 0));
+        Self::of(kind, [share].into(), seed)
+    }
+
+    fn of(kind: SamplerKind, shares: Box<[Share]>, seed: u64) -> Self {
         Self {
             kind,
-            halves: [half(0), half(1)],
+            shares,
             isolate: None,
             seed,
         }
+    }
+
+    /// Whether the passes follow two independent halves (made by [`Self::new`]).
+    pub fn is_split(&self) -> bool {
+        self.shares.len() == 2
+    }
+
+    /// The share pass `pass` belongs to, and its index among that share's passes.
+    #[inline]
+    fn share_of(&self, pass: u32) -> (&Share, u32) {
+        // 1 with two shares, 0 with one: a mask and a shift, where a division by the
+        // count of shares cost a slow integer division per pixel.
+        let split = self.shares.len() as u32 - 1;
+        (&self.shares[(pass & split) as usize], pass >> split)
     }
 
     /// This setup with every effect's dimensions but `effect`'s frozen: each pixel keeps
@@ -356,18 +389,17 @@ impl SamplerSetup {
     /// dimension, so the passes a pixel renders are no particular strata of its pattern,
     /// and without making the pixel's sampler, which a skipped pixel does not need.
     pub fn roulette(&self, pixel: u64, pass: u32) -> f32 {
-        let half = &self.halves[(pass % 2) as usize];
-        unit_f32(hash_dim(half.keys(pixel, pass / 2)[1], ROULETTE_DIM))
+        let (share, index) = self.share_of(pass);
+        unit_f32(hash_dim(share.keys(pixel, index)[1], ROULETTE_DIM))
     }
 
     /// The sampler of one pixel (row-major index) in one pass.
     pub fn pixel(&self, pixel: u64, pass: u32) -> PixelSampler<'_> {
-        let half = &self.halves[(pass % 2) as usize];
-        let index = pass / 2;
-        let [pixel_key, sample_key] = half.keys(pixel, index);
+        let (share, index) = self.share_of(pass);
+        let [pixel_key, sample_key] = share.keys(pixel, index);
         // Which set of passes this one belongs to, and its place in it, once per pixel
         // rather than per dimension (integer division is slow).
-        let set_size = half.set_size();
+        let set_size = share.set_size();
         let set = index / set_size;
         // The key of the set's permutations (and Poisson shifts), once per pixel and pass
         // rather than per dimension; jittered and Poisson sets keyed apart. A murmur hash,
@@ -384,7 +416,7 @@ impl SamplerSetup {
                 Some(_) => hash_with(self.seed ^ 0xF0F0_F0F0, pixel),
                 None => 0,
             },
-            half,
+            share,
             pixel_key,
             sample_key,
             set_key: hash_with(pixel_key, ((set as u64) << 32) | tag),
@@ -399,14 +431,14 @@ impl SamplerSetup {
 pub struct PixelSampler<'a> {
     kind: SamplerKind,
     isolate: Option<Effect>,
-    /// Keys the frozen points: the pixel's, the same in every pass and half.
+    /// Keys the frozen points: the pixel's, the same in every pass and share.
     frozen_key: u64,
-    half: &'a Half,
+    share: &'a Share,
     pixel_key: u64,
     sample_key: u64,
     /// Keys the permutations of the set of passes this one belongs to.
     set_key: u64,
-    /// The pass's place among its half's passes, and within its set.
+    /// The pass's place among its share's passes, and within its set.
     index: u32,
     in_set: u32,
 }
@@ -425,7 +457,7 @@ impl PixelSampler<'_> {
 
     /// The point of dimension `dim`, in `[0, 1)^2`.
     pub fn get_2d(&self, dim: u32) -> Point2 {
-        match (self.kind, &self.half.pattern) {
+        match (self.kind, &self.share.pattern) {
             (SamplerKind::Jittered, _) => self.jittered(dim),
             (SamplerKind::Poisson, Some(pattern)) => self.poisson(dim, pattern),
             (SamplerKind::Sobol, _) => self.sobol(dim),
@@ -435,14 +467,14 @@ impl PixelSampler<'_> {
         }
     }
 
-    /// The half's pass `k` lands in stratum `perm(k mod cells)` of this dimension's own
+    /// The share's pass `k` lands in stratum `perm(k mod cells)` of this dimension's own
     /// permutation; each further run of `cells` passes draws a fresh permutation, so a
     /// sample target raised past one set keeps adding stratified sets. An oblong grid lies
     /// along x or y as the same key says, so neither axis is favoured.
     fn jittered(&self, dim: u32) -> Point2 {
         let perm_key = hash_dim(self.set_key, dim as u64);
-        let layout = &self.half.layouts[(perm_key >> 63) as usize];
-        let Shuffle::Table { by_pass } = &self.half.deal else {
+        let layout = &self.share.layouts[(perm_key >> 63) as usize];
+        let Shuffle::Table { by_pass } = &self.share.deal else {
             return self.jittered_large(layout, perm_key, dim);
         };
         // A tabled set's grid has its corners tabled too: both hold at most TABLED_CELLS.
@@ -454,7 +486,7 @@ impl PixelSampler<'_> {
     /// tabled path, the interactive sample counts, saves no registers for its calls.
     #[inline(never)]
     fn jittered_large(&self, layout: &Layout, perm_key: u64, dim: u32) -> Point2 {
-        let cell = self.half.deal.cell(self.in_set, perm_key as u32);
+        let cell = self.share.deal.cell(self.in_set, perm_key as u32);
         self.jitter_in(layout, layout.corner(cell), dim)
     }
 
@@ -471,12 +503,12 @@ impl PixelSampler<'_> {
         Point2::new(unit_f32((a as u64) << 32), unit_f32((b as u64) << 32))
     }
 
-    /// The half's pass `k` takes point `perm(k mod n)` of its pattern, shifted on the torus;
+    /// The share's pass `k` takes point `perm(k mod n)` of its pattern, shifted on the torus;
     /// each further run of `n` passes draws a fresh order and shift.
     #[inline(never)]
     fn poisson(&self, dim: u32, pattern: &Pattern) -> Point2 {
         let key = hash_dim(self.set_key, dim as u64);
-        let p = pattern.points[self.half.deal.cell(self.in_set, key as u32) as usize];
+        let p = pattern.points[self.share.deal.cell(self.in_set, key as u32) as usize];
         // A murmur hash of the key, not [`hash_dim`]: its multiply would leave the shift
         // correlated with the key's low bits, which pick the permutation (so the point).
         let shift = Point2::from(unit_pair(hash_with(key, 1)));
@@ -594,21 +626,60 @@ mod tests {
                 for h in 0..2 {
                     let [long, short] = grid(((samples + 1 - h as u32) / 2).max(1));
                     let pts = half(&all, h);
+                    assert!(pts
+                        .iter()
+                        .all(|p| p.x >= 0.0 && p.x < 1.0 && p.y >= 0.0 && p.y < 1.0));
                     // Whichever way the grid lies, it lies so for every point of the set.
-                    let count = |cols: u32, rows: u32| {
-                        let mut cells = vec![0; (cols * rows) as usize];
-                        for p in &pts {
-                            assert!(p.x >= 0.0 && p.x < 1.0 && p.y >= 0.0 && p.y < 1.0);
-                            let c = (p.y * rows as f32) as u32 * cols + (p.x * cols as f32) as u32;
-                            cells[c as usize] += 1;
-                        }
-                        cells.iter().all(|&c| c <= 1)
-                    };
                     assert!(
-                        count(long, short) || count(short, long),
+                        one_per_cell(&pts, long, short) || one_per_cell(&pts, short, long),
                         "{samples} spp dim {dim} half {h}"
                     );
                 }
+            }
+        }
+    }
+
+    /// Whether `pts` put at most one point in each cell of a `cols x rows` grid.
+    fn one_per_cell(pts: &[Point2], cols: u32, rows: u32) -> bool {
+        let mut cells = vec![0u32; (cols * rows) as usize];
+        for p in pts {
+            cells[(p.y * rows as f32) as usize * cols as usize + (p.x * cols as f32) as usize] += 1;
+        }
+        cells.iter().all(|&c| c <= 1)
+    }
+
+    #[test]
+    fn a_whole_pattern_is_stratified_over_every_pass() {
+        // One pattern for all passes: the target's whole grid (8 x 8 for 64, 16 x 16 for
+        // 256, 16 x 8 for 128; 600 and 2100 as in the halves' test) holds one point per
+        // cell, where each half of a split setup fills a grid of half as many cells, which
+        // the union of both overfills (checked too, so the test tells the two apart).
+        for samples in [64u32, 256, 128, 9, 600, 2100] {
+            let [long, short] = grid(samples);
+            for kind in [SamplerKind::Jittered, SamplerKind::Poisson] {
+                for dim in 0..3 {
+                    let setup = SamplerSetup::whole(kind, samples, 11);
+                    assert!(!setup.is_split());
+                    let pts: Vec<Point2> = (0..samples)
+                        .map(|pass| setup.pixel(5, pass).get_2d(dim))
+                        .collect();
+                    if kind == SamplerKind::Jittered {
+                        assert!(
+                            one_per_cell(&pts, long, short) || one_per_cell(&pts, short, long),
+                            "{samples} spp dim {dim}"
+                        );
+                    }
+                    // Every pass a point of its own; a second set starts a fresh order.
+                    let mut sorted: Vec<_> =
+                        pts.iter().map(|p| (p.x.to_bits(), p.y.to_bits())).collect();
+                    sorted.sort();
+                    sorted.dedup();
+                    assert_eq!(sorted.len(), samples as usize, "{kind:?} {samples}");
+                }
+            }
+            let halves = points(SamplerKind::Jittered, samples, 11, 0);
+            if samples >= 64 {
+                assert!(!one_per_cell(&halves, long, short) && !one_per_cell(&halves, short, long));
             }
         }
     }
@@ -621,7 +692,7 @@ mod tests {
         let (even, odd) = (half(&all, 0), half(&all, 1));
         assert!(even.iter().all(|p| !odd.contains(p)));
         let setup = SamplerSetup::new(SamplerKind::Jittered, 64, 7);
-        assert_ne!(setup.halves[0], setup.halves[1]);
+        assert_ne!(setup.shares[0], setup.shares[1]);
     }
 
     #[test]
@@ -686,7 +757,7 @@ mod tests {
         ) {
             let setup = SamplerSetup::new(SamplerKind::Poisson, samples, seed);
             let all = points_seeded(SamplerKind::Poisson, samples, seed, pixel, dim);
-            for (h, half_setup) in setup.halves.iter().enumerate() {
+            for (h, half_setup) in setup.shares.iter().enumerate() {
                 let r = half_setup.pattern.as_ref().unwrap().min_distance;
                 let pts = half(&all, h);
                 for (i, a) in pts.iter().enumerate() {

@@ -17,6 +17,7 @@
 //! ambient = [0.0, 0.0, 0.0]        # constant ambient radiance on diffuse surfaces
 //! seed = 0
 //! adaptive = false         # true: later passes skip pixels by their noise (`adaptive`)
+//! error_estimate = true    # false: one pattern over all passes, lower error, no estimate
 //!
 //! [camera]
 //! eye = [0.0, 1.5, 6.0]
@@ -119,6 +120,7 @@ struct FileRender {
     ambient: Option<Vec3>,
     seed: Option<Int>,
     adaptive: Option<bool>,
+    error_estimate: Option<Spanned<bool>>,
 }
 
 #[derive(Deserialize)]
@@ -636,6 +638,15 @@ impl Ctx<'_> {
                 )
             })?,
         };
+        let adaptive = r.adaptive.unwrap_or(false);
+        let error_estimate = r.error_estimate.as_ref().is_none_or(|e| *e.get_ref());
+        if adaptive && !error_estimate {
+            let span = r.error_estimate.as_ref().map_or(0..0, Spanned::span);
+            return Err(self.error(
+                span,
+                "render.error_estimate: adaptive sampling (render.adaptive = true) plans by the error estimate, so it cannot be false".into(),
+            ));
+        }
         Ok(RenderSettings {
             light_sampling,
             glossy_lights,
@@ -660,7 +671,8 @@ impl Ctx<'_> {
             background: self.color(r.background.as_ref(), 0.0, f32::MAX, "render.background")?,
             ambient: self.color(r.ambient.as_ref(), 0.0, f32::MAX, "render.ambient")?,
             seed: self.int(r.seed.as_ref(), 0, 0, i64::MAX, "render.seed")? as u64,
-            adaptive: r.adaptive.unwrap_or(false),
+            adaptive,
+            error_estimate,
         })
     }
 
@@ -1197,6 +1209,36 @@ material = "floor"
         assert_eq!(
             err(&bad),
             "s.toml:19:10: spheres[0].radius: must be a number in [0, 1e9], got -1"
+        );
+    }
+
+    #[test]
+    fn the_error_estimate_is_on_unless_the_file_turns_it_off_and_adaptive_needs_it() {
+        assert!(
+            parse(GOOD, Path::new("s.toml"))
+                .unwrap()
+                .settings
+                .error_estimate
+        );
+        let off = GOOD.replace("[render]\n", "[render]\nerror_estimate = false\n");
+        assert!(
+            !parse(&off, Path::new("s.toml"))
+                .unwrap()
+                .settings
+                .error_estimate
+        );
+        let both = GOOD.replace(
+            "[render]\n",
+            "[render]\nadaptive = true\nerror_estimate = false\n",
+        );
+        assert_eq!(
+            err(&both),
+            "s.toml:4:18: render.error_estimate: adaptive sampling (render.adaptive = true) plans by the error estimate, so it cannot be false"
+        );
+        let e = err(&GOOD.replace("[render]\n", "[render]\nerror_estimate = \"no\"\n"));
+        assert!(
+            e.starts_with("s.toml:3:18: render.error_estimate: expected a boolean"),
+            "{e}"
         );
     }
 

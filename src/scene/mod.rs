@@ -63,6 +63,11 @@ pub struct RenderSettings {
     /// Whether passes after the first few skip pixels by their noise ([`crate::adaptive`]):
     /// `samples` then counts passes, and a pixel renders in a share of them.
     pub adaptive: bool,
+    /// Whether the even and odd passes follow independent patterns, so that the film can
+    /// estimate its own error (default); `false`: every pass follows one pattern of the
+    /// whole target, which lowers the error where strata matter (at edges, about 1.4 times
+    /// lower RMSE at 64 samples), with no estimate, so no adaptive sampling or error goal.
+    pub error_estimate: bool,
     /// Where set, only this effect's dimensions are sampled, the others frozen (the
     /// previewer's noise-by-effect view; never read from a scene file).
     pub isolate: Option<crate::sampling::Effect>,
