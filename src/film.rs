@@ -199,8 +199,10 @@ impl Film {
     }
 
     /// Adds pass [`Film::next_pass`]: one sample per pixel, row-major; and returns the
-    /// image-wide sums of the error estimate after it, gathered in the same sweep.
-    pub fn add_pass(&mut self, samples: &[Rgb]) -> Moments {
+    /// image-wide sums of the error estimate after it, gathered in the same sweep, or
+    /// `None` from a film that makes no estimate ([`Film::estimating`]), which then reads
+    /// neither the other half nor any luminance.
+    pub fn add_pass(&mut self, samples: &[Rgb]) -> Option<Moments> {
         assert_eq!(
             samples.len(),
             self.sums[0].len(),
@@ -216,6 +218,11 @@ impl Film {
         } else {
             (odd, &*even)
         };
+        if !self.estimating {
+            let chunks = mine.par_chunks_mut(CHUNK).zip(samples.par_chunks(CHUNK));
+            chunks.for_each(|(sums, samples)| add_samples(sums, samples));
+            return None;
+        }
         // Each pixel on its own, and each chunk's moments summed in order, so any split over
         // threads gives the same sums and the same estimate.
         let parts: Vec<[f64; 2]> = mine
@@ -223,16 +230,14 @@ impl Film {
             .zip(samples.par_chunks(CHUNK))
             .zip(other.par_chunks(CHUNK))
             .map(|((sums, samples), other)| {
-                for (sum, s) in sums.iter_mut().zip(samples) {
-                    sum.add(Fixed::of(*s));
-                }
+                add_samples(sums, samples);
                 match half {
                     0 => kernel.chunk(sums, other),
                     _ => kernel.chunk(other, sums),
                 }
             })
             .collect();
-        kernel.total(&parts, samples.len())
+        Some(kernel.total(&parts, samples.len()))
     }
 
     /// The image-wide sums of the error estimate, as [`Film::add_pass`] returns them.
@@ -309,6 +314,13 @@ impl Film {
 
 /// Pixels per chunk of the film's sweeps: chunks are summed on their own, then in order.
 const CHUNK: usize = 4096;
+
+/// Adds each of a pass's samples to its pixel's sum.
+fn add_samples(sums: &mut [Fixed], samples: &[Rgb]) {
+    for (sum, s) in sums.iter_mut().zip(samples) {
+        sum.add(Fixed::of(*s));
+    }
+}
 
 /// The image-wide sums behind the error estimate: of each pixel's squared resolved
 /// luminance, and of each pixel's squared error estimate (none until each half holds a
@@ -508,7 +520,7 @@ mod tests {
         let mut whole = Film::new(2, 1).unwrap().estimating(false);
         for k in 0..6 {
             split.add_pass(&pass(k));
-            assert_eq!(whole.add_pass(&pass(k)).estimated_rmse(), None);
+            assert_eq!(whole.add_pass(&pass(k)), None);
         }
         assert_eq!(split.resolve(), whole.resolve());
         assert_eq!(split.rms_luminance(), whole.rms_luminance());
@@ -622,7 +634,8 @@ mod tests {
                 .unwrap();
             pool.install(|| {
                 let mut film = Film::new(w as u32, h as u32).unwrap();
-                let moments: Vec<Moments> = passes.iter().map(|p| film.add_pass(p)).collect();
+                let moments: Vec<Moments> =
+                    passes.iter().map(|p| film.add_pass(p).unwrap()).collect();
                 assert_eq!(moments.last(), Some(&film.moments()));
                 moments
             })

@@ -5,6 +5,11 @@
 //! follows one of its two rays at random (see `one_branch`), so the rays of a sample grow
 //! linearly with depth.
 //!
+//! Camera rays come in packets of neighbouring pixels ([`Integrator::radiance_of_camera_packet`]):
+//! their first hits' shadow rays toward one light, in one sample dimension, are traced as
+//! a packet too, and summed in the order one ray's would be, so a pixel's radiance is what
+//! its ray alone would give, bit for bit. Deeper rays go one by one.
+//!
 //! The camera ray's first hit traces `shadow_rays` shadow rays per light and
 //! `reflection_rays` reflection (and as many transmission) rays, and averages them, as the
 //! paper's 20 light and 20 reflection rays per hit; every deeper hit traces one of each,
@@ -19,13 +24,14 @@
 //! shadow ray of each light, then the reflection and the transmission rays. Dimensions an
 //! effect does not use are never drawn.
 
-use crate::bvh::Bvh;
+use crate::bvh::{Bvh, PACKET};
 use crate::color::Rgb;
 use crate::geometry::Hit;
 use crate::material::{dielectric, mirror, Material};
 use crate::math::{Dir3, Frame, Interval, Point2, Ray};
 use crate::sampling::{Effect, PixelSampler};
 use crate::scene::Scene;
+use arrayvec::ArrayVec;
 use std::f32::consts::FRAC_1_PI;
 use std::ops::AddAssign;
 
@@ -188,6 +194,48 @@ impl Block {
     fn transmit(&self, j: u32) -> u32 {
         self.reflect(self.lobes) + j
     }
+
+    /// Every shadow ray `(light, ray)` of the block, light by light: the order the
+    /// irradiance is summed in.
+    fn shadow_rays(&self) -> impl Iterator<Item = (u32, u32)> {
+        let shadow = self.shadow;
+        (0..self.lights).flat_map(move |i| (0..shadow).map(move |j| (i, j)))
+    }
+}
+
+/// What a ray finds: radiance that ends it (a light, the background), or a surface.
+// A surface is most of the size and the common case: boxing it would cost an allocation.
+#[allow(clippy::large_enum_variant)]
+enum Found<'a> {
+    Radiance(Rgb),
+    Surface(Surface<'a>),
+}
+
+/// A surface hit to shade, with what its shading reads of the material and the bounce.
+#[derive(Clone, Copy)]
+struct Surface<'a> {
+    hit: Hit,
+    m: &'a Material,
+    block: Block,
+    glossy: Option<Glossy>,
+    depth: u32,
+}
+
+impl Surface<'_> {
+    /// Whether light sampling reaches it: through a diffuse part, or a glossy lobe that
+    /// light sampling covers too.
+    fn is_lit(&self) -> bool {
+        self.m.diffuse > 0.0 || self.glossy.is_some()
+    }
+}
+
+/// A shadow ray of light sampling, with what it adds to the irradiance (`e`) and to the
+/// glossy lobe (`g`) if nothing blocks it before `distance`.
+struct ShadowRay {
+    ray: Ray,
+    distance: f32,
+    e: Rgb,
+    g: Rgb,
 }
 
 /// What the integrator reads: the scene's shading data and the hierarchy.
@@ -200,18 +248,6 @@ pub struct Integrator<'a> {
 }
 
 impl Integrator<'_> {
-    /// Radiance arriving at a camera ray's origin along it, given its nearest hit (which
-    /// the renderer finds for a packet of neighbouring camera rays at once).
-    pub fn radiance_of_camera_ray(
-        &self,
-        ray: &Ray,
-        hit: Option<Hit>,
-        sampler: &PixelSampler,
-        counts: &mut RayCounts,
-    ) -> Rgb {
-        self.shade(ray, hit, 0, None, sampler, counts)
-    }
-
     /// Radiance arriving at a ray's origin along it, `depth` bounces from the camera; a ray
     /// leaving a [`Glossy`] lobe weighs a light it hits as `mis` says.
     fn radiance_from(
@@ -228,6 +264,31 @@ impl Integrator<'_> {
         self.shade(ray, hit, depth, mis, sampler, counts)
     }
 
+    /// Radiance arriving at each of a packet's camera rays' origins along it, given their
+    /// nearest hits (which the renderer finds for the packet at once): what each ray's own
+    /// shading gives, bit for bit, with the first hits' shadow rays traced as packets too,
+    /// one per light and shadow ray ([`Bvh::occluded_packet`]).
+    pub fn radiance_of_camera_packet(
+        &self,
+        rays: &[Ray],
+        hits: &[Option<Hit>],
+        samplers: &[PixelSampler],
+        counts: &mut RayCounts,
+    ) -> ArrayVec<Rgb, PACKET> {
+        let found: ArrayVec<Found, PACKET> = rays
+            .iter()
+            .zip(hits)
+            .map(|(ray, hit)| self.find(ray, *hit, 0, None))
+            .collect();
+        let direct = self.direct_packet(&found, samplers, counts);
+        let each = found.iter().zip(rays).zip(samplers).zip(direct);
+        each.map(|(((found, ray), sampler), direct)| match found {
+            Found::Radiance(l) => *l,
+            Found::Surface(s) => self.shade_surface(ray, s, direct, sampler, counts),
+        })
+        .collect()
+    }
+
     /// The radiance along `ray`, whose nearest surface hit is `hit`: a light in front of it,
     /// or the light it reflects.
     fn shade(
@@ -239,6 +300,20 @@ impl Integrator<'_> {
         sampler: &PixelSampler,
         counts: &mut RayCounts,
     ) -> Rgb {
+        match self.find(ray, hit, depth, mis) {
+            Found::Radiance(l) => l,
+            Found::Surface(s) => {
+                let direct = self.direct(&s, sampler, counts);
+                self.shade_surface(ray, &s, direct, sampler, counts)
+            }
+        }
+    }
+
+    /// What `ray`, whose nearest surface hit is `hit`, finds: a light in front of the
+    /// surface (weighed as `mis` says), the background, or the surface.
+    // Inlined: its answer, returned through memory, is most of a hit.
+    #[inline(always)]
+    fn find(&self, ray: &Ray, hit: Option<Hit>, depth: u32, mis: Option<Mis>) -> Found<'_> {
         let t_max = hit.map_or(f32::INFINITY, |h| h.t);
         if let Some((t, i)) = self.light_seen(ray, t_max) {
             let light = &self.scene.lights[i];
@@ -247,17 +322,40 @@ impl Integrator<'_> {
                 let pdf = light.pdf(method, ray.origin, ray.dir, t);
                 power(m.lobe, m.shadow_rays as f32 * pdf)
             });
-            return light.radiance() * w;
+            return Found::Radiance(light.radiance() * w);
         }
         let Some(hit) = hit else {
-            return self.scene.settings.background;
+            return Found::Radiance(self.scene.settings.background);
         };
         let m = &self.scene.materials[hit.material as usize];
-        let block = Block::of(self.scene, depth);
-        let glossy = self.glossy(m, &hit, ray, depth);
+        Found::Surface(Surface {
+            glossy: self.glossy(m, &hit, ray, depth),
+            block: Block::of(self.scene, depth),
+            depth,
+            hit,
+            m,
+        })
+    }
+
+    /// The radiance a surface sends back along `ray`: from its direct light `(e, g)` (see
+    /// [`Self::direct`]), the ambient term, and its reflection and transmission rays.
+    fn shade_surface(
+        &self,
+        ray: &Ray,
+        surface: &Surface,
+        (e, g): (Rgb, Rgb),
+        sampler: &PixelSampler,
+        counts: &mut RayCounts,
+    ) -> Rgb {
+        let Surface {
+            hit,
+            m,
+            block,
+            glossy,
+            depth,
+        } = *surface;
         let mut l = Rgb::ZERO;
-        if m.diffuse > 0.0 || glossy.is_some() {
-            let (e, g) = self.direct(&hit, &block, (m.diffuse > 0.0, glossy), sampler, counts);
+        if surface.is_lit() {
             if m.diffuse > 0.0 {
                 let albedo = self.albedo(m, &hit);
                 l += albedo * self.scene.settings.ambient + albedo * FRAC_1_PI * e;
@@ -430,53 +528,123 @@ impl Integrator<'_> {
     }
 
     /// From all lights, by the block's shadow rays per light (averaged): the irradiance at
-    /// `hit` before the `albedo / pi` (where `diffuse`), and the light-sampled part of the
-    /// `glossy` lobe's mean radiance, weighted against its reflection rays (see [`Mis`]).
+    /// the surface before the `albedo / pi` (where diffuse), and the light-sampled part of
+    /// its glossy lobe's mean radiance, weighted against its reflection rays (see [`Mis`]);
+    /// black for a surface light sampling does not reach.
     // Inlined into `shade`, its one caller: the two colours it returned through memory were
     // read back with wider loads than they were written with, which stalls store forwarding.
     #[inline(always)]
     fn direct(
         &self,
-        hit: &Hit,
-        block: &Block,
-        (diffuse, glossy): (bool, Option<Glossy>),
+        surface: &Surface,
         sampler: &PixelSampler,
         counts: &mut RayCounts,
     ) -> (Rgb, Rgb) {
         let (mut e, mut g) = (Rgb::ZERO, Rgb::ZERO);
-        let method = self.scene.settings.light_sampling;
-        for (i, light) in self.scene.lights.iter().enumerate() {
-            for j in 0..block.shadow {
-                let u = sampler.get(Effect::Light, block.light(i as u32, j));
-                let Some(s) = light.sample_by(method, hit.point, u) else {
-                    continue;
-                };
-                // The light must be above the geometric surface (else the shadow ray would
-                // start below it); for the diffuse part also in front of the shading normal.
-                let cos = s.dir.dot(hit.shading_normal);
-                let above = s.dir.dot(hit.normal) > 0.0;
-                let lit = diffuse && cos > 0.0 && above;
-                let in_lobe = glossy.filter(|l| above && l.contains(s.dir));
-                if !lit && in_lobe.is_none() {
-                    continue;
+        if !surface.is_lit() {
+            return (e, g);
+        }
+        for (i, j) in surface.block.shadow_rays() {
+            let Some(s) = self.shadow_ray(surface, (i, j), sampler) else {
+                continue;
+            };
+            counts.shadow += 1;
+            if !self.bvh.occluded(&s.ray, s.distance) {
+                e += s.e;
+                g += s.g;
+            }
+        }
+        let n = surface.block.shadow as f32;
+        (e / n, g / n)
+    }
+
+    /// [`Self::direct`] of each camera ray's hit in a packet (black where it found no
+    /// surface), each shadow ray traced with those of the other lanes toward the same light
+    /// in the same dimension: rays from neighbouring points to one light share node loads.
+    /// The sums run in the order `direct`'s do, so the answers are its answers.
+    fn direct_packet(
+        &self,
+        found: &[Found],
+        samplers: &[PixelSampler],
+        counts: &mut RayCounts,
+    ) -> ArrayVec<(Rgb, Rgb), PACKET> {
+        let mut sums: ArrayVec<(Rgb, Rgb), PACKET> =
+            found.iter().map(|_| (Rgb::ZERO, Rgb::ZERO)).collect();
+        let lit = |f: &Found| matches!(f, Found::Surface(s) if s.is_lit());
+        if !found.iter().any(lit) {
+            return sums;
+        }
+        let block = Block::of(self.scene, 0);
+        for (i, j) in block.shadow_rays() {
+            // Apart, so that the packet's rays and ranges are slices of their own.
+            let mut rays: ArrayVec<Ray, PACKET> = ArrayVec::new();
+            let mut ends: ArrayVec<f32, PACKET> = ArrayVec::new();
+            let mut adds: ArrayVec<(usize, Rgb, Rgb), PACKET> = ArrayVec::new();
+            for (lane, f) in found.iter().enumerate() {
+                let Found::Surface(s) = f else { continue };
+                if s.is_lit() {
+                    if let Some(r) = self.shadow_ray(s, (i, j), &samplers[lane]) {
+                        rays.push(r.ray);
+                        ends.push(r.distance);
+                        adds.push((lane, r.e, r.g));
+                    }
                 }
-                counts.shadow += 1;
-                let shadow = hit.spawn(s.dir);
-                // The offset origin is closer to the light than the hit point, never further.
-                if self.bvh.occluded(&shadow, s.distance) {
-                    continue;
-                }
-                if lit {
-                    e += s.weight * cos;
-                }
-                if let Some(l) = in_lobe {
-                    let w = power(block.shadow as f32 * s.pdf, block.lobes as f32 * l.pdf);
-                    g += s.weight * (l.pdf * w);
+            }
+            if rays.is_empty() {
+                continue;
+            }
+            counts.shadow += rays.len() as u64;
+            let blocked = self.bvh.occluded_packet(&rays, &ends);
+            for (k, &(lane, e, g)) in adds.iter().enumerate() {
+                if blocked & (1 << k) == 0 {
+                    sums[lane].0 += e;
+                    sums[lane].1 += g;
                 }
             }
         }
         let n = block.shadow as f32;
-        (e / n, g / n)
+        sums.iter().map(|&(e, g)| (e / n, g / n)).collect()
+    }
+
+    /// Shadow ray `j` toward light `i` from `surface`, with what it adds to the irradiance
+    /// and to the glossy lobe if nothing blocks it; `None` where it would add nothing.
+    #[inline(always)]
+    fn shadow_ray(
+        &self,
+        surface: &Surface,
+        (i, j): (u32, u32),
+        sampler: &PixelSampler,
+    ) -> Option<ShadowRay> {
+        let Surface {
+            hit,
+            m,
+            block,
+            glossy,
+            ..
+        } = surface;
+        let u = sampler.get(Effect::Light, block.light(i, j));
+        let method = self.scene.settings.light_sampling;
+        let s = self.scene.lights[i as usize].sample_by(method, hit.point, u)?;
+        // The light must be above the geometric surface (else the shadow ray would start
+        // below it); for the diffuse part also in front of the shading normal.
+        let cos = s.dir.dot(hit.shading_normal);
+        let above = s.dir.dot(hit.normal) > 0.0;
+        let lit = m.diffuse > 0.0 && cos > 0.0 && above;
+        let in_lobe = glossy.filter(|l| above && l.contains(s.dir));
+        if !lit && in_lobe.is_none() {
+            return None;
+        }
+        let g = in_lobe.map_or(Rgb::ZERO, |l| {
+            let w = power(block.shadow as f32 * s.pdf, block.lobes as f32 * l.pdf);
+            s.weight * (l.pdf * w)
+        });
+        Some(ShadowRay {
+            // The offset origin is closer to the light than the hit point, never further.
+            ray: hit.spawn(s.dir),
+            distance: s.distance,
+            e: if lit { s.weight * cos } else { Rgb::ZERO },
+            g,
+        })
     }
 
     /// The distance to the nearest light surface hit before `t_max`, and which light it is.
@@ -495,6 +663,83 @@ impl Integrator<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sampling::SamplerSetup;
+
+    #[test]
+    fn a_packet_of_camera_rays_shades_as_each_ray_alone() {
+        // Every lit path of the first hit: a diffuse and glossy scene (glossy lobes lit by
+        // light sampling with mis), several shadow rays per light, textures and glass (the
+        // demo), lights seen directly and rays that escape; packets of 1 to 8 camera rays
+        // of pixels spread over the image. Radiance and ray counts must match the
+        // one-by-one shading exactly.
+        for (file, edit) in [
+            (
+                "scenes/demo.toml",
+                "[render]\nshadow_rays = 3\nglossy_lights = \"mis\"\n",
+            ),
+            ("scenes/glossy.toml", "[render]\nglossy_lights = \"mis\"\n"),
+            ("scenes/soft_shadows.toml", "[render]\nshadow_rays = 2\n"),
+        ] {
+            let src = std::fs::read_to_string(file)
+                .unwrap()
+                .replacen("[render]\n", edit, 1);
+            let scene = crate::scene::parse(&src, std::path::Path::new(file)).unwrap();
+            let bvh = Bvh::build(&scene.primitives, scene.camera.shutter);
+            let it = Integrator {
+                scene: &scene,
+                bvh: &bvh,
+            };
+            let setup = SamplerSetup::new(scene.settings.sampler, 16, 3);
+            let (w, h) = (97u32, 61u32);
+            let mut lit = 0;
+            for k in 0..300u32 {
+                let len = 1 + (k % PACKET as u32) as usize;
+                let pixels: Vec<u64> = (0..len as u64)
+                    .map(|l| (k as u64 * 37 + l * 5) % (w * h) as u64)
+                    .collect();
+                let samplers: Vec<PixelSampler> =
+                    pixels.iter().map(|&p| setup.pixel(p, k % 16)).collect();
+                let rays: Vec<Ray> = pixels
+                    .iter()
+                    .zip(&samplers)
+                    .map(|(&p, s)| {
+                        let u = s.get(Effect::Pixel, DIM_PIXEL);
+                        let film = Point2::new(
+                            ((p % w as u64) as f32 + u.x) / w as f32,
+                            ((p / w as u64) as f32 + u.y) / h as f32,
+                        );
+                        scene.camera.ray(
+                            film,
+                            w as f32 / h as f32,
+                            s.get(Effect::Lens, DIM_LENS),
+                            0.0,
+                        )
+                    })
+                    .collect();
+                let hits: Vec<Option<Hit>> = rays
+                    .iter()
+                    .map(|r| bvh.intersect(r, f32::INFINITY, &scene.attributes))
+                    .collect();
+                let mut packed = RayCounts::default();
+                let together = it.radiance_of_camera_packet(&rays, &hits, &samplers, &mut packed);
+                let mut alone = RayCounts::default();
+                for (((ray, hit), s), l) in rays.iter().zip(&hits).zip(&samplers).zip(&together) {
+                    let one = it.shade(ray, *hit, 0, None, s, &mut alone);
+                    assert_eq!(
+                        one.to_array().map(f32::to_bits),
+                        l.to_array().map(f32::to_bits),
+                        "{file} packet {k}"
+                    );
+                }
+                assert_eq!(packed, alone, "{file} packet {k}");
+                lit += packed.shadow;
+            }
+            assert!(
+                lit > 300,
+                "{file}: {lit} shadow rays: the packets must reach lit surfaces"
+            );
+        }
+    }
 
     #[test]
     fn power_weights_sum_to_one() {

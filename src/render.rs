@@ -312,9 +312,10 @@ impl RenderSession {
             a.plan(self.film.passes());
         }
         let time = start.elapsed();
-        self.estimate = moments.estimated_rmse();
-        let rms = moments.rms_luminance();
-        self.relative_error = self.estimate.map(|e| e / rms.max(f64::MIN_POSITIVE));
+        self.estimate = moments.and_then(|m| m.estimated_rmse());
+        self.relative_error = moments
+            .zip(self.estimate)
+            .map(|(m, e)| e / m.rms_luminance().max(f64::MIN_POSITIVE));
         self.stats.passes += 1;
         self.stats.rays += rays;
         self.stats.time += time;
@@ -402,7 +403,8 @@ fn render_row(
     // Camera rays of up to `PACKET` neighbouring pixels are traced together: they share
     // node loads. What each finds is what it would alone (see `bvh::packet`).
     for (chunk, outs) in row.chunks_mut(PACKET).enumerate() {
-        let mut traced: ArrayVec<(usize, PixelSampler), PACKET> = ArrayVec::new();
+        let mut traced: ArrayVec<usize, PACKET> = ArrayVec::new();
+        let mut samplers: ArrayVec<PixelSampler, PACKET> = ArrayVec::new();
         let mut rays: ArrayVec<Ray, PACKET> = ArrayVec::new();
         for (i, out) in outs.iter_mut().enumerate() {
             let x = chunk * PACKET + i;
@@ -419,7 +421,8 @@ fn render_row(
                 (w, h),
                 sample_time,
             ));
-            traced.push((i, s));
+            traced.push(i);
+            samplers.push(s);
         }
         if traced.is_empty() {
             continue;
@@ -429,10 +432,9 @@ fn render_row(
         let hits = integrator
             .bvh
             .intersect_packet(&rays, &far[..rays.len()], attributes);
-        // By reference: moved, the samplers and hits were a 0.5 KiB copy each per packet.
-        for (((i, s), ray), hit) in traced.iter().zip(&rays).zip(&hits) {
-            counts.camera += 1;
-            let l = integrator.radiance_of_camera_ray(ray, *hit, s, &mut counts);
+        counts.camera += rays.len() as u64;
+        let radiance = integrator.radiance_of_camera_packet(&rays, &hits, &samplers, &mut counts);
+        for (i, l) in traced.iter().zip(radiance) {
             outs[*i] = if l.is_finite() {
                 l
             } else {

@@ -3,7 +3,7 @@
 
 use super::PACKET;
 use crate::bvh::{BoxQuery, Bvh, Child, Leaf, Nearest, Wide, LEAF, PAIR, STACK};
-use crate::geometry::{RawHit, RayQuery};
+use crate::geometry::{RawHit, RayQuery, Shear};
 use crate::math::{Interval, Ray};
 use crate::simd::{Avx2, Kernel, F8, M8};
 use arrayvec::ArrayVec;
@@ -22,9 +22,10 @@ pub(super) fn trace<'a, const CLOSEST: bool>(
 /// watertight triangle test's ([`Shear`](crate::geometry::Shear)'s).
 struct Rays {
     avx: Avx2,
-    /// Each lane's ray with its shear (lanes without a ray repeat the first), for the
-    /// primitives tested one lane at a time and the exact triangle test.
-    queries: [RayQuery; PACKET],
+    /// Each lane's ray (lanes without a ray repeat the first), for the primitives tested
+    /// one lane at a time and the exact triangle test. Rays, not [`RayQuery`]s: a packet's
+    /// queries were a 0.6 KiB copy, and a sphere needs no shear.
+    rays: [Ray; PACKET],
     origin: [F8; 3],
     inv: [F8; 3],
     inv_far: [F8; 3],
@@ -41,24 +42,24 @@ impl Rays {
     #[inline(always)]
     fn new(avx: Avx2, rays: &[Ray]) -> Self {
         // Lanes without a ray repeat the first, masked off by `valid`.
-        let queries: [RayQuery; PACKET] =
-            std::array::from_fn(|l| RayQuery::new(*rays.get(l).unwrap_or(&rays[0])));
+        let valid = (1u32 << rays.len()) - 1;
+        let rays: [Ray; PACKET] = std::array::from_fn(|l| *rays.get(l).unwrap_or(&rays[0]));
         let mut origin = [[0.0; PACKET]; 3];
         let mut inv = [[0.0; PACKET]; 3];
         let mut inv_far = [[0.0; PACKET]; 3];
         let mut positive = [[false; PACKET]; 3];
         let mut axis = [[[false; PACKET]; 3]; 3];
         let mut shear = [[0.0; PACKET]; 3];
-        for l in 0..PACKET {
-            let q = &queries[l];
-            let b = BoxQuery::new(&q.ray);
+        for (l, ray) in rays.iter().enumerate() {
+            let b = BoxQuery::new(ray);
+            let s = Shear::new(ray);
             for a in 0..3 {
                 origin[a][l] = b.origin[a].x;
                 inv[a][l] = b.inv[a].x;
                 inv_far[a][l] = b.inv_far[a].x;
                 positive[a][l] = b.near[a] == a;
-                shear[a][l] = q.shear.s[a];
-                for (c, k) in q.shear.k.iter().enumerate() {
+                shear[a][l] = s.s[a];
+                for (c, k) in s.k.iter().enumerate() {
                     axis[c][a][l] = *k == a;
                 }
             }
@@ -70,9 +71,9 @@ impl Rays {
             positive: positive.map(|x| avx.m8(x)),
             axis: axis.map(|c| c.map(|x| avx.m8(x))),
             shear: shear.map(|x| avx.f8(x)),
-            valid: (1u32 << rays.len()) - 1,
+            valid,
             avx,
-            queries,
+            rays,
         }
     }
 
@@ -267,8 +268,8 @@ impl Bvh {
                         }
                         for l in lanes(exact) {
                             let range = Interval::new(0.0, walk.t_max[l]);
-                            let shear = &walk.rays.queries[l].shear;
-                            if let Some((t, bary)) = p.tris.lane(j).intersect(shear, range) {
+                            let shear = Shear::new(&walk.rays.rays[l]);
+                            if let Some((t, bary)) = p.tris.lane(j).intersect(&shear, range) {
                                 walk.record::<CLOSEST>(
                                     l,
                                     RawHit { t, bary },
@@ -282,14 +283,14 @@ impl Bvh {
             // Four spheres, or one moving shape, against one ray at a time: camera rays
             // meet few of them.
             Leaf::Spheres(range) => {
-                walk.lane_by_lane::<CLOSEST, _>(live, &self.spheres[range], |p, q, range| {
-                    let (lane, t) = p.spheres.intersect(&q.ray, range)?;
+                walk.lane_by_lane::<CLOSEST, _>(live, &self.spheres[range], |p, ray, range| {
+                    let (lane, t) = p.spheres.intersect(ray, range)?;
                     Some((RawHit { t, bary: [0.0; 3] }, Nearest::Sphere(p, lane)))
                 })
             }
             Leaf::Prims(range) => {
-                walk.lane_by_lane::<CLOSEST, _>(live, &self.prims[range], |p, q, range| {
-                    Some((p.intersect(q, range)?, Nearest::Prim(p)))
+                walk.lane_by_lane::<CLOSEST, _>(live, &self.prims[range], |p, ray, range| {
+                    Some((p.intersect(&RayQuery::new(*ray), range)?, Nearest::Prim(p)))
                 })
             }
         }
@@ -321,7 +322,14 @@ impl<'a, const CLOSEST: bool> Kernel for Trace<'a, CLOSEST> {
             done: 0,
         };
         self.bvh.traverse_packet::<CLOSEST>(&mut walk);
-        (walk.best, walk.done)
+        // An any-hit walk records no hits: fresh `None`s are a store per lane, where its
+        // untouched `best` was a 0.3 KiB copy per packet.
+        let best = if CLOSEST {
+            walk.best
+        } else {
+            [const { None }; PACKET]
+        };
+        (best, walk.done)
     }
 }
 
@@ -333,7 +341,7 @@ impl<'a> Walk<'a> {
         &mut self,
         live: u32,
         items: &'a [T],
-        test: impl Fn(&'a T, &RayQuery, Interval) -> Option<(RawHit, Nearest<'a>)>,
+        test: impl Fn(&'a T, &Ray, Interval) -> Option<(RawHit, Nearest<'a>)>,
     ) {
         for l in lanes(live) {
             for item in items {
@@ -341,7 +349,7 @@ impl<'a> Walk<'a> {
                     break;
                 }
                 let range = Interval::new(0.0, self.t_max[l]);
-                if let Some((raw, nearest)) = test(item, &self.rays.queries[l], range) {
+                if let Some((raw, nearest)) = test(item, &self.rays.rays[l], range) {
                     self.record::<CLOSEST>(l, raw, nearest);
                 }
             }
