@@ -215,11 +215,14 @@ struct BoxQuery {
     far: [usize; 3],
 }
 
+/// What the far planes' distances are multiplied by, beyond the reciprocal direction, so
+/// that rounding never makes a ray miss a box it touches.
+const WIDEN: f32 = 1.0 + 2.0 * 4.0 * f32::EPSILON * 0.5 / (1.0 - 4.0 * f32::EPSILON * 0.5);
+
 impl BoxQuery {
     fn new(ray: &Ray) -> Self {
         // Clamping 1/0 = inf to f32::MAX keeps 0 * inf = NaN out of the slab test for rays
         // that lie in a box's face plane.
-        const WIDEN: f32 = 1.0 + 2.0 * 4.0 * f32::EPSILON * 0.5 / (1.0 - 4.0 * f32::EPSILON * 0.5);
         let finite = |v: Vec3A| v.clamp(Vec3A::splat(-f32::MAX), Vec3A::splat(f32::MAX));
         let inv = Vec3A::ONE / Vec3A::new(ray.dir.x, ray.dir.y, ray.dir.z);
         let inv_far = finite(inv * WIDEN);

@@ -117,17 +117,32 @@ mod tests {
     }
 
     /// Packets of 1 to 8 rays: camera-like bundles from one eye, random rays at random
-    /// times, and rays aimed exactly at the terrain's vertices and edge midpoints.
+    /// times, rays aimed exactly at the terrain's vertices and edge midpoints, and rays
+    /// whose largest direction components tie, or are zero or negative zero (where the
+    /// shear picks its axes and the slabs their planes by the first of equals and by sign).
     fn packets(targets: &[Point3]) -> Vec<Vec<Ray>> {
+        let even = |x: f32, y: f32, z: f32| Dir3::new(x, y, z).normalize();
+        let ties = [
+            even(1.0, -1.0, 0.0),
+            even(-1.0, -1.0, -1.0),
+            even(0.0, -1.0, 1.0),
+            even(-1.0, -1.0, 0.0),
+            even(0.5, -1.0, -0.5),
+            Dir3::new(0.0, -1.0, 0.0),
+            Dir3::new(-0.0, -1.0, -0.0),
+            even(1.0, -0.0, 1.0),
+            Dir3::new(0.0, 0.0, -1.0),
+        ];
         let mut out = Vec::new();
-        for k in 0..600u64 {
+        for k in 0..800u64 {
             let len = 1 + (k % PACKET as u64) as usize;
             let [ex, ey] = unit_pair(hash_with(23, k));
             let eye = Point3::new(ex * 30.0 - 15.0, 12.0, ey * 30.0 - 15.0);
             let rays = (0..len as u64).map(|l| {
                 let key = k * 8 + l;
                 let [time, _] = unit_pair(hash_with(24, key));
-                match k % 3 {
+                match k % 4 {
+                    3 => Ray::new(eye * 0.5, ties[(key % ties.len() as u64) as usize]),
                     0 => {
                         let aim = Point3::new(l as f32 * 0.05, -2.0, (k % 7) as f32 * 0.05);
                         Ray::new(eye, (aim - eye).normalize())

@@ -2,11 +2,12 @@
 //! written in [`crate::simd`]'s eight-lane operations.
 
 use super::PACKET;
-use crate::bvh::{BoxQuery, Bvh, Child, Leaf, Nearest, Wide, LEAF, PAIR, STACK};
+use crate::bvh::{Bvh, Child, Leaf, Nearest, Wide, LEAF, PAIR, STACK, WIDEN};
 use crate::geometry::{RawHit, RayQuery, Shear};
 use crate::math::{Interval, Ray};
 use crate::simd::{Avx2, Kernel, F8, M8};
 use arrayvec::ArrayVec;
+use glam::Vec3;
 
 /// Traces `rays`, compiled with AVX2: what [`Found`] says.
 pub(super) fn trace<'a, const CLOSEST: bool>(
@@ -39,38 +40,65 @@ struct Rays {
 }
 
 impl Rays {
+    /// The packet's constants, worked out in lanes: [`BoxQuery::new`]'s and
+    /// [`Shear::new`]'s arithmetic, lane for lane. (Per lane into arrays, then loaded as
+    /// vectors, they were stored four bytes at a time and read 32: each such load stalls
+    /// store forwarding, and a packet had two dozen.) No closure here holds a lane
+    /// operation: closures are compiled without AVX2, and their intrinsics stay calls.
+    ///
+    /// [`BoxQuery::new`]: crate::bvh::BoxQuery
     #[inline(always)]
     fn new(avx: Avx2, rays: &[Ray]) -> Self {
         // Lanes without a ray repeat the first, masked off by `valid`.
         let valid = (1u32 << rays.len()) - 1;
-        let rays: [Ray; PACKET] = std::array::from_fn(|l| *rays.get(l).unwrap_or(&rays[0]));
-        let mut origin = [[0.0; PACKET]; 3];
-        let mut inv = [[0.0; PACKET]; 3];
-        let mut inv_far = [[0.0; PACKET]; 3];
-        let mut positive = [[false; PACKET]; 3];
-        let mut axis = [[[false; PACKET]; 3]; 3];
-        let mut shear = [[0.0; PACKET]; 3];
-        for (l, ray) in rays.iter().enumerate() {
-            let b = BoxQuery::new(ray);
-            let s = Shear::new(ray);
-            for a in 0..3 {
-                origin[a][l] = b.origin[a].x;
-                inv[a][l] = b.inv[a].x;
-                inv_far[a][l] = b.inv_far[a].x;
-                positive[a][l] = b.near[a] == a;
-                shear[a][l] = s.s[a];
-                for (c, k) in s.k.iter().enumerate() {
-                    axis[c][a][l] = *k == a;
-                }
+        let rays: [Ray; PACKET] = lanes8(|l| *rays.get(l).unwrap_or(&rays[0]));
+        let origins = lanes8(|l| rays[l].origin);
+        let dirs = lanes8(|l| rays[l].dir);
+        let axis_of = |v: &[Vec3; PACKET], a: usize| avx.f8(lanes8(|l| v[l][a]));
+        let origin = [
+            axis_of(&origins, 0),
+            axis_of(&origins, 1),
+            axis_of(&origins, 2),
+        ];
+        let d = [axis_of(&dirs, 0), axis_of(&dirs, 1), axis_of(&dirs, 2)];
+        let (zero, one) = (avx.splat(0.0), avx.splat(1.0));
+        let (mut inv, mut inv_far, mut positive, mut abs) =
+            ([zero; 3], [zero; 3], [zero.lt(zero); 3], [zero; 3]);
+        for a in 0..3 {
+            let i = one / d[a];
+            inv_far[a] = finite(avx, i * avx.splat(WIDEN));
+            inv[a] = finite(avx, i);
+            positive[a] = zero.le(inv[a]);
+            abs[a] = d[a].max(zero - d[a]);
+        }
+        // The shear's axes: z the largest |d| (the first of equals), x and y the next two
+        // in turn, swapped where d[z] < 0.
+        let y_over_x = abs[0].lt(abs[1]);
+        let z_largest = F8::select(y_over_x, abs[1], abs[0]).lt(abs[2]);
+        let z_is = [
+            M8::from_bits(avx, u32::MAX)
+                .and_not(y_over_x)
+                .and_not(z_largest),
+            y_over_x.and_not(z_largest),
+            z_largest,
+        ];
+        let dz = pick(&z_is, &d);
+        let back = dz.lt(zero);
+        let mut axis = [z_is; 3];
+        for (c, k) in axis.iter_mut().take(2).enumerate() {
+            for (a, lanes) in k.iter_mut().enumerate() {
+                // k[c] = a: unswapped where z is a - 1 - c (mod 3), swapped where a + 1 + c.
+                let (plain, swapped) = (z_is[(a + 2 - c) % 3], z_is[(a + 1 + c) % 3]);
+                *lanes = plain.and_not(back).or(swapped.and(back));
             }
         }
         Self {
-            origin: origin.map(|x| avx.f8(x)),
-            inv: inv.map(|x| avx.f8(x)),
-            inv_far: inv_far.map(|x| avx.f8(x)),
-            positive: positive.map(|x| avx.m8(x)),
-            axis: axis.map(|c| c.map(|x| avx.m8(x))),
-            shear: shear.map(|x| avx.f8(x)),
+            origin,
+            inv,
+            inv_far,
+            positive,
+            shear: [pick(&axis[0], &d) / dz, pick(&axis[1], &d) / dz, one / dz],
+            axis,
             valid,
             avx,
             rays,
@@ -104,8 +132,7 @@ impl Rays {
     /// The shear's axis `c` of each lane's vertex offsets `rel`.
     #[inline(always)]
     fn pick(&self, c: usize, rel: &[F8; 3]) -> F8 {
-        let k = &self.axis[c];
-        F8::select(k[0], rel[0], F8::select(k[1], rel[1], rel[2]))
+        pick(&self.axis[c], rel)
     }
 
     /// Vertex `v` in each lane's sheared frame.
@@ -148,6 +175,24 @@ impl Rays {
         let exact = u.eq(zero).or(v.eq(zero)).or(w.eq(zero)).bits() & live;
         ([u, v, w, det, t], inside.bits() & live & !exact, exact)
     }
+}
+
+/// Each lane's `v[a]` for the axis `a` whose mask `k[a]` is set in it.
+#[inline(always)]
+fn pick(k: &[M8; 3], v: &[F8; 3]) -> F8 {
+    F8::select(k[0], v[0], F8::select(k[1], v[1], v[2]))
+}
+
+/// `v` clamped to the finite range, as [`BoxQuery::new`](crate::bvh::BoxQuery) clamps.
+#[inline(always)]
+fn finite(avx: Avx2, v: F8) -> F8 {
+    v.max(avx.splat(-f32::MAX)).min(avx.splat(f32::MAX))
+}
+
+/// `[f(0), ..., f(7)]`, written out: `std::array::from_fn` was left a call of its own.
+#[inline(always)]
+fn lanes8<T>(f: impl Fn(usize) -> T) -> [T; PACKET] {
+    [f(0), f(1), f(2), f(3), f(4), f(5), f(6), f(7)]
 }
 
 /// The lanes set in `mask`, lowest first.
