@@ -212,9 +212,10 @@ enum Found<'a> {
 }
 
 /// A surface hit to shade, with what its shading reads of the material and the bounce.
+/// The hit is borrowed: a packet's surfaces were most of a kilobyte copied.
 #[derive(Clone, Copy)]
 struct Surface<'a> {
-    hit: Hit,
+    hit: &'a Hit,
     m: &'a Material,
     block: Block,
     glossy: Option<Glossy>,
@@ -278,7 +279,7 @@ impl Integrator<'_> {
         let found: ArrayVec<Found, PACKET> = rays
             .iter()
             .zip(hits)
-            .map(|(ray, hit)| self.find(ray, *hit, 0, None))
+            .map(|(ray, hit)| self.find(ray, hit.as_ref(), 0, None))
             .collect();
         let direct = self.direct_packet(&found, samplers, counts);
         let each = found.iter().zip(rays).zip(samplers).zip(direct);
@@ -300,7 +301,7 @@ impl Integrator<'_> {
         sampler: &PixelSampler,
         counts: &mut RayCounts,
     ) -> Rgb {
-        match self.find(ray, hit, depth, mis) {
+        match self.find(ray, hit.as_ref(), depth, mis) {
             Found::Radiance(l) => l,
             Found::Surface(s) => {
                 let direct = self.direct(&s, sampler, counts);
@@ -311,9 +312,14 @@ impl Integrator<'_> {
 
     /// What `ray`, whose nearest surface hit is `hit`, finds: a light in front of the
     /// surface (weighed as `mis` says), the background, or the surface.
-    // Inlined: its answer, returned through memory, is most of a hit.
     #[inline(always)]
-    fn find(&self, ray: &Ray, hit: Option<Hit>, depth: u32, mis: Option<Mis>) -> Found<'_> {
+    fn find<'a>(
+        &'a self,
+        ray: &Ray,
+        hit: Option<&'a Hit>,
+        depth: u32,
+        mis: Option<Mis>,
+    ) -> Found<'a> {
         let t_max = hit.map_or(f32::INFINITY, |h| h.t);
         if let Some((t, i)) = self.light_seen(ray, t_max) {
             let light = &self.scene.lights[i];
@@ -329,7 +335,7 @@ impl Integrator<'_> {
         };
         let m = &self.scene.materials[hit.material as usize];
         Found::Surface(Surface {
-            glossy: self.glossy(m, &hit, ray, depth),
+            glossy: self.glossy(m, hit, ray, depth),
             block: Block::of(self.scene, depth),
             depth,
             hit,
@@ -357,7 +363,7 @@ impl Integrator<'_> {
         let mut l = Rgb::ZERO;
         if surface.is_lit() {
             if m.diffuse > 0.0 {
-                let albedo = self.albedo(m, &hit);
+                let albedo = self.albedo(m, hit);
                 l += albedo * self.scene.settings.ambient + albedo * FRAC_1_PI * e;
             }
             l += m.specular() * g;
@@ -381,7 +387,7 @@ impl Integrator<'_> {
         let both = depth > 0 && reflect_weight != Rgb::ZERO;
         if let Some((axis, transmit_weight)) = transmitted.filter(|_| both) {
             return l + self.one_branch(
-                (m, &hit, ray),
+                (m, hit, ray),
                 [reflect_weight, transmit_weight],
                 axis,
                 sampler.get(Effect::Transmission, block.reflect(0)),
@@ -398,7 +404,7 @@ impl Integrator<'_> {
                 lobe: block.lobes as f32 * g.pdf,
                 shadow_rays: block.shadow,
             });
-            let hit_axis = (&hit, axis, above);
+            let hit_axis = (hit, axis, above);
             l += weight * self.lobes(m, hit_axis, (&block, mis), depth, sampler, counts);
         }
         l

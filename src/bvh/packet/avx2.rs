@@ -206,8 +206,9 @@ fn lanes(mut mask: u32) -> impl Iterator<Item = usize> {
 
 /// A packet's traversal state: each lane's range end (narrowed by hits) and the lanes
 /// still wanting answers.
-struct Walk<'a> {
-    rays: Rays,
+struct Walk<'a, 'r> {
+    /// Borrowed: moved in, the packet's 1 KiB of constants were copied.
+    rays: &'r Rays,
     /// Kept in memory rather than a register: hits change single lanes.
     t_max: [f32; PACKET],
     /// The nearest hit so far per lane (closest-hit queries).
@@ -222,7 +223,7 @@ impl Bvh {
     /// skipped when popped if every lane that entered it has since found a nearer hit; an
     /// any-hit walk drops a lane once it is blocked and stops when all are.
     #[inline(always)]
-    fn traverse_packet<'a, const CLOSEST: bool>(&'a self, walk: &mut Walk<'a>) {
+    fn traverse_packet<'a, const CLOSEST: bool>(&'a self, walk: &mut Walk<'a, '_>) {
         // Each stacked child with the lanes' entry distances (infinite where a lane missed)
         // and the nearest of them, its place in the near-to-far order.
         let mut stack: ArrayVec<(Child, F8, f32), STACK> = ArrayVec::new();
@@ -289,7 +290,12 @@ impl Bvh {
     /// Tests the `live` lanes against a leaf's primitives, narrowing each lane's range on a
     /// hit (`CLOSEST`) or marking it blocked.
     #[inline(always)]
-    fn visit_leaf<'a, const CLOSEST: bool>(&'a self, walk: &mut Walk<'a>, leaf: Leaf, live: u32) {
+    fn visit_leaf<'a, const CLOSEST: bool>(
+        &'a self,
+        walk: &mut Walk<'a, '_>,
+        leaf: Leaf,
+        live: u32,
+    ) {
         match leaf {
             Leaf::Packets(range) => {
                 for p in &self.packets[range] {
@@ -360,8 +366,9 @@ impl<'a, const CLOSEST: bool> Kernel for Trace<'a, CLOSEST> {
     fn run(self, avx: Avx2) -> Found<'a> {
         let mut t_max = [f32::NEG_INFINITY; PACKET];
         t_max[..self.t_max.len()].copy_from_slice(self.t_max);
+        let rays = Rays::new(avx, self.rays);
         let mut walk = Walk {
-            rays: Rays::new(avx, self.rays),
+            rays: &rays,
             t_max,
             best: [const { None }; PACKET],
             done: 0,
@@ -378,7 +385,7 @@ impl<'a, const CLOSEST: bool> Kernel for Trace<'a, CLOSEST> {
     }
 }
 
-impl<'a> Walk<'a> {
+impl<'a> Walk<'a, '_> {
     /// Tests each of the `live` lanes, one ray at a time, against `items` by `test`, which
     /// gives a hit in a lane's range and what it hit; a lane stops once it is answered.
     #[inline(always)]
