@@ -400,8 +400,9 @@ fn render_row(
     (row, rates): (&mut [Rgb], Option<&[f32]>),
 ) -> RayCounts {
     let mut counts = RayCounts::default();
-    // Camera rays of up to `PACKET` neighbouring pixels are traced together: they share
-    // node loads. What each finds is what it would alone (see `bvh::packet`).
+    // Camera rays of up to `PACKET` neighbouring pixels are traced and shaded together,
+    // their first shadow rays too: they share node loads. What each finds is what it would
+    // alone (see `bvh::packet` and `Integrator::radiance_of_camera_packet`).
     for (chunk, outs) in row.chunks_mut(PACKET).enumerate() {
         let mut traced: ArrayVec<usize, PACKET> = ArrayVec::new();
         let mut samplers: ArrayVec<PixelSampler, PACKET> = ArrayVec::new();
