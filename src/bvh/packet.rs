@@ -41,7 +41,8 @@ impl Bvh {
         check(rays, t_max);
         #[cfg(target_arch = "x86_64")]
         if let Some(avx) = Avx2::detect() {
-            let (best, _) = avx2::trace::<true>(avx, self, rays, t_max);
+            let mut best = [const { None }; PACKET];
+            avx2::trace::<true>(avx, self, (rays, t_max), Some(&mut best));
             return rays
                 .iter()
                 .zip(best)
@@ -63,7 +64,7 @@ impl Bvh {
         check(rays, t_max);
         #[cfg(target_arch = "x86_64")]
         if let Some(avx) = Avx2::detect() {
-            return avx2::trace::<false>(avx, self, rays, t_max).1;
+            return avx2::trace::<false>(avx, self, (rays, t_max), None);
         }
         let each = rays.iter().zip(t_max).enumerate();
         each.map(|(i, (r, &t))| u32::from(self.occluded(r, t)) << i)

@@ -9,14 +9,24 @@ use crate::simd::{Avx2, Kernel, F8, M8};
 use arrayvec::ArrayVec;
 use glam::Vec3;
 
-/// Traces `rays`, compiled with AVX2: what [`Found`] says.
+/// Each lane's nearest hit, where it has one.
+pub(super) type Best<'a> = [Option<(RawHit, Nearest<'a>)>; PACKET];
+
+/// Traces `rays`, compiled with AVX2, and returns the lanes blocked (any-hit walks);
+/// a closest-hit walk writes each lane's nearest hit into `best`. Written there, not
+/// returned: the returned hits were a 0.3 KiB copy per packet, twice.
 pub(super) fn trace<'a, const CLOSEST: bool>(
     avx: Avx2,
     bvh: &'a Bvh,
-    rays: &'a [Ray],
-    t_max: &'a [f32],
-) -> Found<'a> {
-    avx.run(Trace::<CLOSEST> { bvh, rays, t_max })
+    (rays, t_max): (&'a [Ray], &'a [f32]),
+    best: Option<&mut Best<'a>>,
+) -> u32 {
+    avx.run(Trace::<CLOSEST> {
+        bvh,
+        rays,
+        t_max,
+        best,
+    })
 }
 
 /// The per-ray constants of a packet, in lanes: the box test's ([`BoxQuery`]'s) and the
@@ -212,7 +222,7 @@ struct Walk<'a, 'r> {
     /// Kept in memory rather than a register: hits change single lanes.
     t_max: [f32; PACKET],
     /// The nearest hit so far per lane (closest-hit queries).
-    best: [Option<(RawHit, Nearest<'a>)>; PACKET],
+    best: Option<&'r mut Best<'a>>,
     /// Lanes already answered (any-hit queries: blocked).
     done: u32,
 }
@@ -349,39 +359,29 @@ impl Bvh {
 }
 
 /// A packet's walk as a [`Kernel`], so that it is compiled with AVX2.
-struct Trace<'a, const CLOSEST: bool> {
+struct Trace<'a, 'b, const CLOSEST: bool> {
     bvh: &'a Bvh,
     rays: &'a [Ray],
     t_max: &'a [f32],
+    best: Option<&'b mut Best<'a>>,
 }
 
-/// What a walk found: each lane's nearest hit (closest-hit walks) and the lanes blocked
-/// (any-hit walks). Returned instead of the whole [`Walk`], which is several times larger.
-pub(super) type Found<'a> = ([Option<(RawHit, Nearest<'a>)>; PACKET], u32);
-
-impl<'a, const CLOSEST: bool> Kernel for Trace<'a, CLOSEST> {
-    type Output = Found<'a>;
+impl<'a, const CLOSEST: bool> Kernel for Trace<'a, '_, CLOSEST> {
+    type Output = u32;
 
     #[inline(always)]
-    fn run(self, avx: Avx2) -> Found<'a> {
-        let mut t_max = [f32::NEG_INFINITY; PACKET];
-        t_max[..self.t_max.len()].copy_from_slice(self.t_max);
+    fn run(self, avx: Avx2) -> u32 {
+        // Lane by lane: a copy of the slice was a call to `memcpy` per packet.
+        let t_max = lanes8(|l| self.t_max.get(l).copied().unwrap_or(f32::NEG_INFINITY));
         let rays = Rays::new(avx, self.rays);
         let mut walk = Walk {
             rays: &rays,
             t_max,
-            best: [const { None }; PACKET],
+            best: self.best,
             done: 0,
         };
         self.bvh.traverse_packet::<CLOSEST>(&mut walk);
-        // An any-hit walk records no hits: fresh `None`s are a store per lane, where its
-        // untouched `best` was a 0.3 KiB copy per packet.
-        let best = if CLOSEST {
-            walk.best
-        } else {
-            [const { None }; PACKET]
-        };
-        (best, walk.done)
+        walk.done
     }
 }
 
@@ -413,7 +413,9 @@ impl<'a> Walk<'a, '_> {
     fn record<const CLOSEST: bool>(&mut self, l: usize, raw: RawHit, nearest: Nearest<'a>) {
         if CLOSEST {
             self.t_max[l] = raw.t;
-            self.best[l] = Some((raw, nearest));
+            if let Some(best) = self.best.as_deref_mut() {
+                best[l] = Some((raw, nearest));
+            }
         } else {
             self.t_max[l] = f32::NEG_INFINITY;
             self.done |= 1 << l;
