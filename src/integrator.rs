@@ -27,8 +27,9 @@
 use crate::bvh::{Bvh, PACKET};
 use crate::color::Rgb;
 use crate::geometry::Hit;
+use crate::light::LightSample;
 use crate::material::{dielectric, mirror, Material};
-use crate::math::{Dir3, Frame, Interval, Point2, Ray};
+use crate::math::{Dir3, Frame, Interval, Point2, Point3, Ray};
 use crate::sampling::{Effect, PixelSampler};
 use crate::scene::Scene;
 use arrayvec::ArrayVec;
@@ -551,7 +552,8 @@ impl Integrator<'_> {
             return (e, g);
         }
         for (i, j) in surface.block.shadow_rays() {
-            let Some(s) = self.shadow_ray(surface, (i, j), sampler) else {
+            let sample = self.light_sample(surface, (i, j), sampler);
+            let Some(s) = sample.and_then(|sample| self.shadow_ray(surface, sample)) else {
                 continue;
             };
             counts.shadow += 1;
@@ -565,9 +567,10 @@ impl Integrator<'_> {
     }
 
     /// [`Self::direct`] of each camera ray's hit in a packet (black where it found no
-    /// surface), each shadow ray traced with those of the other lanes toward the same light
-    /// in the same dimension: rays from neighbouring points to one light share node loads.
-    /// The sums run in the order `direct`'s do, so the answers are its answers.
+    /// surface), each shadow ray sampled and traced with those of the other lanes toward
+    /// the same light in the same dimension: the samples' arithmetic runs in lanes, and
+    /// rays from neighbouring points to one light share node loads. The sums run in the
+    /// order `direct`'s do, so the answers are its answers.
     fn direct_packet(
         &self,
         found: &[Found],
@@ -576,24 +579,36 @@ impl Integrator<'_> {
     ) -> ArrayVec<(Rgb, Rgb), PACKET> {
         let mut sums: ArrayVec<(Rgb, Rgb), PACKET> =
             found.iter().map(|_| (Rgb::ZERO, Rgb::ZERO)).collect();
-        let lit = |f: &Found| matches!(f, Found::Surface(s) if s.is_lit());
-        if !found.iter().any(lit) {
+        let lit: ArrayVec<(usize, &Surface), PACKET> = found
+            .iter()
+            .enumerate()
+            .filter_map(|(lane, f)| match f {
+                Found::Surface(s) if s.is_lit() => Some((lane, s)),
+                _ => None,
+            })
+            .collect();
+        if lit.is_empty() {
             return sums;
         }
         let block = Block::of(self.scene, 0);
+        let points: ArrayVec<Point3, PACKET> = lit.iter().map(|(_, s)| s.hit.point).collect();
+        let method = self.scene.settings.light_sampling;
         for (i, j) in block.shadow_rays() {
+            let dim = block.light(i, j);
+            let u: ArrayVec<Point2, PACKET> = lit
+                .iter()
+                .map(|&(lane, _)| samplers[lane].get(Effect::Light, dim))
+                .collect();
+            let samples = self.scene.lights[i as usize].sample_packet(method, &points, &u);
             // Apart, so that the packet's rays and ranges are slices of their own.
             let mut rays: ArrayVec<Ray, PACKET> = ArrayVec::new();
             let mut ends: ArrayVec<f32, PACKET> = ArrayVec::new();
             let mut adds: ArrayVec<(usize, Rgb, Rgb), PACKET> = ArrayVec::new();
-            for (lane, f) in found.iter().enumerate() {
-                let Found::Surface(s) = f else { continue };
-                if s.is_lit() {
-                    if let Some(r) = self.shadow_ray(s, (i, j), &samplers[lane]) {
-                        rays.push(r.ray);
-                        ends.push(r.distance);
-                        adds.push((lane, r.e, r.g));
-                    }
+            for (&(lane, s), sample) in lit.iter().zip(samples) {
+                if let Some(r) = sample.and_then(|sample| self.shadow_ray(s, sample)) {
+                    rays.push(r.ray);
+                    ends.push(r.distance);
+                    adds.push((lane, r.e, r.g));
                 }
             }
             if rays.is_empty() {
@@ -612,15 +627,24 @@ impl Integrator<'_> {
         sums.iter().map(|&(e, g)| (e / n, g / n)).collect()
     }
 
-    /// Shadow ray `j` toward light `i` from `surface`, with what it adds to the irradiance
-    /// and to the glossy lobe if nothing blocks it; `None` where it would add nothing.
+    /// The light sample of shadow ray `j` toward light `i` from `surface`.
     #[inline(always)]
-    fn shadow_ray(
+    fn light_sample(
         &self,
         surface: &Surface,
         (i, j): (u32, u32),
         sampler: &PixelSampler,
-    ) -> Option<ShadowRay> {
+    ) -> Option<LightSample> {
+        let u = sampler.get(Effect::Light, surface.block.light(i, j));
+        let method = self.scene.settings.light_sampling;
+        self.scene.lights[i as usize].sample_by(method, surface.hit.point, u)
+    }
+
+    /// The shadow ray of light sample `s` from `surface`, with what it adds to the
+    /// irradiance and to the glossy lobe if nothing blocks it; `None` where it would add
+    /// nothing.
+    #[inline(always)]
+    fn shadow_ray(&self, surface: &Surface, s: LightSample) -> Option<ShadowRay> {
         let Surface {
             hit,
             m,
@@ -628,9 +652,6 @@ impl Integrator<'_> {
             glossy,
             ..
         } = surface;
-        let u = sampler.get(Effect::Light, block.light(i, j));
-        let method = self.scene.settings.light_sampling;
-        let s = self.scene.lights[i as usize].sample_by(method, hit.point, u)?;
         // The light must be above the geometric surface (else the shadow ray would start
         // below it); for the diffuse part also in front of the shading normal.
         let cos = s.dir.dot(hit.shading_normal);

@@ -18,6 +18,13 @@ use crate::color::Rgb;
 use crate::geometry::Sphere;
 use crate::math::{Dir3, Frame, Interval, Point2, Point3, Ray};
 use crate::sampling::warp::Cone;
+#[cfg(target_arch = "x86_64")]
+use crate::simd::Avx2;
+use crate::simd::LANES;
+use arrayvec::ArrayVec;
+
+#[cfg(target_arch = "x86_64")]
+mod avx2;
 
 /// How shadow rays pick their point on a light (`[render] light_sampling`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -160,6 +167,43 @@ impl SphereLight {
         })
     }
 
+    /// [`Self::sample_by`] from each of up to [`LANES`] points `p[i]` with the 2D sample
+    /// `u[i]`: the same samples bit for bit. Cone samples are worked out eight at a time
+    /// where the CPU has AVX2, where one at a time each waited on its own chain of square
+    /// roots and divisions.
+    ///
+    /// # Panics
+    /// If `p` is empty, longer than [`LANES`], or of another length than `u`.
+    pub fn sample_packet(
+        &self,
+        method: LightSampling,
+        p: &[Point3],
+        u: &[Point2],
+    ) -> ArrayVec<Option<LightSample>, LANES> {
+        assert!(
+            (1..=LANES).contains(&p.len()) && p.len() == u.len(),
+            "a packet holds 1 to {LANES} points, each with its sample"
+        );
+        #[cfg(target_arch = "x86_64")]
+        if let (LightSampling::Cone, Some(avx)) = (method, Avx2::detect()) {
+            let s = avx2::sample(avx, self, p, u);
+            let lane = |l: usize| {
+                if s.cone & (1 << l) == 0 {
+                    return self.sample(p[l], u[l]);
+                }
+                Some(LightSample {
+                    dir: Dir3::new(s.dir[0][l], s.dir[1][l], s.dir[2][l]),
+                    distance: s.distance[l],
+                    weight: self.intensity * s.factor[l],
+                    pdf: s.pdf[l],
+                })
+            };
+            return (0..p.len()).map(lane).collect();
+        }
+        let each = p.iter().zip(u);
+        each.map(|(&p, &u)| self.sample_by(method, p, u)).collect()
+    }
+
     /// A shadow ray's direction by `method`: [`Self::sample`] or [`Self::sample_surface`].
     #[inline(always)]
     pub fn sample_by(&self, method: LightSampling, p: Point3, u: Point2) -> Option<LightSample> {
@@ -255,6 +299,84 @@ mod tests {
             center: Point3::new(0.0, 2.0, 0.0),
             radius,
             intensity: Rgb::splat(10.0),
+        }
+    }
+
+    /// Every bit of a sample, for comparing paths exactly.
+    fn bits(s: Option<LightSample>) -> Option<[u32; 8]> {
+        s.map(|s| {
+            let (d, w) = (s.dir, s.weight);
+            [d.x, d.y, d.z, s.distance, w.x, w.y, w.z, s.pdf].map(f32::to_bits)
+        })
+    }
+
+    /// A packet's samples are `sample_by`'s bit for bit, lane by lane, on both methods.
+    fn packet_agrees(l: &SphereLight, p: &[Point3], u: &[Point2]) {
+        for (method, _) in LightSampling::ALL {
+            let packet = l.sample_packet(method, p, u);
+            for (k, got) in packet.into_iter().enumerate() {
+                let want = l.sample_by(method, p[k], u[k]);
+                assert_eq!(bits(got), bits(want), "lane {k}: {:?} {:?}", p[k], u[k]);
+            }
+        }
+    }
+
+    #[test]
+    fn a_packet_samples_as_each_point_alone_at_the_edges() {
+        // Quarter and eighth turns (the sine's quadrant seams), the cone's axis and rim,
+        // points on the surface, inside, at the centre, and far from a tiny light.
+        let u: Vec<Point2> = [
+            (0.0, 0.0),
+            (0.5, 0.125),
+            (0.999_999_94, 0.25),
+            (0.25, 0.375),
+            (1.0, 0.5),
+            (0.75, 0.625),
+            (0.3, 0.75),
+            (0.9, 0.999_999_94),
+        ]
+        .map(|(x, y)| Point2::new(x, y))
+        .to_vec();
+        for r in [0.0, 1e-4, 0.5, 2.0] {
+            let l = light(r);
+            let c = l.center;
+            let p = [
+                Point3::ZERO,
+                c + Point3::new(0.0, -r, 0.0),
+                c + Point3::new(r, 0.0, 0.0) * 0.5,
+                c,
+                c + Point3::new(1e3, -2e3, 5e2),
+                Point3::new(-0.0, 0.0, -0.0),
+                c + Point3::new(0.0, 0.0, r + 1e-6),
+                Point3::new(3.0, -1.0, 0.25),
+            ];
+            for n in [1, 3, 8] {
+                packet_agrees(&l, &p[..n], &u[..n]);
+            }
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn a_packet_samples_as_each_point_alone(
+            radius in proptest::sample::select(vec![0.0f32, 1e-3, 0.3, 1.0, 4.0]),
+            center in proptest::array::uniform3(-10.0f32..10.0),
+            points in proptest::collection::vec(
+                (proptest::array::uniform3(-1.0f32..1.0), 0.0f32..50.0,
+                 0.0f32..1.0, 0.0f32..1.0), 1..=LANES),
+        ) {
+            let l = SphereLight {
+                center: center.into(),
+                radius,
+                intensity: Rgb::new(3.0, 0.5, 7.0),
+            };
+            // Points at distances from inside the light to far away, in any direction.
+            let p: Vec<Point3> = points
+                .iter()
+                .map(|&(d, s, _, _)| l.center + Point3::from(d) * (s * radius.max(0.1)))
+                .collect();
+            let u: Vec<Point2> = points.iter().map(|&(_, _, x, y)| Point2::new(x, y)).collect();
+            packet_agrees(&l, &p, &u);
         }
     }
 

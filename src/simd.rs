@@ -54,7 +54,17 @@ fn with_avx2<K: Kernel>(avx2: Avx2, kernel: K) -> K::Output {
 }
 
 #[cfg(target_arch = "x86_64")]
-pub use lanes::{F8, M8};
+pub use lanes::{F8, I8, M8};
+
+/// Lanes in an AVX register of `f32`: [`F8`]'s, and so a packet's.
+pub const LANES: usize = 8;
+
+/// `[f(0), ..., f(7)]`, written out: `std::array::from_fn` was left a call of its own in
+/// the kernels.
+#[inline(always)]
+pub fn lanes8<T>(f: impl Fn(usize) -> T) -> [T; LANES] {
+    [f(0), f(1), f(2), f(3), f(4), f(5), f(6), f(7)]
+}
 
 #[cfg(target_arch = "x86_64")]
 mod lanes {
@@ -71,6 +81,11 @@ mod lanes {
     /// Eight lane flags (all ones or all zeros), as [`F8`]'s comparisons make them.
     #[derive(Clone, Copy, Debug)]
     pub struct M8(__m256);
+
+    /// Eight `i32` lanes in an AVX register, made only from [`F8`] lanes or with an
+    /// [`Avx2`] proof. Wrapping arithmetic, as `wrapping_add` and `<<` on `i32`.
+    #[derive(Clone, Copy, Debug)]
+    pub struct I8(__m256i);
 
     /// One AVX operation on `F8` or `M8` lanes, in an `unsafe` block whose soundness rests on
     /// the type: its values exist only where an [`Avx2`] proof was shown.
@@ -96,6 +111,13 @@ mod lanes {
             // valid. (A transmute, not `_mm256_loadu_ps`: that is a function the compiler
             // does not inline into the AVX2 kernel, while a transmute needs no inlining.)
             F8(unsafe { std::mem::transmute::<[f32; 8], __m256>(a) })
+        }
+
+        /// Eight copies of the integer `x`.
+        #[inline(always)]
+        pub fn splat_i32(self, x: i32) -> I8 {
+            // SAFETY: AVX, which `self` proves was detected.
+            I8(unsafe { _mm256_set1_epi32(x) })
         }
 
         /// Lane `i` set (all ones) where `a[i]`.
@@ -137,6 +159,36 @@ mod lanes {
             eq: F8 -> M8 = _mm256_cmp_ps::<_CMP_EQ_OQ>;
         }
 
+        /// The correctly rounded square root, as `f32::sqrt`.
+        #[inline(always)]
+        pub fn sqrt(self) -> Self {
+            Self(avx!(_mm256_sqrt_ps(self.0)))
+        }
+
+        /// `self`'s magnitude with `sign`'s sign bit, as `f32::copysign`.
+        #[inline(always)]
+        pub fn copysign(self, sign: Self) -> Self {
+            avx!({
+                let bit = _mm256_set1_ps(-0.0);
+                Self(_mm256_or_ps(
+                    _mm256_andnot_ps(bit, self.0),
+                    _mm256_and_ps(bit, sign.0),
+                ))
+            })
+        }
+
+        /// Each lane rounded toward zero, as `as i32` rounds values within `i32`'s range.
+        #[inline(always)]
+        pub fn to_i32(self) -> I8 {
+            I8(avx!(_mm256_cvttps_epi32(self.0)))
+        }
+
+        /// The lanes with the bits set in `bits` flipped: `f32::from_bits(x.to_bits() ^ b)`.
+        #[inline(always)]
+        pub fn flip_bits(self, bits: I8) -> Self {
+            Self(avx!(_mm256_xor_ps(self.0, _mm256_castsi256_ps(bits.0))))
+        }
+
         /// `a` where `m` is set, `b` elsewhere.
         #[inline(always)]
         pub fn select(m: M8, a: Self, b: Self) -> Self {
@@ -172,6 +224,51 @@ mod lanes {
 }
 
     arithmetic!(Add add _mm256_add_ps, Sub sub _mm256_sub_ps, Mul mul _mm256_mul_ps, Div div _mm256_div_ps);
+
+    impl std::ops::Neg for F8 {
+        type Output = F8;
+        /// The sign bit flipped, as `-x` on `f32` (so `-0.0` from `0.0`, unlike `0.0 - x`).
+        #[inline(always)]
+        fn neg(self) -> F8 {
+            F8(avx!(_mm256_xor_ps(self.0, _mm256_set1_ps(-0.0))))
+        }
+    }
+
+    impl I8 {
+        /// Each lane converted to the nearest `f32`, as `x as f32`.
+        #[inline(always)]
+        pub fn to_f32(self) -> F8 {
+            F8(avx!(_mm256_cvtepi32_ps(self.0)))
+        }
+
+        /// Each lane shifted left by `N` bits, as `x << N`.
+        #[inline(always)]
+        pub fn shl<const N: i32>(self) -> Self {
+            Self(avx!(_mm256_slli_epi32::<N>(self.0)))
+        }
+
+        /// `self == o`, lane by lane.
+        #[inline(always)]
+        pub fn eq(self, o: Self) -> M8 {
+            M8(avx!(_mm256_castsi256_ps(_mm256_cmpeq_epi32(self.0, o.0))))
+        }
+    }
+
+    impl std::ops::BitAnd for I8 {
+        type Output = I8;
+        #[inline(always)]
+        fn bitand(self, o: I8) -> I8 {
+            I8(avx!(_mm256_and_si256(self.0, o.0)))
+        }
+    }
+
+    impl std::ops::Add for I8 {
+        type Output = I8;
+        #[inline(always)]
+        fn add(self, o: I8) -> I8 {
+            I8(avx!(_mm256_add_epi32(self.0, o.0)))
+        }
+    }
 
     impl M8 {
         /// Lane `i` set where bit `i` of `bits` is.

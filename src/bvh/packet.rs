@@ -22,7 +22,7 @@ use arrayvec::ArrayVec;
 mod avx2;
 
 /// Rays in a packet: one AVX register of `f32` lanes.
-pub const PACKET: usize = 8;
+pub const PACKET: usize = crate::simd::LANES;
 
 impl Bvh {
     /// The nearest hit of each of up to [`PACKET`] rays with `t < t_max[i]`: what

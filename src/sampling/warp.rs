@@ -59,6 +59,11 @@ impl Cone {
     }
 }
 
+/// [`sin_cos_turns`]'s polynomial for `sin 2 pi r`, odd: `r (S0 + r^2 (S1 + ...))`.
+pub const SIN_TURNS: [f32; 4] = [TAU, -41.341_63, 81.588_12, -75.239_84];
+/// [`sin_cos_turns`]'s polynomial for `cos 2 pi r`, even: `1 + r^2 (C0 + r^2 (C1 + ...))`.
+pub const COS_TURNS: [f32; 4] = [-19.739_209, 64.939_33, -85.443_65, 59.242_935];
+
 /// `(sin 2 pi t, cos 2 pi t)` for `t` in `[0, 1]` (angles in turns), within 2e-7 of the
 /// exact values: the nearest quarter turn is taken off exactly, and the rest, at most an
 /// eighth of a turn, goes through two short polynomials (least-squares fits of degree 7
@@ -66,8 +71,8 @@ impl Cone {
 /// takes one per sample; libm's `sincosf`, which must serve any angle, was 3.5% of a demo
 /// pass.
 pub fn sin_cos_turns(t: f32) -> (f32, f32) {
-    const S: [f32; 4] = [TAU, -41.341_63, 81.588_12, -75.239_84];
-    const C: [f32; 4] = [-19.739_209, 64.939_33, -85.443_65, 59.242_935];
+    const S: [f32; 4] = SIN_TURNS;
+    const C: [f32; 4] = COS_TURNS;
     debug_assert!((0.0..=1.0).contains(&t), "{t} turns");
     // The nearest quarter: truncation rounds down for t >= 0, and is one instruction where
     // `round` is a libm call on baseline x86-64.

@@ -5,7 +5,7 @@ use super::PACKET;
 use crate::bvh::{Bvh, Child, Leaf, Nearest, Wide, LEAF, PAIR, STACK, WIDEN};
 use crate::geometry::{RawHit, RayQuery, Shear};
 use crate::math::{Interval, Ray};
-use crate::simd::{Avx2, Kernel, F8, M8};
+use crate::simd::{lanes8, Avx2, Kernel, F8, M8};
 use arrayvec::ArrayVec;
 use glam::Vec3;
 
@@ -197,12 +197,6 @@ fn pick(k: &[M8; 3], v: &[F8; 3]) -> F8 {
 #[inline(always)]
 fn finite(avx: Avx2, v: F8) -> F8 {
     v.max(avx.splat(-f32::MAX)).min(avx.splat(f32::MAX))
-}
-
-/// `[f(0), ..., f(7)]`, written out: `std::array::from_fn` was left a call of its own.
-#[inline(always)]
-fn lanes8<T>(f: impl Fn(usize) -> T) -> [T; PACKET] {
-    [f(0), f(1), f(2), f(3), f(4), f(5), f(6), f(7)]
 }
 
 /// The lanes set in `mask`, lowest first.
