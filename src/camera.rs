@@ -18,6 +18,13 @@
 
 use crate::math::{Dir3, Point2, Point3, Ray};
 use crate::sampling::warp::concentric_disk;
+#[cfg(target_arch = "x86_64")]
+use crate::simd::Avx2;
+use crate::simd::LANES;
+use arrayvec::ArrayVec;
+
+#[cfg(target_arch = "x86_64")]
+mod avx2;
 
 /// A camera with an orthonormal view basis.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -105,6 +112,39 @@ impl Camera {
         let origin = self.eye + d.x * self.right + d.y * self.up;
         Ray::at_time(origin, (focus - origin).normalize(), time)
     }
+
+    /// [`Self::ray`] for each of up to [`LANES`] film positions `film[i]`, with lens
+    /// samples `lens[i]` and times `time[i]`: the same rays bit for bit, worked out eight
+    /// at a time where the CPU has AVX2.
+    ///
+    /// # Panics
+    /// If `film` is empty, longer than [`LANES`], or of another length than `lens` or
+    /// `time`.
+    pub fn ray_packet(
+        &self,
+        film: &[Point2],
+        aspect: f32,
+        lens: &[Point2],
+        time: &[f32],
+    ) -> ArrayVec<Ray, LANES> {
+        let n = film.len();
+        assert!(
+            (1..=LANES).contains(&n) && lens.len() == n && time.len() == n,
+            "a packet holds 1 to {LANES} rays, each with its film position, lens sample and time"
+        );
+        #[cfg(target_arch = "x86_64")]
+        if let Some(avx) = Avx2::detect() {
+            let r = avx2::rays(avx, self, film, aspect, lens);
+            let lane = |l: usize| {
+                let at = |v: &[[f32; LANES]; 3]| Point3::new(v[0][l], v[1][l], v[2][l]);
+                Ray::at_time(at(&r.origin), at(&r.dir), time[l])
+            };
+            return (0..n).map(lane).collect();
+        }
+        (0..n)
+            .map(|l| self.ray(film[l], aspect, lens[l], time[l]))
+            .collect()
+    }
 }
 
 #[cfg(test)]
@@ -112,6 +152,68 @@ mod tests {
     use super::*;
 
     const CENTRE: Point2 = Point2::new(0.5, 0.5);
+
+    /// A packet's rays are [`Camera::ray`]'s, bit for bit, lane by lane.
+    fn packet_agrees(cam: &Camera, film: &[Point2], lens: &[Point2], time: &[f32]) {
+        let bits = |r: &Ray| {
+            let (o, d) = (r.origin, r.dir);
+            [o.x, o.y, o.z, d.x, d.y, d.z, r.time].map(f32::to_bits)
+        };
+        let packet = cam.ray_packet(film, 1.5, lens, time);
+        assert_eq!(packet.len(), film.len());
+        for (l, got) in packet.iter().enumerate() {
+            let want = cam.ray(film[l], 1.5, lens[l], time[l]);
+            assert_eq!(
+                bits(got),
+                bits(&want),
+                "lane {l}: {:?} {:?}",
+                film[l],
+                lens[l]
+            );
+        }
+    }
+
+    #[test]
+    fn a_packet_of_rays_is_each_ray_alone_at_the_lens_seams() {
+        // The lens's centre, its diagonals (where the concentric map changes octant) and
+        // edges, film corners; a pinhole and a lens.
+        let seams = [0.0, 0.25, 0.5, 0.75, 0.999_999_94];
+        let points: Vec<Point2> = seams
+            .iter()
+            .flat_map(|&x| seams.iter().map(move |&y| Point2::new(x, y)))
+            .collect();
+        let mut cam = Camera::new(Point3::new(1.0, 2.0, 3.0), Point3::ZERO, Dir3::Y, 50.0);
+        for aperture in [0.0, 0.3] {
+            cam.aperture = aperture;
+            for (film, lens) in points.chunks(8).zip(points.chunks(8).rev()) {
+                let n = film.len().min(lens.len());
+                packet_agrees(&cam, &film[..n], &lens[..n], &vec![0.5; n]);
+            }
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn a_packet_of_rays_is_each_ray_alone(
+            eye in proptest::array::uniform3(-20.0f32..20.0),
+            at in proptest::array::uniform3(-20.0f32..20.0),
+            fov in 1.0f32..170.0,
+            aperture in proptest::sample::select(vec![0.0f32, 0.01, 0.5, 3.0]),
+            focus in 0.1f32..100.0,
+            lanes in proptest::collection::vec(
+                (0.0f32..1.0, 0.0f32..1.0, 0.0f32..1.0, 0.0f32..1.0, 0.0f32..1.0), 1..=LANES),
+        ) {
+            let (eye, at) = (Point3::from(eye), Point3::from(at));
+            proptest::prop_assume!(eye.distance(at) > 1e-3);
+            let mut cam = Camera::new(eye, at, Dir3::Y, fov);
+            cam.aperture = aperture;
+            cam.focus_distance = focus;
+            let film: Vec<Point2> = lanes.iter().map(|l| Point2::new(l.0, l.1)).collect();
+            let lens: Vec<Point2> = lanes.iter().map(|l| Point2::new(l.2, l.3)).collect();
+            let time: Vec<f32> = lanes.iter().map(|l| l.4).collect();
+            packet_agrees(&cam, &film, &lens, &time);
+        }
+    }
 
     #[test]
     fn centre_looks_forward_and_corners_span_the_fov() {

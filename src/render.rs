@@ -14,10 +14,11 @@
 
 use crate::adaptive::{self, Adaptive};
 use crate::bvh::{Bvh, PACKET};
+use crate::camera::Camera;
 use crate::color::Rgb;
 use crate::film::Film;
 use crate::integrator::{Integrator, RayCounts, DIM_LENS, DIM_PIXEL, DIM_TIME};
-use crate::math::{Point2, Ray};
+use crate::math::Point2;
 use crate::sampling::{Effect, PixelSampler, SamplerSetup};
 use crate::scene::{RenderSettings, Scene};
 use arrayvec::ArrayVec;
@@ -400,13 +401,18 @@ fn render_row(
     (row, rates): (&mut [Rgb], Option<&[f32]>),
 ) -> RayCounts {
     let mut counts = RayCounts::default();
-    // Camera rays of up to `PACKET` neighbouring pixels are traced and shaded together,
-    // their first shadow rays too: they share node loads. What each finds is what it would
-    // alone (see `bvh::packet` and `Integrator::radiance_of_camera_packet`).
+    let camera = &integrator.scene.camera;
+    let aspect = w as f32 / h as f32;
+    // Camera rays of up to `PACKET` neighbouring pixels are made, traced and shaded
+    // together, their first shadow rays too: they share node loads, and their arithmetic
+    // runs in lanes. What each finds is what it would alone (see `Camera::ray_packet`,
+    // `bvh::packet` and `Integrator::radiance_of_camera_packet`).
     for (chunk, outs) in row.chunks_mut(PACKET).enumerate() {
         let mut traced: ArrayVec<usize, PACKET> = ArrayVec::new();
         let mut samplers: ArrayVec<PixelSampler, PACKET> = ArrayVec::new();
-        let mut rays: ArrayVec<Ray, PACKET> = ArrayVec::new();
+        let mut film: ArrayVec<Point2, PACKET> = ArrayVec::new();
+        let mut lens: ArrayVec<Point2, PACKET> = ArrayVec::new();
+        let mut time: ArrayVec<f32, PACKET> = ArrayVec::new();
         for (i, out) in outs.iter_mut().enumerate() {
             let x = chunk * PACKET + i;
             let pixel = y as u64 * w as u64 + x as u64;
@@ -415,19 +421,17 @@ fn render_row(
                 continue;
             }
             let s = sampler.pixel(pixel, pass);
-            rays.push(camera_ray(
-                integrator,
-                &s,
-                (x as u32, y),
-                (w, h),
-                sample_time,
-            ));
+            let (f, l, t) = camera_sample(camera, &s, (x as u32, y), (w, h), sample_time);
+            film.push(f);
+            lens.push(l);
+            time.push(t);
             traced.push(i);
             samplers.push(s);
         }
         if traced.is_empty() {
             continue;
         }
+        let rays = camera.ray_packet(&film, aspect, &lens, &time);
         let far = [f32::INFINITY; PACKET];
         let attributes = &integrator.scene.attributes;
         let hits = integrator
@@ -447,19 +451,19 @@ fn render_row(
     counts
 }
 
-/// The camera ray of pixel `(x, y)` of an image of `(w, h)` for sampler `s`'s sample.
-fn camera_ray(
-    integrator: &Integrator,
+/// What the camera ray of pixel `(x, y)` of an image of `(w, h)` takes from sampler `s`:
+/// its film position, lens sample and time.
+fn camera_sample(
+    camera: &Camera,
     s: &PixelSampler,
     (x, y): (u32, u32),
     (w, h): (u32, u32),
     sample_time: bool,
-) -> Ray {
-    let camera = &integrator.scene.camera;
+) -> (Point2, Point2, f32) {
     let u = s.get(Effect::Pixel, DIM_PIXEL);
-    let film_pos = Point2::new((x as f32 + u.x) / w as f32, (y as f32 + u.y) / h as f32);
+    let film = Point2::new((x as f32 + u.x) / w as f32, (y as f32 + u.y) / h as f32);
     // A scene pays only for the effects it uses: no lens or time sample otherwise.
-    let lens_u = if camera.has_lens() {
+    let lens = if camera.has_lens() {
         s.get(Effect::Lens, DIM_LENS)
     } else {
         Point2::splat(0.5)
@@ -469,7 +473,7 @@ fn camera_ray(
     } else {
         camera.shutter[0]
     };
-    camera.ray(film_pos, w as f32 / h as f32, lens_u, time)
+    (film, lens, time)
 }
 
 #[cfg(test)]

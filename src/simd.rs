@@ -165,6 +165,12 @@ mod lanes {
             Self(avx!(_mm256_sqrt_ps(self.0)))
         }
 
+        /// The magnitude, as `f32::abs`: the sign bit cleared.
+        #[inline(always)]
+        pub fn abs(self) -> Self {
+            Self(avx!(_mm256_andnot_ps(_mm256_set1_ps(-0.0), self.0)))
+        }
+
         /// `self`'s magnitude with `sign`'s sign bit, as `f32::copysign`.
         #[inline(always)]
         pub fn copysign(self, sign: Self) -> Self {
@@ -330,6 +336,31 @@ mod tests {
         assert_eq!(bits(x / y), each(|p, q| p / q));
         assert_eq!(bits(x.max(y)), each(|p, q| if p > q { p } else { q }));
         assert_eq!(bits(x.min(y)), each(|p, q| if p < q { p } else { q }));
+        assert_eq!(bits(x.copysign(y)), each(|p, q| p.copysign(q)));
+        let one = |f: fn(f32) -> f32| -> [u32; 8] { std::array::from_fn(|i| key(f(a[i]))) };
+        assert_eq!(bits(x.sqrt()), one(f32::sqrt));
+        assert_eq!(bits(x.abs()), one(f32::abs));
+        assert_eq!(bits(-x), one(|p| -p));
+        // Integer lanes, on values `as i32` keeps (in range, not NaN).
+        let t = avx.f8([0.0, 0.99, 1.5, 3.999, -2.5, 7.0, 1e6, -0.0]);
+        let q = t.to_i32();
+        let ints = [0, 0, 1, 3, -2, 7, 1_000_000, 0];
+        assert_eq!(q.to_f32().to_array(), ints.map(|i| i as f32));
+        let one_i = avx.splat_i32(1);
+        let odd = (0..8)
+            .map(|i| u32::from(ints[i] & 1 == 1) << i)
+            .sum::<u32>();
+        assert_eq!((q & one_i).eq(one_i).bits(), odd);
+        assert_eq!(
+            (q + one_i).to_f32().to_array(),
+            ints.map(|i| (i + 1) as f32)
+        );
+        let flipped = t.flip_bits((q & avx.splat_i32(2)).shl::<30>()).to_array();
+        for i in 0..8 {
+            let sign = ((ints[i] & 2) as u32) << 30;
+            let want = f32::from_bits(t.to_array()[i].to_bits() ^ sign);
+            assert_eq!(flipped[i].to_bits(), want.to_bits());
+        }
         let mask =
             |f: fn(f32, f32) -> bool| (0..8).map(|i| u32::from(f(a[i], b[i])) << i).sum::<u32>();
         assert_eq!(x.lt(y).bits(), mask(|p, q| p < q));

@@ -1,21 +1,21 @@
 //! The AVX2 kernel behind [`SphereLight::sample_packet`]: a packet's cone samples toward
 //! one light, worked out in [`crate::simd`]'s eight-lane operations with
 //! [`SphereLight::sample`]'s arithmetic lane for lane (the cone of
-//! [`Cone::subtended_by_sphere`], [`Cone::sample`], [`sin_cos_turns`], [`Frame::from_z`] and
-//! the near-side distance), so the samples are `sample`'s bit for bit.
+//! [`Cone::subtended_by_sphere`], [`Cone::sample`] as [`cone_sample`] does it,
+//! [`Frame::from_z`] and the near-side distance), so the samples are `sample`'s bit for
+//! bit.
 //!
 //! One sample is a chain of three square roots and two divisions, each waiting on the one
 //! before: one at a time, a packet's eight chains ran mostly one after another.
 //!
 //! [`Cone::subtended_by_sphere`]: crate::sampling::warp::Cone::subtended_by_sphere
 //! [`Cone::sample`]: crate::sampling::warp::Cone::sample
-//! [`sin_cos_turns`]: crate::sampling::warp::sin_cos_turns
 //! [`Frame::from_z`]: crate::math::Frame::from_z
 
 use super::SphereLight;
 use crate::math::{Point2, Point3};
-use crate::sampling::warp::{COS_TURNS, SIN_TURNS};
-use crate::simd::{lanes8, Avx2, Kernel, F8, I8, LANES};
+use crate::sampling::warp::avx2::cone_sample;
+use crate::simd::{lanes8, Avx2, Kernel, F8, LANES};
 
 /// A packet's samples, lane by lane: what [`SphereLight::sample`] returns, for the lanes
 /// in `cone`.
@@ -70,11 +70,8 @@ impl Kernel for Sample<'_> {
         let one_minus_cos = x / (one + (one - x).sqrt());
         let factor = two / (d2 * (one + (one - one_minus_cos)));
         let axis = [tx / d, ty / d, tz / d];
-        // Cone::sample.
-        let h = avx.f8(lanes8(|l| u[l].x)) * one_minus_cos;
-        let sin_theta = (h * (two - h)).max(zero).sqrt();
-        let (s, cs) = sin_cos_turns(avx, avx.f8(lanes8(|l| u[l].y)));
-        let local = [cs * sin_theta, s * sin_theta, one - h];
+        let u = [avx.f8(lanes8(|l| u[l].x)), avx.f8(lanes8(|l| u[l].y))];
+        let local = cone_sample(avx, one_minus_cos, u);
         let dir = to_world(avx, axis, local);
         // The near side, as `sample` finds it for d >= r.
         let sin2 = local[0] * local[0] + local[1] * local[1];
@@ -94,37 +91,6 @@ impl Kernel for Sample<'_> {
 
 // No closure below holds a lane operation: closures are compiled without AVX2, and the
 // intrinsics in them stay calls.
-
-/// [`sin_cos_turns`](crate::sampling::warp::sin_cos_turns) lane for lane.
-#[inline(always)]
-fn sin_cos_turns(avx: Avx2, t: F8) -> (F8, F8) {
-    let (s, c) = (SIN_TURNS, COS_TURNS);
-    let q = (t * avx.splat(4.0) + avx.splat(0.5)).to_i32();
-    let r = t - q.to_f32() * avx.splat(0.25);
-    let r2 = r * r;
-    let sin = r * (avx.splat(s[0]) + r2 * (avx.splat(s[1]) + r2 * polynomial(avx, r2, s[2], s[3])));
-    let cos = avx.splat(1.0)
-        + r2 * (avx.splat(c[0]) + r2 * (avx.splat(c[1]) + r2 * polynomial(avx, r2, c[2], c[3])));
-    let one = avx.splat_i32(1);
-    let swap = (q & one).eq(one);
-    let (first, second) = (F8::select(swap, cos, sin), F8::select(swap, sin, cos));
-    (
-        first.flip_bits(sign_of_bit_1(avx, q)),
-        second.flip_bits(sign_of_bit_1(avx, q + one)),
-    )
-}
-
-/// `a + x b`.
-#[inline(always)]
-fn polynomial(avx: Avx2, x: F8, a: f32, b: f32) -> F8 {
-    avx.splat(a) + x * avx.splat(b)
-}
-
-/// Bit 1 of each lane of `q` moved to the sign bit, the others cleared.
-#[inline(always)]
-fn sign_of_bit_1(avx: Avx2, q: I8) -> I8 {
-    (q & avx.splat_i32(2)).shl::<30>()
-}
 
 /// `Frame::from_z(z).to_world(v)` lane for lane.
 #[inline(always)]

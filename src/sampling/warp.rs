@@ -6,6 +6,9 @@
 use crate::math::{Dir3, Point2};
 use std::f32::consts::TAU;
 
+#[cfg(target_arch = "x86_64")]
+pub mod avx2;
+
 /// A cone of directions around the local `+z` axis, described by `1 - cos(half-angle)`.
 ///
 /// Storing `1 - cos` rather than the angle keeps tiny cones exact: for a half-angle of

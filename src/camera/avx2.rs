@@ -1,0 +1,116 @@
+//! The AVX2 kernel behind [`Camera::ray_packet`]: a packet's camera rays worked out in
+//! [`crate::simd`]'s eight-lane operations with [`Camera::ray`]'s arithmetic lane for lane
+//! (the lens sample as [`concentric_disk`] does it), so the rays are `ray`'s bit for bit.
+//!
+//! A ray's direction is a chain of a square root and a division on the sum of its film
+//! position's products: one ray at a time, a packet's eight chains ran mostly one after
+//! another. No closure here holds a lane operation: closures are compiled without AVX2,
+//! and the intrinsics in them stay calls.
+
+use super::Camera;
+use crate::math::Point2;
+use crate::sampling::warp::avx2::concentric_disk;
+use crate::simd::{lanes8, Avx2, Kernel, F8, LANES};
+
+/// The rays' origins and unit directions, component by component.
+pub(super) struct Rays {
+    pub origin: [[f32; LANES]; 3],
+    pub dir: [[f32; LANES]; 3],
+}
+
+/// The rays through film positions `film` and lens samples `lens` (as many of each, up to
+/// [`LANES`]), compiled with AVX2.
+pub(super) fn rays(
+    avx: Avx2,
+    camera: &Camera,
+    film: &[Point2],
+    aspect: f32,
+    lens: &[Point2],
+) -> Rays {
+    avx.run(Packet {
+        camera,
+        film,
+        aspect,
+        lens,
+    })
+}
+
+struct Packet<'a> {
+    camera: &'a Camera,
+    film: &'a [Point2],
+    aspect: f32,
+    lens: &'a [Point2],
+}
+
+impl Kernel for Packet<'_> {
+    type Output = Rays;
+
+    #[inline(always)]
+    fn run(self, avx: Avx2) -> Rays {
+        let Packet {
+            camera: c,
+            film,
+            aspect,
+            lens,
+        } = self;
+        // Lanes past the packet repeat its first.
+        let film = lanes8(|l| *film.get(l).unwrap_or(&film[0]));
+        let (one, two) = (avx.splat(1.0), avx.splat(2.0));
+        let tan = avx.splat(c.tan_half_fov);
+        let x = (two * avx.f8(lanes8(|l| film[l].x)) - one) * tan * avx.splat(aspect);
+        let y = (one - two * avx.f8(lanes8(|l| film[l].y))) * tan;
+        let through = [0, 1, 2].map(|k| (c.forward[k], c.right[k], c.up[k]));
+        let through = [
+            along(avx, through[0], x, y),
+            along(avx, through[1], x, y),
+            along(avx, through[2], x, y),
+        ];
+        let eye = [avx.splat(c.eye.x), avx.splat(c.eye.y), avx.splat(c.eye.z)];
+        if !c.has_lens() {
+            return Rays {
+                origin: [eye[0].to_array(), eye[1].to_array(), eye[2].to_array()],
+                dir: normalized(avx, through),
+            };
+        }
+        let lens = lanes8(|l| *lens.get(l).unwrap_or(&lens[0]));
+        let disk = concentric_disk(
+            avx,
+            [avx.f8(lanes8(|l| lens[l].x)), avx.f8(lanes8(|l| lens[l].y))],
+        );
+        let aperture = avx.splat(c.aperture);
+        let (dx, dy) = (aperture * disk[0], aperture * disk[1]);
+        let f = avx.splat(c.focus_distance);
+        let mut origin = eye;
+        let mut to_focus = eye;
+        for k in 0..3 {
+            origin[k] = eye[k] + dx * avx.splat(c.right[k]) + dy * avx.splat(c.up[k]);
+            to_focus[k] = (eye[k] + f * through[k]) - origin[k];
+        }
+        Rays {
+            origin: [
+                origin[0].to_array(),
+                origin[1].to_array(),
+                origin[2].to_array(),
+            ],
+            dir: normalized(avx, to_focus),
+        }
+    }
+}
+
+/// One component of `forward + x right + y up`, from the three vectors' components.
+#[inline(always)]
+fn along(avx: Avx2, (forward, right, up): (f32, f32, f32), x: F8, y: F8) -> F8 {
+    avx.splat(forward) + x * avx.splat(right) + y * avx.splat(up)
+}
+
+/// `v.normalize()` lane for lane, as glam does it: `v * (1 / |v|)`.
+#[inline(always)]
+fn normalized(avx: Avx2, v: [F8; 3]) -> [[f32; LANES]; 3] {
+    let length = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    let inv = avx.splat(1.0) / length;
+    [
+        (v[0] * inv).to_array(),
+        (v[1] * inv).to_array(),
+        (v[2] * inv).to_array(),
+    ]
+}
