@@ -282,7 +282,8 @@ impl Integrator<'_> {
             .zip(hits)
             .map(|(ray, hit)| self.find(ray, hit.as_ref(), 0, None))
             .collect();
-        let direct = self.direct_packet(&found, samplers, counts);
+        let mut direct = [(Rgb::ZERO, Rgb::ZERO); PACKET];
+        self.direct_packet(&found, samplers, counts, &mut direct);
         let each = found.iter().zip(rays).zip(samplers).zip(direct);
         each.map(|(((found, ray), sampler), direct)| match found {
             Found::Radiance(l) => *l,
@@ -570,15 +571,15 @@ impl Integrator<'_> {
     /// surface), each shadow ray sampled and traced with those of the other lanes toward
     /// the same light in the same dimension: the samples' arithmetic runs in lanes, and
     /// rays from neighbouring points to one light share node loads. The sums run in the
-    /// order `direct`'s do, so the answers are its answers.
+    /// order `direct`'s do, so the answers are its answers. Written into `sums`, which
+    /// starts black, not returned: returned, they were a 0.2 KiB copy per packet.
     fn direct_packet(
         &self,
         found: &[Found],
         samplers: &[PixelSampler],
         counts: &mut RayCounts,
-    ) -> ArrayVec<(Rgb, Rgb), PACKET> {
-        let mut sums: ArrayVec<(Rgb, Rgb), PACKET> =
-            found.iter().map(|_| (Rgb::ZERO, Rgb::ZERO)).collect();
+        sums: &mut [(Rgb, Rgb); PACKET],
+    ) {
         let lit: ArrayVec<(usize, &Surface), PACKET> = found
             .iter()
             .enumerate()
@@ -588,7 +589,7 @@ impl Integrator<'_> {
             })
             .collect();
         if lit.is_empty() {
-            return sums;
+            return;
         }
         let block = Block::of(self.scene, 0);
         let points: ArrayVec<Point3, PACKET> = lit.iter().map(|(_, s)| s.hit.point).collect();
@@ -624,7 +625,10 @@ impl Integrator<'_> {
             }
         }
         let n = block.shadow as f32;
-        sums.iter().map(|&(e, g)| (e / n, g / n)).collect()
+        for (e, g) in sums {
+            *e /= n;
+            *g /= n;
+        }
     }
 
     /// The light sample of shadow ray `j` toward light `i` from `surface`.
