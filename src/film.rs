@@ -224,17 +224,21 @@ impl Film {
             return None;
         }
         // Each pixel on its own, and each chunk's moments summed in order, so any split over
-        // threads gives the same sums and the same estimate.
+        // threads gives the same sums and the same estimate. A pixel's moments are taken as
+        // its sample is added, while its sum is at hand.
         let parts: Vec<[f64; 2]> = mine
             .par_chunks_mut(CHUNK)
             .zip(samples.par_chunks(CHUNK))
             .zip(other.par_chunks(CHUNK))
             .map(|((sums, samples), other)| {
-                add_samples(sums, samples);
-                match half {
-                    0 => kernel.chunk(sums, other),
-                    _ => kernel.chunk(other, sums),
-                }
+                let each = sums.iter_mut().zip(samples).zip(other);
+                kernel.chunk(each.map(|((sum, sample), other)| {
+                    sum.add(Fixed::of(*sample));
+                    match half {
+                        0 => (*sum, *other),
+                        _ => (*other, *sum),
+                    }
+                }))
             })
             .collect();
         Some(kernel.total(&parts, samples.len()))
@@ -246,7 +250,7 @@ impl Film {
         let parts: Vec<[f64; 2]> = self.sums[0]
             .par_chunks(CHUNK)
             .zip(self.sums[1].par_chunks(CHUNK))
-            .map(|(even, odd)| kernel.chunk(even, odd))
+            .map(|(even, odd)| kernel.chunk(even.iter().copied().zip(odd.iter().copied())))
             .collect();
         kernel.total(&parts, self.sums[0].len())
     }
@@ -386,10 +390,11 @@ impl Kernel {
         [l * l, error]
     }
 
-    /// The two sums over a chunk of pixels, in order.
-    fn chunk(&self, even: &[Fixed], odd: &[Fixed]) -> [f64; 2] {
-        even.iter().zip(odd).fold([0.0; 2], |acc, (e, o)| {
-            let [l, err] = self.pixel(e, o);
+    /// The two sums over a chunk of pixels' (even, odd) sums, in order.
+    #[inline(always)]
+    fn chunk(&self, pixels: impl Iterator<Item = (Fixed, Fixed)>) -> [f64; 2] {
+        pixels.fold([0.0; 2], |acc, (e, o)| {
+            let [l, err] = self.pixel(&e, &o);
             [acc[0] + l, acc[1] + err]
         })
     }
