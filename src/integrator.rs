@@ -27,9 +27,10 @@
 use crate::bvh::{Bvh, PACKET};
 use crate::color::Rgb;
 use crate::geometry::Hit;
+use crate::light;
 use crate::light::LightSample;
 use crate::material::{dielectric, mirror, Material};
-use crate::math::{Dir3, Frame, Interval, Point2, Point3, Ray};
+use crate::math::{Dir3, Frame, Point2, Point3, Ray};
 use crate::sampling::{Effect, PixelSampler};
 use crate::scene::Scene;
 use arrayvec::ArrayVec;
@@ -204,6 +205,11 @@ impl Block {
     }
 }
 
+/// How far a ray whose nearest surface hit is `hit` sees a light: up to that hit.
+fn reach(hit: Option<&Hit>) -> f32 {
+    hit.map_or(f32::INFINITY, |h| h.t)
+}
+
 /// What a ray finds: radiance that ends it (a light, the background), or a surface.
 // A surface is most of the size and the common case: boxing it would cost an allocation.
 #[allow(clippy::large_enum_variant)]
@@ -277,10 +283,13 @@ impl Integrator<'_> {
         samplers: &[PixelSampler],
         counts: &mut RayCounts,
     ) -> ArrayVec<Rgb, PACKET> {
+        let ends: ArrayVec<f32, PACKET> = hits.iter().map(|h| reach(h.as_ref())).collect();
+        let seen = light::nearest_packet(&self.scene.lights, rays, &ends);
         let found: ArrayVec<Found, PACKET> = rays
             .iter()
             .zip(hits)
-            .map(|(ray, hit)| self.find(ray, hit.as_ref(), 0, None))
+            .zip(seen)
+            .map(|((ray, hit), seen)| self.find(ray, hit.as_ref(), seen, (0, None)))
             .collect();
         let mut direct = [(Rgb::ZERO, Rgb::ZERO); PACKET];
         self.direct_packet(&found, samplers, counts, &mut direct);
@@ -303,7 +312,8 @@ impl Integrator<'_> {
         sampler: &PixelSampler,
         counts: &mut RayCounts,
     ) -> Rgb {
-        match self.find(ray, hit.as_ref(), depth, mis) {
+        let seen = light::nearest(&self.scene.lights, ray, reach(hit.as_ref()));
+        match self.find(ray, hit.as_ref(), seen, (depth, mis)) {
             Found::Radiance(l) => l,
             Found::Surface(s) => {
                 let direct = self.direct(&s, sampler, counts);
@@ -312,18 +322,18 @@ impl Integrator<'_> {
         }
     }
 
-    /// What `ray`, whose nearest surface hit is `hit`, finds: a light in front of the
-    /// surface (weighed as `mis` says), the background, or the surface.
+    /// What `ray` finds, `depth` bounces from the camera, given its nearest surface hit
+    /// `hit` and `seen`, the first light it meets within its [`reach`] (distance and
+    /// index): that light (weighed as `mis` says), the background, or the surface.
     #[inline(always)]
     fn find<'a>(
         &'a self,
         ray: &Ray,
         hit: Option<&'a Hit>,
-        depth: u32,
-        mis: Option<Mis>,
+        seen: Option<(f32, usize)>,
+        (depth, mis): (u32, Option<Mis>),
     ) -> Found<'a> {
-        let t_max = hit.map_or(f32::INFINITY, |h| h.t);
-        if let Some((t, i)) = self.light_seen(ray, t_max) {
+        if let Some((t, i)) = seen {
             let light = &self.scene.lights[i];
             let w = mis.map_or(1.0, |m| {
                 let method = self.scene.settings.light_sampling;
@@ -676,18 +686,6 @@ impl Integrator<'_> {
             e: if lit { s.weight * cos } else { Rgb::ZERO },
             g,
         })
-    }
-
-    /// The distance to the nearest light surface hit before `t_max`, and which light it is.
-    fn light_seen(&self, ray: &Ray, t_max: f32) -> Option<(f32, usize)> {
-        let mut best: Option<(f32, usize)> = None;
-        for (i, light) in self.scene.lights.iter().enumerate() {
-            let limit = best.map_or(t_max, |b| b.0);
-            if let Some(t) = light.intersect(ray, Interval::new(0.0, limit)) {
-                best = Some((t, i));
-            }
-        }
-        best
     }
 }
 

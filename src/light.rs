@@ -290,6 +290,41 @@ impl SphereLight {
     }
 }
 
+/// The nearest of `lights` that `ray` meets before `t_max`: its ray parameter and index.
+pub fn nearest(lights: &[SphereLight], ray: &Ray, t_max: f32) -> Option<(f32, usize)> {
+    let mut best: Option<(f32, usize)> = None;
+    for (i, light) in lights.iter().enumerate() {
+        let limit = best.map_or(t_max, |b| b.0);
+        if let Some(t) = light.intersect(ray, Interval::new(0.0, limit)) {
+            best = Some((t, i));
+        }
+    }
+    best
+}
+
+/// [`nearest`] for each of up to [`LANES`] rays, with its own `t_max[i]`: the same answers
+/// bit for bit, each light tested against all the rays at once where the CPU has AVX2.
+///
+/// # Panics
+/// If `rays` is empty, longer than [`LANES`], or of another length than `t_max`.
+pub fn nearest_packet(
+    lights: &[SphereLight],
+    rays: &[Ray],
+    t_max: &[f32],
+) -> ArrayVec<Option<(f32, usize)>, LANES> {
+    assert!(
+        (1..=LANES).contains(&rays.len()) && rays.len() == t_max.len(),
+        "a packet holds 1 to {LANES} rays, each with its range"
+    );
+    #[cfg(target_arch = "x86_64")]
+    if let Some(avx) = Avx2::detect() {
+        let seen = avx2::nearest(avx, lights, rays, t_max);
+        return seen.into_iter().take(rays.len()).collect();
+    }
+    let each = rays.iter().zip(t_max);
+    each.map(|(ray, &t)| nearest(lights, ray, t)).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -357,6 +392,45 @@ mod tests {
     }
 
     proptest::proptest! {
+        // Rays aimed at a light's centre or near its rim, from outside and inside, at
+        // lights that overlap or hide one another, with ranges that end before, inside and
+        // past them: the packet finds each ray's light at the same distance, bit for bit.
+        #[test]
+        fn a_packet_sees_the_lights_each_ray_sees(
+            lights in proptest::collection::vec(
+                (proptest::array::uniform3(-5.0f32..5.0),
+                 proptest::sample::select(vec![0.0f32, 1e-3, 0.5, 2.0])), 1..=3),
+            rays in proptest::collection::vec(
+                (0usize..3, proptest::array::uniform3(-1.2f32..1.2),
+                 proptest::array::uniform3(-1.0f32..1.0), 0.0f32..30.0, 0.0f32..40.0),
+                1..=LANES),
+        ) {
+            let lights: Vec<SphereLight> = lights
+                .iter()
+                .map(|&(c, radius)| SphereLight {
+                    center: c.into(),
+                    radius,
+                    intensity: Rgb::ONE,
+                })
+                .collect();
+            let (mut packet, mut ends) = (Vec::new(), Vec::new());
+            for &(aim, offset, dir, distance, t_max) in &rays {
+                let dir = Dir3::from(dir);
+                proptest::prop_assume!(dir.length() > 0.1);
+                let dir = dir.normalize();
+                let l = &lights[aim % lights.len()];
+                let target = l.center + l.radius.max(0.1) * Point3::from(offset);
+                packet.push(Ray::new(target - distance * dir, dir));
+                ends.push(if t_max > 35.0 { f32::INFINITY } else { t_max });
+            }
+            let seen = nearest_packet(&lights, &packet, &ends);
+            for (l, got) in seen.iter().enumerate() {
+                let want = nearest(&lights, &packet[l], ends[l]);
+                let bits = |s: Option<(f32, usize)>| s.map(|(t, i)| (t.to_bits(), i));
+                proptest::prop_assert_eq!(bits(*got), bits(want), "lane {}", l);
+            }
+        }
+
         #[test]
         fn a_packet_samples_as_each_point_alone(
             radius in proptest::sample::select(vec![0.0f32, 1e-3, 0.3, 1.0, 4.0]),

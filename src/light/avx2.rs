@@ -1,21 +1,24 @@
-//! The AVX2 kernel behind [`SphereLight::sample_packet`]: a packet's cone samples toward
-//! one light, worked out in [`crate::simd`]'s eight-lane operations with
-//! [`SphereLight::sample`]'s arithmetic lane for lane (the cone of
-//! [`Cone::subtended_by_sphere`], [`Cone::sample`] as [`cone_sample`] does it,
-//! [`Frame::from_z`] and the near-side distance), so the samples are `sample`'s bit for
-//! bit.
+//! The AVX2 kernels behind [`SphereLight::sample_packet`] and [`nearest_packet`], written in
+//! [`crate::simd`]'s eight-lane operations with the scalar path's arithmetic lane for lane,
+//! so that their answers are its answers bit for bit:
+//! - a packet's cone samples toward one light: [`SphereLight::sample`]'s (the cone of
+//!   [`Cone::subtended_by_sphere`], [`Cone::sample`] as [`cone_sample`] does it,
+//!   [`Frame::from_z`] and the near-side distance). One sample is a chain of three square
+//!   roots and two divisions, each waiting on the one before: one at a time, a packet's
+//!   eight chains ran mostly one after another;
+//! - the light a packet of rays meets first: each light tested against all the rays at
+//!   once, with [`Sphere::intersect`]'s arithmetic.
 //!
-//! One sample is a chain of three square roots and two divisions, each waiting on the one
-//! before: one at a time, a packet's eight chains ran mostly one after another.
-//!
+//! [`nearest_packet`]: super::nearest_packet
 //! [`Cone::subtended_by_sphere`]: crate::sampling::warp::Cone::subtended_by_sphere
 //! [`Cone::sample`]: crate::sampling::warp::Cone::sample
 //! [`Frame::from_z`]: crate::math::Frame::from_z
+//! [`Sphere::intersect`]: crate::geometry::Sphere::intersect
 
 use super::SphereLight;
-use crate::math::{Point2, Point3};
+use crate::math::{Point2, Point3, Ray};
 use crate::sampling::warp::avx2::cone_sample;
-use crate::simd::{lanes8, Avx2, Kernel, F8, LANES};
+use crate::simd::{lanes8, Avx2, Kernel, F8, LANES, M8};
 
 /// A packet's samples, lane by lane: what [`SphereLight::sample`] returns, for the lanes
 /// in `cone`.
@@ -106,4 +109,105 @@ fn to_world(avx: Avx2, z: [F8; 3], v: [F8; 3]) -> [F8; 3] {
         v[0] * x[1] + v[1] * y[1] + v[2] * z[1],
         v[0] * x[2] + v[1] * y[2] + v[2] * z[2],
     ]
+}
+
+/// The nearest of `lights` that each of up to [`LANES`] rays meets before `t_max[i]`: its
+/// ray parameter and index, where there is one. Compiled with AVX2.
+pub(super) fn nearest(
+    avx: Avx2,
+    lights: &[SphereLight],
+    rays: &[Ray],
+    t_max: &[f32],
+) -> [Option<(f32, usize)>; LANES] {
+    avx.run(Nearest {
+        lights,
+        rays,
+        t_max,
+    })
+}
+
+struct Nearest<'a> {
+    lights: &'a [SphereLight],
+    rays: &'a [Ray],
+    t_max: &'a [f32],
+}
+
+impl Kernel for Nearest<'_> {
+    type Output = [Option<(f32, usize)>; LANES];
+
+    /// [`nearest`](super::nearest)'s loop, each light's test in lanes.
+    #[inline(always)]
+    fn run(self, avx: Avx2) -> Self::Output {
+        let Nearest {
+            lights,
+            rays,
+            t_max,
+        } = self;
+        // Lanes past the packet repeat its first, with an empty range.
+        let ray = lanes8(|l| *rays.get(l).unwrap_or(&rays[0]));
+        let origin = [
+            avx.f8(lanes8(|l| ray[l].origin.x)),
+            avx.f8(lanes8(|l| ray[l].origin.y)),
+            avx.f8(lanes8(|l| ray[l].origin.z)),
+        ];
+        let dir = [
+            avx.f8(lanes8(|l| ray[l].dir.x)),
+            avx.f8(lanes8(|l| ray[l].dir.y)),
+            avx.f8(lanes8(|l| ray[l].dir.z)),
+        ];
+        let mut limit = avx.f8(lanes8(|l| t_max.get(l).copied().unwrap_or(0.0)));
+        let mut seen = [None; LANES];
+        for (i, light) in lights.iter().enumerate() {
+            if light.radius <= 0.0 {
+                continue;
+            }
+            let (t, hit) = sphere_intersect(avx, light, origin, dir, limit);
+            let hit = hit.bits();
+            if hit == 0 {
+                continue;
+            }
+            limit = F8::select(M8::from_bits(avx, hit), t, limit);
+            let t = t.to_array();
+            for (l, seen) in seen.iter_mut().enumerate() {
+                if hit & (1 << l) != 0 {
+                    *seen = Some((t[l], i));
+                }
+            }
+        }
+        seen
+    }
+}
+
+/// [`Sphere::intersect`](crate::geometry::Sphere::intersect) of the light's sphere lane
+/// for lane, over the range `(0, max)`: each lane's ray parameter, where the mask is set.
+#[inline(always)]
+fn sphere_intersect(
+    avx: Avx2,
+    light: &SphereLight,
+    origin: [F8; 3],
+    dir: [F8; 3],
+    max: F8,
+) -> (F8, M8) {
+    let c = light.center;
+    let zero = avx.splat(0.0);
+    let f = [
+        origin[0] - avx.splat(c.x),
+        origin[1] - avx.splat(c.y),
+        origin[2] - avx.splat(c.z),
+    ];
+    let b = -(f[0] * dir[0] + f[1] * dir[1] + f[2] * dir[2]);
+    let closest = [f[0] + b * dir[0], f[1] + b * dir[1], f[2] + b * dir[2]];
+    let r2 = avx.splat(light.radius * light.radius);
+    let disc = r2 - (closest[0] * closest[0] + closest[1] * closest[1] + closest[2] * closest[2]);
+    let c = (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]) - r2;
+    // NaN where the discriminant is negative: those lanes are masked off below.
+    let q = b + disc.sqrt().copysign(b);
+    let (t0, t1) = (c / q, q);
+    let ordered = t0.le(t1);
+    let near = F8::select(ordered, t0, t1);
+    let far = F8::select(ordered, t1, t0);
+    let near_in = zero.lt(near).and(near.lt(max));
+    let far_in = zero.lt(far).and(far.lt(max));
+    let t = F8::select(near_in, near, far);
+    (t, zero.lt(disc).and(near_in.or(far_in)))
 }
