@@ -13,9 +13,10 @@ the same reflectance, `sphere` shapes with `area` emitters of radiance intensity
 (penumbra's sphere lights), a `perspective` sensor with the same vertical field of view
 (and, with --dof, a `thinlens` one with the same aperture radius and focus distance), the
 `direct` integrator and the `stratified` sampler (penumbra: jittered). Each renderer is
-measured against its own 4096-sample reference (penumbra three times: rendering every pixel
+measured against its own 4096-sample reference (penumbra's in one whole pattern, as
+Mitsuba's is), penumbra three times: rendering every pixel
 in every pass, with `--adaptive`, where the counts are passes, and with `--no-estimate`,
-one pattern over all passes) at a series of sample counts, three seeds
+one pattern over all passes, at a series of sample counts, three seeds
 each, 256 x 192, both cores; the time to reach the target relative RMSE (RMSE over the
 reference's RMS luminance) is read off the fitted error-against-time line. The difference
 of the two references shows that the scenes agree. Mitsuba's times are of renders after a
@@ -139,7 +140,9 @@ def main():
     scene = mitsuba_scene(mi, args.dof)
     run_mitsuba(mi, dr, scene, 16, 0)  # compiles the kernels
     ref_m, _ = run_mitsuba(mi, dr, scene, 4096, 1000)
-    ref_p, _ = run_penumbra(work, args.dof, 4096, 1000)
+    # One whole pattern, as Mitsuba's stratified sampler makes its reference: the halves'
+    # reference has more error of its own, which the fit would charge to every curve.
+    ref_p, _ = run_penumbra(work, args.dof, 4096, 1000, "whole")
     curves = {name: [] for name in list(PENUMBRA_FLAGS) + ["mitsuba"]}
     # Squares: Mitsuba's stratified sampler rounds a count up to one.
     for samples in (16, 36, 64, 144, 256, 576):
