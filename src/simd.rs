@@ -66,9 +66,17 @@ pub fn lanes8<T>(f: impl Fn(usize) -> T) -> [T; LANES] {
     [f(0), f(1), f(2), f(3), f(4), f(5), f(6), f(7)]
 }
 
+/// `items` (1 to [`LANES`] of them) as a packet's lanes: lanes past the end repeat the
+/// first, for the kernel to mask off or ignore.
+#[inline(always)]
+pub fn padded<T: Copy>(items: &[T]) -> [T; LANES] {
+    lanes8(|l| *items.get(l).unwrap_or(&items[0]))
+}
+
 #[cfg(target_arch = "x86_64")]
 mod lanes {
-    use super::Avx2;
+    use super::{lanes8, Avx2, LANES};
+    use glam::{Vec2, Vec3};
     use std::arch::x86_64::*;
 
     /// Eight `f32` lanes in an AVX register. Made only with an [`Avx2`] proof, so its
@@ -118,6 +126,22 @@ mod lanes {
         pub fn splat_i32(self, x: i32) -> I8 {
             // SAFETY: AVX, which `self` proves was detected.
             I8(unsafe { _mm256_set1_epi32(x) })
+        }
+
+        /// Eight vectors' components, each axis in lanes.
+        #[inline(always)]
+        pub fn vec3s(self, v: &[Vec3; LANES]) -> [F8; 3] {
+            [
+                self.f8(lanes8(|l| v[l].x)),
+                self.f8(lanes8(|l| v[l].y)),
+                self.f8(lanes8(|l| v[l].z)),
+            ]
+        }
+
+        /// Eight 2D points' components, each axis in lanes.
+        #[inline(always)]
+        pub fn vec2s(self, v: &[Vec2; LANES]) -> [F8; 2] {
+            [self.f8(lanes8(|l| v[l].x)), self.f8(lanes8(|l| v[l].y))]
         }
 
         /// Lane `i` set (all ones) where `a[i]`.

@@ -10,7 +10,7 @@
 use super::Camera;
 use crate::math::Point2;
 use crate::sampling::warp::avx2::concentric_disk;
-use crate::simd::{lanes8, Avx2, Kernel, F8, LANES};
+use crate::simd::{padded, Avx2, Kernel, F8, LANES};
 
 /// The rays' origins and unit directions, component by component.
 pub(super) struct Rays {
@@ -53,12 +53,11 @@ impl Kernel for Packet<'_> {
             aspect,
             lens,
         } = self;
-        // Lanes past the packet repeat its first.
-        let film = lanes8(|l| *film.get(l).unwrap_or(&film[0]));
+        let film = avx.vec2s(&padded(film));
         let (one, two) = (avx.splat(1.0), avx.splat(2.0));
         let tan = avx.splat(c.tan_half_fov);
-        let x = (two * avx.f8(lanes8(|l| film[l].x)) - one) * tan * avx.splat(aspect);
-        let y = (one - two * avx.f8(lanes8(|l| film[l].y))) * tan;
+        let x = (two * film[0] - one) * tan * avx.splat(aspect);
+        let y = (one - two * film[1]) * tan;
         let through = [0, 1, 2].map(|k| (c.forward[k], c.right[k], c.up[k]));
         let through = [
             along(avx, through[0], x, y),
@@ -72,11 +71,7 @@ impl Kernel for Packet<'_> {
                 dir: normalized(avx, through),
             };
         }
-        let lens = lanes8(|l| *lens.get(l).unwrap_or(&lens[0]));
-        let disk = concentric_disk(
-            avx,
-            [avx.f8(lanes8(|l| lens[l].x)), avx.f8(lanes8(|l| lens[l].y))],
-        );
+        let disk = concentric_disk(avx, avx.vec2s(&padded(lens)));
         let aperture = avx.splat(c.aperture);
         let (dx, dy) = (aperture * disk[0], aperture * disk[1]);
         let f = avx.splat(c.focus_distance);

@@ -18,7 +18,7 @@
 use super::SphereLight;
 use crate::math::{Point2, Point3, Ray};
 use crate::sampling::warp::avx2::cone_sample;
-use crate::simd::{lanes8, Avx2, Kernel, F8, LANES, M8};
+use crate::simd::{lanes8, padded, Avx2, Kernel, F8, LANES, M8};
 
 /// A packet's samples, lane by lane: what [`SphereLight::sample`] returns, for the lanes
 /// in `cone`.
@@ -52,17 +52,15 @@ impl Kernel for Sample<'_> {
     #[inline(always)]
     fn run(self, avx: Avx2) -> Samples {
         let Sample { light, p, u } = self;
-        // Lanes past the packet repeat its first, and are masked off.
-        let p = lanes8(|l| *p.get(l).unwrap_or(&p[0]));
-        let u = lanes8(|l| *u.get(l).unwrap_or(&u[0]));
+        let (p, u) = (avx.vec3s(&padded(p)), avx.vec2s(&padded(u)));
         let valid = (1u32 << self.p.len()) - 1;
         let (zero, one, two) = (avx.splat(0.0), avx.splat(1.0), avx.splat(2.0));
         let r = avx.splat(light.radius);
         let c = light.center;
         let to_center = [
-            avx.splat(c.x) - avx.f8(lanes8(|l| p[l].x)),
-            avx.splat(c.y) - avx.f8(lanes8(|l| p[l].y)),
-            avx.splat(c.z) - avx.f8(lanes8(|l| p[l].z)),
+            avx.splat(c.x) - p[0],
+            avx.splat(c.y) - p[1],
+            avx.splat(c.z) - p[2],
         ];
         let [tx, ty, tz] = to_center;
         let d2 = tx * tx + ty * ty + tz * tz;
@@ -73,7 +71,6 @@ impl Kernel for Sample<'_> {
         let one_minus_cos = x / (one + (one - x).sqrt());
         let factor = two / (d2 * (one + (one - one_minus_cos)));
         let axis = [tx / d, ty / d, tz / d];
-        let u = [avx.f8(lanes8(|l| u[l].x)), avx.f8(lanes8(|l| u[l].y))];
         let local = cone_sample(avx, one_minus_cos, u);
         let dir = to_world(avx, axis, local);
         // The near side, as `sample` finds it for d >= r.
@@ -143,18 +140,10 @@ impl Kernel for Nearest<'_> {
             rays,
             t_max,
         } = self;
-        // Lanes past the packet repeat its first, with an empty range.
-        let ray = lanes8(|l| *rays.get(l).unwrap_or(&rays[0]));
-        let origin = [
-            avx.f8(lanes8(|l| ray[l].origin.x)),
-            avx.f8(lanes8(|l| ray[l].origin.y)),
-            avx.f8(lanes8(|l| ray[l].origin.z)),
-        ];
-        let dir = [
-            avx.f8(lanes8(|l| ray[l].dir.x)),
-            avx.f8(lanes8(|l| ray[l].dir.y)),
-            avx.f8(lanes8(|l| ray[l].dir.z)),
-        ];
+        // Lanes past the packet have an empty range.
+        let ray = padded(rays);
+        let origin = avx.vec3s(&lanes8(|l| ray[l].origin));
+        let dir = avx.vec3s(&lanes8(|l| ray[l].dir));
         let mut limit = avx.f8(lanes8(|l| t_max.get(l).copied().unwrap_or(0.0)));
         let mut seen = [None; LANES];
         for (i, light) in lights.iter().enumerate() {

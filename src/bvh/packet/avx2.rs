@@ -5,9 +5,8 @@ use super::PACKET;
 use crate::bvh::{Bvh, Child, Leaf, Nearest, Wide, LEAF, PAIR, STACK, WIDEN};
 use crate::geometry::{RawHit, RayQuery, Shear};
 use crate::math::{Interval, Ray};
-use crate::simd::{lanes8, Avx2, Kernel, F8, M8};
+use crate::simd::{lanes8, padded, Avx2, Kernel, F8, M8};
 use arrayvec::ArrayVec;
-use glam::Vec3;
 
 /// Each lane's nearest hit, where it has one.
 pub(super) type Best<'a> = [Option<(RawHit, Nearest<'a>)>; PACKET];
@@ -61,16 +60,9 @@ impl Rays {
     fn new(avx: Avx2, rays: &[Ray]) -> Self {
         // Lanes without a ray repeat the first, masked off by `valid`.
         let valid = (1u32 << rays.len()) - 1;
-        let rays: [Ray; PACKET] = lanes8(|l| *rays.get(l).unwrap_or(&rays[0]));
-        let origins = lanes8(|l| rays[l].origin);
-        let dirs = lanes8(|l| rays[l].dir);
-        let axis_of = |v: &[Vec3; PACKET], a: usize| avx.f8(lanes8(|l| v[l][a]));
-        let origin = [
-            axis_of(&origins, 0),
-            axis_of(&origins, 1),
-            axis_of(&origins, 2),
-        ];
-        let d = [axis_of(&dirs, 0), axis_of(&dirs, 1), axis_of(&dirs, 2)];
+        let rays: [Ray; PACKET] = padded(rays);
+        let origin = avx.vec3s(&lanes8(|l| rays[l].origin));
+        let d = avx.vec3s(&lanes8(|l| rays[l].dir));
         let (zero, one) = (avx.splat(0.0), avx.splat(1.0));
         let (mut inv, mut inv_far, mut positive, mut abs) =
             ([zero; 3], [zero; 3], [zero.lt(zero); 3], [zero; 3]);

@@ -74,7 +74,7 @@ mod tests {
     use super::*;
     use crate::math::Point2;
     use crate::sampling::warp::{self, Cone};
-    use crate::simd::{lanes8, Kernel};
+    use crate::simd::{padded, Kernel};
 
     /// Each warp of eight points in lanes, as arrays.
     struct Warps([Point2; 8], f32);
@@ -85,10 +85,7 @@ mod tests {
         type Output = Lanes;
         #[inline(always)]
         fn run(self, avx: Avx2) -> Lanes {
-            let u = [
-                avx.f8(lanes8(|l| self.0[l].x)),
-                avx.f8(lanes8(|l| self.0[l].y)),
-            ];
+            let u = avx.vec2s(&self.0);
             let (s, c) = sin_cos_turns(avx, u[1]);
             let d = concentric_disk(avx, u);
             let k = cone_sample(avx, avx.splat(self.1), u);
@@ -113,7 +110,7 @@ mod tests {
         for one_minus_cos in [0.0, 1e-9, 0.02, 1.0, 2.0] {
             let cone = Cone { one_minus_cos };
             for chunk in points.chunks(8) {
-                let p = lanes8(|l| *chunk.get(l).unwrap_or(&chunk[0]));
+                let p = padded(chunk);
                 let got = avx.run(Warps(p, one_minus_cos));
                 for (l, &u) in p.iter().enumerate() {
                     let (s, c) = warp::sin_cos_turns(u.y);
