@@ -2,7 +2,8 @@
 //! integrator draws them (per pixel and pass, a handful of dimensions).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use penumbra::sampling::{SamplerKind, SamplerSetup};
+use penumbra::sampling::{Effect, PixelSampler, SamplerKind, SamplerSetup};
+use penumbra::simd::LANES;
 
 /// Pixels and dimensions per iteration: a 64 x 64 tile, eight dimensions each (about what
 /// a demo camera path draws: pixel, lens, time, lights, a lobe or two).
@@ -30,6 +31,42 @@ fn bench_samplers(c: &mut Criterion) {
             })
         });
     }
+    // The same points drawn a packet of eight pixels at a time, as the camera rays' and
+    // their first shadow rays' are: one dimension a call, and all eight in one call.
+    let setup = SamplerSetup::new(SamplerKind::Jittered, 16, 7);
+    let samplers = |first: u64, pass: u32| -> [PixelSampler; LANES] {
+        std::array::from_fn(|i| setup.pixel(first + i as u64, pass))
+    };
+    let dims: [(Effect, u32); DIMS as usize] = std::array::from_fn(|d| (Effect::Pixel, d as u32));
+    let mut pass = 0;
+    g.bench_function("jittered_packets", |b| {
+        b.iter(|| {
+            pass = (pass + 1) % 16;
+            let mut sum = 0.0f32;
+            for first in (0..PIXELS).step_by(LANES) {
+                let lanes = samplers(first, pass);
+                for (effect, dim) in dims {
+                    for p in PixelSampler::get_packet(&lanes, effect, dim) {
+                        sum += p.x + p.y;
+                    }
+                }
+            }
+            sum
+        })
+    });
+    g.bench_function("jittered_packets_all_dimensions", |b| {
+        b.iter(|| {
+            pass = (pass + 1) % 16;
+            let mut sum = 0.0f32;
+            for first in (0..PIXELS).step_by(LANES) {
+                let lanes = samplers(first, pass);
+                for points in PixelSampler::get_packets(&lanes, dims) {
+                    sum += points.iter().map(|p| p.x + p.y).sum::<f32>();
+                }
+            }
+            sum
+        })
+    });
     g.finish();
 }
 

@@ -603,41 +603,69 @@ impl Integrator<'_> {
         }
         let block = Block::of(self.scene, 0);
         let points: ArrayVec<Point3, PACKET> = lit.iter().map(|(_, s)| s.hit.point).collect();
-        let method = self.scene.settings.light_sampling;
-        for (i, j) in block.shadow_rays() {
-            let dim = block.light(i, j);
-            let u: ArrayVec<Point2, PACKET> = lit
-                .iter()
-                .map(|&(lane, _)| samplers[lane].get(Effect::Light, dim))
-                .collect();
-            let samples = self.scene.lights[i as usize].sample_packet(method, &points, &u);
-            // Apart, so that the packet's rays and ranges are slices of their own.
-            let mut rays: ArrayVec<Ray, PACKET> = ArrayVec::new();
-            let mut ends: ArrayVec<f32, PACKET> = ArrayVec::new();
-            let mut adds: ArrayVec<(usize, Rgb, Rgb), PACKET> = ArrayVec::new();
-            for (&(lane, s), sample) in lit.iter().zip(samples) {
-                if let Some(r) = sample.and_then(|sample| self.shadow_ray(s, sample)) {
-                    rays.push(r.ray);
-                    ends.push(r.distance);
-                    adds.push((lane, r.e, r.g));
+        let lit_samplers: ArrayVec<&PixelSampler, PACKET> =
+            lit.iter().map(|&(lane, _)| &samplers[lane]).collect();
+        // Two shadow rays' light samples at a time: drawn together, in lanes, one's chain of
+        // steps overlaps the other's (see `PixelSampler::get_packets`).
+        let dim = |(i, j): (u32, u32)| (Effect::Light, block.light(i, j));
+        let mut rays = block.shadow_rays();
+        while let Some(first) = rays.next() {
+            let drawn: ArrayVec<(u32, ArrayVec<Point2, PACKET>), 2> = match rays.next() {
+                Some(second) => {
+                    let [u, v] =
+                        PixelSampler::get_packets(&lit_samplers, [dim(first), dim(second)]);
+                    [(first.0, u), (second.0, v)].into_iter().collect()
                 }
-            }
-            if rays.is_empty() {
-                continue;
-            }
-            counts.shadow += rays.len() as u64;
-            let blocked = self.bvh.occluded_packet(&rays, &ends);
-            for (k, &(lane, e, g)) in adds.iter().enumerate() {
-                if blocked & (1 << k) == 0 {
-                    sums[lane].0 += e;
-                    sums[lane].1 += g;
+                None => {
+                    let [u] = PixelSampler::get_packets(&lit_samplers, [dim(first)]);
+                    [(first.0, u)].into_iter().collect()
                 }
+            };
+            for (light, u) in drawn {
+                self.shadow_packet(light, (&lit, &points), &u, counts, sums);
             }
         }
         let n = block.shadow as f32;
         for (e, g) in sums {
             *e /= n;
             *g /= n;
+        }
+    }
+
+    /// The shadow rays of the `lit` lanes (at `points`) toward light `light`, with the
+    /// light samples `u`, traced together; what each unblocked one adds goes into its lane's
+    /// sums.
+    fn shadow_packet(
+        &self,
+        light: u32,
+        (lit, points): (&[(usize, &Surface)], &[Point3]),
+        u: &[Point2],
+        counts: &mut RayCounts,
+        sums: &mut [(Rgb, Rgb); PACKET],
+    ) {
+        let method = self.scene.settings.light_sampling;
+        let samples = self.scene.lights[light as usize].sample_packet(method, points, u);
+        // Apart, so that the packet's rays and ranges are slices of their own.
+        let mut rays: ArrayVec<Ray, PACKET> = ArrayVec::new();
+        let mut ends: ArrayVec<f32, PACKET> = ArrayVec::new();
+        let mut adds: ArrayVec<(usize, Rgb, Rgb), PACKET> = ArrayVec::new();
+        for (&(lane, s), sample) in lit.iter().zip(samples) {
+            if let Some(r) = sample.and_then(|sample| self.shadow_ray(s, sample)) {
+                rays.push(r.ray);
+                ends.push(r.distance);
+                adds.push((lane, r.e, r.g));
+            }
+        }
+        if rays.is_empty() {
+            return;
+        }
+        counts.shadow += rays.len() as u64;
+        let blocked = self.bvh.occluded_packet(&rays, &ends);
+        for (k, &(lane, e, g)) in adds.iter().enumerate() {
+            if blocked & (1 << k) == 0 {
+                sums[lane].0 += e;
+                sums[lane].1 += g;
+            }
         }
     }
 

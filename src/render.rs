@@ -410,9 +410,6 @@ fn render_row(
     for (chunk, outs) in row.chunks_mut(PACKET).enumerate() {
         let mut traced: ArrayVec<usize, PACKET> = ArrayVec::new();
         let mut samplers: ArrayVec<PixelSampler, PACKET> = ArrayVec::new();
-        let mut film: ArrayVec<Point2, PACKET> = ArrayVec::new();
-        let mut lens: ArrayVec<Point2, PACKET> = ArrayVec::new();
-        let mut time: ArrayVec<f32, PACKET> = ArrayVec::new();
         for (i, out) in outs.iter_mut().enumerate() {
             let x = chunk * PACKET + i;
             let pixel = y as u64 * w as u64 + x as u64;
@@ -420,17 +417,15 @@ fn render_row(
                 *out = adaptive::SKIPPED;
                 continue;
             }
-            let s = sampler.pixel(pixel, pass);
-            let (f, l, t) = camera_sample(camera, &s, (x as u32, y), (w, h), sample_time);
-            film.push(f);
-            lens.push(l);
-            time.push(t);
             traced.push(i);
-            samplers.push(s);
+            samplers.push(sampler.pixel(pixel, pass));
         }
         if traced.is_empty() {
             continue;
         }
+        let columns = traced.iter().map(|&i| (chunk * PACKET + i) as u32);
+        let (film, lens, time) =
+            camera_samples(camera, &samplers, (columns, y), (w, h), sample_time);
         let rays = camera.ray_packet(&film, aspect, &lens, &time);
         let far = [f32::INFINITY; PACKET];
         let attributes = &integrator.scene.attributes;
@@ -451,30 +446,56 @@ fn render_row(
     counts
 }
 
-/// What the camera ray of pixel `(x, y)` of an image of `(w, h)` takes from sampler `s`:
-/// its film position, lens sample and time.
-fn camera_sample(
+/// The camera samples of the pixels of `samplers`, at `columns` of row `y` of an image of
+/// `(w, h)`: their film positions, lens samples and times.
+fn camera_samples(
     camera: &Camera,
-    s: &PixelSampler,
-    (x, y): (u32, u32),
+    samplers: &[PixelSampler],
+    (columns, y): (impl Iterator<Item = u32>, u32),
     (w, h): (u32, u32),
     sample_time: bool,
-) -> (Point2, Point2, f32) {
-    let u = s.get(Effect::Pixel, DIM_PIXEL);
-    let film = Point2::new((x as f32 + u.x) / w as f32, (y as f32 + u.y) / h as f32);
-    // A scene pays only for the effects it uses: no lens or time sample otherwise.
-    let lens = if camera.has_lens() {
-        s.get(Effect::Lens, DIM_LENS)
-    } else {
-        Point2::splat(0.5)
+) -> CameraSamples {
+    // A scene pays only for the effects it uses: no lens or time sample otherwise. Those it
+    // uses are drawn together (see `PixelSampler::get_packets`).
+    const PIXEL: (Effect, u32) = (Effect::Pixel, DIM_PIXEL);
+    const LENS: (Effect, u32) = (Effect::Lens, DIM_LENS);
+    const TIME: (Effect, u32) = (Effect::Time, DIM_TIME);
+    let (pixel, lens, time) = match (camera.has_lens(), sample_time) {
+        (false, false) => {
+            let [u] = PixelSampler::get_packets(samplers, [PIXEL]);
+            (u, None, None)
+        }
+        (true, false) => {
+            let [u, l] = PixelSampler::get_packets(samplers, [PIXEL, LENS]);
+            (u, Some(l), None)
+        }
+        (false, true) => {
+            let [u, t] = PixelSampler::get_packets(samplers, [PIXEL, TIME]);
+            (u, None, Some(t))
+        }
+        (true, true) => {
+            let [u, l, t] = PixelSampler::get_packets(samplers, [PIXEL, LENS, TIME]);
+            (u, Some(l), Some(t))
+        }
     };
-    let time = if sample_time {
-        camera.time(s.get(Effect::Time, DIM_TIME).x)
-    } else {
-        camera.shutter[0]
+    let film = columns
+        .zip(pixel)
+        .map(|(x, u)| Point2::new((x as f32 + u.x) / w as f32, (y as f32 + u.y) / h as f32))
+        .collect();
+    let lens = lens.unwrap_or_else(|| samplers.iter().map(|_| Point2::splat(0.5)).collect());
+    let time = match time {
+        Some(u) => u.iter().map(|u| camera.time(u.x)).collect(),
+        None => samplers.iter().map(|_| camera.shutter[0]).collect(),
     };
     (film, lens, time)
 }
+
+/// A packet's film positions, lens samples and times.
+type CameraSamples = (
+    ArrayVec<Point2, PACKET>,
+    ArrayVec<Point2, PACKET>,
+    ArrayVec<f32, PACKET>,
+);
 
 #[cfg(test)]
 mod tests {

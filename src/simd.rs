@@ -54,7 +54,7 @@ fn with_avx2<K: Kernel>(avx2: Avx2, kernel: K) -> K::Output {
 }
 
 #[cfg(target_arch = "x86_64")]
-pub use lanes::{F8, I8, M8};
+pub use lanes::{F8, I8, L4, M8};
 
 /// Lanes in an AVX register of `f32`: [`F8`]'s, and so a packet's.
 pub const LANES: usize = 8;
@@ -126,6 +126,13 @@ mod lanes {
         pub fn splat_i32(self, x: i32) -> I8 {
             // SAFETY: AVX, which `self` proves was detected.
             I8(unsafe { _mm256_set1_epi32(x) })
+        }
+
+        /// The integer lanes of `a`.
+        #[inline(always)]
+        pub fn i8(self, a: [i32; 8]) -> I8 {
+            // SAFETY: `__m256i` is 256 bits, as `a` is, and every bit pattern is valid.
+            I8(unsafe { std::mem::transmute::<[i32; 8], __m256i>(a) })
         }
 
         /// Eight vectors' components, each axis in lanes.
@@ -207,6 +214,18 @@ mod lanes {
             })
         }
 
+        /// Each lane's bits as an integer, as `f32::to_bits`.
+        #[inline(always)]
+        pub fn to_bits(self) -> I8 {
+            I8(avx!(_mm256_castps_si256(self.0)))
+        }
+
+        /// The lanes whose bits are `bits`', as `f32::from_bits`.
+        #[inline(always)]
+        pub fn from_bits(bits: I8) -> Self {
+            Self(avx!(_mm256_castsi256_ps(bits.0)))
+        }
+
         /// Each lane rounded toward zero, as `as i32` rounds values within `i32`'s range.
         #[inline(always)]
         pub fn to_i32(self) -> I8 {
@@ -239,21 +258,22 @@ mod lanes {
         }
     }
 
-    /// IEEE single precision arithmetic lane by lane (a product is never fused with a sum:
-    /// the scalar code rounds each).
-    macro_rules! arithmetic {
-    ($($trait:ident $method:ident $intrinsic:ident),*) => {$(
-        impl std::ops::$trait for F8 {
-            type Output = F8;
+    /// Operators on lanes `$t`, each one intrinsic.
+    macro_rules! operators {
+    ($t:ident: $($trait:ident $method:ident $intrinsic:ident),*) => {$(
+        impl std::ops::$trait for $t {
+            type Output = $t;
             #[inline(always)]
-            fn $method(self, o: F8) -> F8 {
-                F8(avx!($intrinsic(self.0, o.0)))
+            fn $method(self, o: $t) -> $t {
+                $t(avx!($intrinsic(self.0, o.0)))
             }
         }
     )*};
 }
 
-    arithmetic!(Add add _mm256_add_ps, Sub sub _mm256_sub_ps, Mul mul _mm256_mul_ps, Div div _mm256_div_ps);
+    // IEEE single precision arithmetic lane by lane (a product is never fused with a sum:
+    // the scalar code rounds each).
+    operators!(F8: Add add _mm256_add_ps, Sub sub _mm256_sub_ps, Mul mul _mm256_mul_ps, Div div _mm256_div_ps);
 
     impl std::ops::Neg for F8 {
         type Output = F8;
@@ -269,12 +289,6 @@ mod lanes {
         #[inline(always)]
         pub fn to_f32(self) -> F8 {
             F8(avx!(_mm256_cvtepi32_ps(self.0)))
-        }
-
-        /// Each lane shifted left by `N` bits, as `x << N`.
-        #[inline(always)]
-        pub fn shl<const N: i32>(self) -> Self {
-            Self(avx!(_mm256_slli_epi32::<N>(self.0)))
         }
 
         /// `self == o`, lane by lane.
@@ -299,6 +313,107 @@ mod lanes {
             I8(avx!(_mm256_add_epi32(self.0, o.0)))
         }
     }
+
+    impl I8 {
+        /// Each lane's low 32 bits (`x as u32`): `a`'s four lanes, then `b`'s.
+        #[inline(always)]
+        pub fn low_halves(a: L4, b: L4) -> Self {
+            avx!({
+                let evens = _mm256_setr_epi32(0, 2, 4, 6, 1, 3, 5, 7);
+                let (a, b) = (
+                    _mm256_permutevar8x32_epi32(a.0, evens),
+                    _mm256_permutevar8x32_epi32(b.0, evens),
+                );
+                Self(_mm256_permute2x128_si256::<0x20>(a, b))
+            })
+        }
+    }
+
+    /// Four `u64` lanes in an AVX register, made only with an [`Avx2`] proof. Wrapping
+    /// arithmetic, as `wrapping_add` on `u64`.
+    #[derive(Clone, Copy, Debug)]
+    pub struct L4(__m256i);
+
+    impl Avx2 {
+        /// The lanes of `a`.
+        #[inline(always)]
+        pub fn l4(self, a: [u64; 4]) -> L4 {
+            // SAFETY: as in `Avx2::i8`.
+            L4(unsafe { std::mem::transmute::<[u64; 4], __m256i>(a) })
+        }
+
+        /// Four copies of `x`.
+        #[inline(always)]
+        pub fn splat_u64(self, x: u64) -> L4 {
+            // SAFETY: AVX, which `self` proves was detected.
+            L4(unsafe { _mm256_set1_epi64x(x as i64) })
+        }
+    }
+
+    /// What [`I8`] and [`L4`] share: their lanes as an array, and shifts left.
+    macro_rules! integer_lanes {
+        ($($t:ident: [$lane:ty; $n:literal], $shl:ident;)*) => {$(
+            impl $t {
+                /// The lanes, as an array.
+                #[inline(always)]
+                pub fn to_array(self) -> [$lane; $n] {
+                    // SAFETY: `__m256i` is 256 bits, as the array is, and every bit
+                    // pattern is valid for both.
+                    unsafe { std::mem::transmute::<__m256i, [$lane; $n]>(self.0) }
+                }
+
+                /// Each lane shifted left by `N` bits, as `x << N`.
+                #[inline(always)]
+                pub fn shl<const N: i32>(self) -> Self {
+                    Self(avx!($shl::<N>(self.0)))
+                }
+            }
+        )*};
+    }
+
+    integer_lanes! {
+        I8: [i32; 8], _mm256_slli_epi32;
+        L4: [u64; 4], _mm256_slli_epi64;
+    }
+
+    impl L4 {
+        /// Each lane shifted right by `N` bits, as `x >> N`.
+        #[inline(always)]
+        pub fn shr<const N: i32>(self) -> Self {
+            Self(avx!(_mm256_srli_epi64::<N>(self.0)))
+        }
+
+        /// The product of each lane's low 32 bits with `o`'s: `(x as u32 as u64) * (y as
+        /// u32 as u64)`, which cannot overflow.
+        #[inline(always)]
+        pub fn mul_low32(self, o: Self) -> Self {
+            Self(avx!(_mm256_mul_epu32(self.0, o.0)))
+        }
+
+        /// The full 128-bit product of each lane with `o`'s, as its low and its high 64 bits:
+        /// four 32 x 32-bit products and their carries, as AVX2 has no 64 x 64-bit multiply.
+        #[inline(always)]
+        pub fn mul_wide(self, o: Self, avx: Avx2) -> (Self, Self) {
+            let (a_hi, b_hi) = (self.shr::<32>(), o.shr::<32>());
+            let low = self.mul_low32(o);
+            let (cross_a, cross_b) = (self.mul_low32(b_hi), a_hi.mul_low32(o));
+            let high = a_hi.mul_low32(b_hi);
+            let mask = avx.splat_u64(0xffff_ffff);
+            // At most three times 2^32 - 1: no carry out of the lane.
+            let mid = low.shr::<32>() + (cross_a & mask) + (cross_b & mask);
+            let lo = (low & mask) | mid.shl::<32>();
+            let hi = high + cross_a.shr::<32>() + cross_b.shr::<32>() + mid.shr::<32>();
+            (lo, hi)
+        }
+    }
+
+    // Wrapping arithmetic and bitwise operations lane by lane.
+    operators!(
+        L4: Add add _mm256_add_epi64,
+        BitXor bitxor _mm256_xor_si256,
+        BitAnd bitand _mm256_and_si256,
+        BitOr bitor _mm256_or_si256
+    );
 
     impl M8 {
         /// Lane `i` set where bit `i` of `bits` is.
@@ -341,6 +456,55 @@ mod tests {
 
     #[cfg(target_arch = "x86_64")]
     #[test]
+    fn u64_lanes_compute_what_scalar_code_computes() {
+        let Some(avx) = Avx2::detect() else {
+            return;
+        };
+        // Products whose carries run through every partial sum, and plain ones.
+        let mut pairs = vec![
+            [u64::MAX, u64::MAX],
+            [u64::MAX, 1],
+            [0xffff_ffff, 0xffff_ffff],
+            [1 << 32, 1 << 32],
+            [0, u64::MAX],
+            [0xe703_7ed1_a0b4_28db, 0xa076_1d64_78bd_642f],
+            [0x8000_0000_8000_0000, 0xffff_ffff_0000_0001],
+            [12_345, 678_910],
+        ];
+        let mut x = 0x9e37_79b9_7f4a_7c15_u64;
+        for _ in 0..400 {
+            x = crate::sampling::rng::mix64(x);
+            pairs.push([x, crate::sampling::rng::mix64(x ^ 1)]);
+        }
+        for four in pairs.chunks_exact(4) {
+            let a: [u64; 4] = std::array::from_fn(|i| four[i][0]);
+            let b: [u64; 4] = std::array::from_fn(|i| four[i][1]);
+            let (p, q) = (avx.l4(a), avx.l4(b));
+            let each =
+                |f: fn(u64, u64) -> u64| -> [u64; 4] { std::array::from_fn(|i| f(a[i], b[i])) };
+            let (lo, hi) = p.mul_wide(q, avx);
+            assert_eq!(lo.to_array(), each(|a, b| (a as u128 * b as u128) as u64));
+            assert_eq!(
+                hi.to_array(),
+                each(|a, b| ((a as u128 * b as u128) >> 64) as u64)
+            );
+            let low32 = each(|a, b| (a as u32 as u64) * (b as u32 as u64));
+            assert_eq!(p.mul_low32(q).to_array(), low32);
+            assert_eq!((p + q).to_array(), each(u64::wrapping_add));
+            assert_eq!((p ^ q).to_array(), each(|a, b| a ^ b));
+            assert_eq!((p & q).to_array(), each(|a, b| a & b));
+            assert_eq!((p | q).to_array(), each(|a, b| a | b));
+            assert_eq!(p.shr::<40>().to_array(), a.map(|a| a >> 40));
+            assert_eq!(p.shl::<32>().to_array(), a.map(|a| a << 32));
+            let halves: [i32; 8] =
+                std::array::from_fn(|i| if i < 4 { a[i] } else { b[i - 4] } as u32 as i32);
+            assert_eq!(I8::low_halves(p, q).to_array(), halves);
+        }
+        assert_eq!(avx.splat_u64(u64::MAX - 2).to_array(), [u64::MAX - 2; 4]);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
     fn lanes_compute_what_scalar_code_computes() {
         let Some(avx) = Avx2::detect() else {
             return; // no AVX2 here: nothing to check, callers take the scalar path
@@ -379,6 +543,22 @@ mod tests {
             (q + one_i).to_f32().to_array(),
             ints.map(|i| (i + 1) as f32)
         );
+        // Bit casts, at the edges of `i32`.
+        let w = [
+            i32::MIN,
+            -1,
+            0,
+            1,
+            i32::MAX,
+            0x7feb_352d,
+            -0x5432_1000,
+            12_345,
+        ];
+        let wi = avx.i8(w);
+        assert_eq!(wi.to_array(), w);
+        assert_eq!(x.to_bits().to_array(), a.map(|p| p.to_bits() as i32));
+        let back = F8::from_bits(wi).to_array().map(f32::to_bits);
+        assert_eq!(back, w.map(|p| p as u32));
         let flipped = t.flip_bits((q & avx.splat_i32(2)).shl::<30>()).to_array();
         for i in 0..8 {
             let sign = ((ints[i] & 2) as u32) << 30;

@@ -25,9 +25,17 @@ pub mod rng;
 pub mod sobol;
 pub mod warp;
 
+#[cfg(target_arch = "x86_64")]
+mod avx2;
+
 use crate::math::Point2;
+use crate::simd::LANES;
+#[cfg(target_arch = "x86_64")]
+use crate::simd::{lanes8, Avx2};
+use arrayvec::ArrayVec;
 use poisson::Pattern;
 use rng::{hash_dim, hash_with, unit_f32, unit_pair, Divisor, Permutation};
+use std::borrow::Borrow;
 use std::sync::Arc;
 
 /// The dimension the adaptive choice hashes: far past any the integrator numbers.
@@ -135,6 +143,10 @@ struct Share {
     deal: Shuffle,
     /// The Poisson-disk pattern, for [`SamplerKind::Poisson`] only.
     pattern: Option<Arc<Pattern>>,
+    /// Passes of the share in one set of its pattern (the strata `deal` deals to), with its
+    /// reciprocal: every pixel of every pass divides its pass's index by it, and a hardware
+    /// division was a third of a pixel sampler's making.
+    set: Divisor,
     seed: u64,
 }
 
@@ -155,6 +167,7 @@ impl Share {
         };
         Self {
             layouts: [Layout::new(long, short), Layout::new(short, long)],
+            set: Divisor::new(deal.size()),
             deal,
             pattern,
             seed,
@@ -165,11 +178,6 @@ impl Share {
     fn keys(&self, pixel: u64, index: u32) -> [u64; 2] {
         let pixel_key = hash_with(self.seed, pixel);
         [pixel_key, hash_dim(pixel_key, index as u64)]
-    }
-
-    /// Passes of the share in one set of its pattern.
-    fn set_size(&self) -> u32 {
-        self.deal.size()
     }
 }
 
@@ -247,6 +255,15 @@ impl Shuffle {
     #[inline]
     fn tabled(by_pass: &[u16], index: u32, key: u32) -> u32 {
         by_pass[index as usize * TABLE_ROWS + key as usize % TABLE_ROWS] as u32
+    }
+
+    /// The cells of a [`Shuffle::Table`]'s set pass `index` in each permutation.
+    #[cfg(target_arch = "x86_64")]
+    fn pass_row(by_pass: &[u16], index: u32) -> &[u16; TABLE_ROWS] {
+        let start = index as usize * TABLE_ROWS;
+        by_pass[start..start + TABLE_ROWS]
+            .try_into()
+            .expect("a table holds TABLE_ROWS entries per pass")
     }
 }
 
@@ -398,9 +415,8 @@ impl SamplerSetup {
         let (share, index) = self.share_of(pass);
         let [pixel_key, sample_key] = share.keys(pixel, index);
         // Which set of passes this one belongs to, and its place in it, once per pixel
-        // rather than per dimension (integer division is slow).
-        let set_size = share.set_size();
-        let set = index / set_size;
+        // rather than per dimension.
+        let set = share.set.quotient(index);
         // The key of the set's permutations (and Poisson shifts), once per pixel and pass
         // rather than per dimension; jittered and Poisson sets keyed apart. A murmur hash,
         // unrelated to the pass's key: with [`hash_dim`] of the same pixel key, set 0 would
@@ -421,7 +437,7 @@ impl SamplerSetup {
             sample_key,
             set_key: hash_with(pixel_key, ((set as u64) << 32) | tag),
             index,
-            in_set: index % set_size,
+            in_set: share.set.remainder(index),
         }
     }
 }
@@ -480,6 +496,84 @@ impl PixelSampler<'_> {
         // A tabled set's grid has its corners tabled too: both hold at most TABLED_CELLS.
         let cell = Shuffle::tabled(by_pass, self.in_set, perm_key as u32);
         self.jitter_in(layout, layout.corners[cell as usize], dim)
+    }
+
+    /// [`Self::get`] of dimension `dim` for each sampler of a packet, the pixels of one
+    /// pass of one setup: the same points, bit for bit. Jittered points of a tabled set are
+    /// worked out in AVX2 lanes where the CPU has it (`sampling::avx2`): one point alone is
+    /// some fifty instructions, a chain of two hashes and two dependent loads.
+    pub fn get_packet<'s, S: Borrow<PixelSampler<'s>>>(
+        samplers: &[S],
+        effect: Effect,
+        dim: u32,
+    ) -> ArrayVec<Point2, LANES> {
+        let [points] = Self::get_packets(samplers, [(effect, dim)]);
+        points
+    }
+
+    /// [`Self::get_packet`] of several dimensions, each with the effect it serves: in
+    /// lanes, one dimension's chain of steps overlaps the next's. Out of line, so that a
+    /// profile shows sample generation's whole share.
+    #[inline(never)]
+    pub fn get_packets<'s, S: Borrow<PixelSampler<'s>>, const N: usize>(
+        samplers: &[S],
+        dims: [(Effect, u32); N],
+    ) -> [ArrayVec<Point2, LANES>; N] {
+        assert!(
+            samplers.len() <= LANES,
+            "a packet holds at most {LANES} samplers"
+        );
+        #[cfg(target_arch = "x86_64")]
+        if let Some(points) = Self::jittered_packet(samplers, dims) {
+            return points;
+        }
+        dims.map(|(effect, dim)| {
+            samplers
+                .iter()
+                .map(|s| s.borrow().get(effect, dim))
+                .collect()
+        })
+    }
+
+    /// [`Self::get_packets`] in lanes, where it can be: jittered samplers of one tabled set
+    /// and pass, drawing every dimension asked for, on a CPU with AVX2.
+    #[cfg(target_arch = "x86_64")]
+    fn jittered_packet<'s, S: Borrow<PixelSampler<'s>>, const N: usize>(
+        samplers: &[S],
+        dims: [(Effect, u32); N],
+    ) -> Option<[ArrayVec<Point2, LANES>; N]> {
+        let first = samplers.first()?.borrow();
+        let Shuffle::Table { by_pass } = &first.share.deal else {
+            return None;
+        };
+        let alike = samplers
+            .iter()
+            .map(S::borrow)
+            .all(|s| std::ptr::eq(s.share, first.share) && s.in_set == first.in_set);
+        let drawn = dims
+            .iter()
+            .all(|&(effect, _)| first.isolate.is_none_or(|only| only == effect));
+        if !(alike && drawn && first.kind == SamplerKind::Jittered) {
+            return None;
+        }
+        let avx = Avx2::detect()?;
+        let keys = |key: fn(&PixelSampler) -> u64| {
+            let lane = |l: usize| samplers.get(l).unwrap_or(&samplers[0]).borrow();
+            lanes8(|l| key(lane(l)))
+        };
+        let points = avx.run(avx2::Jittered {
+            set_keys: keys(|s| s.set_key),
+            sample_keys: keys(|s| s.sample_key),
+            row: Shuffle::pass_row(by_pass, first.in_set),
+            dims: dims.map(|(_, dim)| dim),
+            grid: &first.share.layouts,
+        });
+        let lanes = |[x, y]: [[f32; LANES]; 2]| {
+            (0..samplers.len())
+                .map(|l| Point2::new(x[l], y[l]))
+                .collect()
+        };
+        Some(points.map(lanes))
     }
 
     /// [`Self::jittered`] in a grid too large for tables: apart and out of line, so the
@@ -713,6 +807,72 @@ mod tests {
             same < 8,
             "{same} of 256 passes share strata across dimensions"
         );
+    }
+
+    #[test]
+    fn a_packet_draws_each_pixels_own_points() {
+        // Every kind; tabled (16, 9, 600 samples: 8, 5 and 300 cells a half) and computed
+        // (2100) permutations; split and whole setups; each effect isolated or none; packets
+        // of one to eight pixels, neighbours and scattered. Each lane must be `get`'s point
+        // for its pixel, bit for bit, whether the lanes ran in AVX2 or one by one.
+        let pixels = [
+            0u64,
+            1,
+            2,
+            3,
+            4,
+            5,
+            6,
+            7,
+            640,
+            99_999,
+            3,
+            12,
+            1 << 40,
+            77,
+            5,
+            8,
+        ];
+        for (kind, _) in SamplerKind::ALL {
+            for samples in [16u32, 9, 600, 2100] {
+                for whole in [false, true] {
+                    for isolate in [None, Some(Effect::Light), Some(Effect::Pixel)] {
+                        let setup = if whole {
+                            SamplerSetup::whole(kind, samples, 4)
+                        } else {
+                            SamplerSetup::new(kind, samples, 4)
+                        };
+                        let setup = setup.isolating(isolate);
+                        for (pass, n) in [(0u32, 8usize), (1, 3), (7, 1), (600, 8), (2099, 5)] {
+                            let at = (pass as usize) % 8;
+                            let lanes: Vec<PixelSampler> = pixels[at..at + n]
+                                .iter()
+                                .map(|&p| setup.pixel(p, pass))
+                                .collect();
+                            for (effect, dim) in [(Effect::Pixel, 0), (Effect::Light, 5)] {
+                                let got = PixelSampler::get_packet(&lanes, effect, dim);
+                                assert_eq!(got.len(), n);
+                                for (s, p) in lanes.iter().zip(&got) {
+                                    let want = s.get(effect, dim);
+                                    assert_eq!(
+                                        (p.x.to_bits(), p.y.to_bits()),
+                                        (want.x.to_bits(), want.y.to_bits()),
+                                        "{kind:?} {samples} whole {whole} {isolate:?} pass {pass}"
+                                    );
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let setup = SamplerSetup::new(SamplerKind::Jittered, 16, 4);
+        let none: [PixelSampler; 0] = [];
+        assert!(PixelSampler::get_packet(&none, Effect::Pixel, 0).is_empty());
+        // Pixels of two passes in one packet are drawn one by one, each its own.
+        let mixed = [setup.pixel(1, 0), setup.pixel(2, 2)];
+        let got = PixelSampler::get_packet(&mixed, Effect::Pixel, 1);
+        assert_eq!(got[1], mixed[1].get(Effect::Pixel, 1));
     }
 
     #[test]

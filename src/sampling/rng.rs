@@ -25,13 +25,22 @@ pub fn hash_with(key: u64, value: u64) -> u64 {
 /// for unrelated 64-bit keys has a chance of about `2^-58` per pair.
 #[inline]
 pub fn hash_dim(key: u64, index: u64) -> u64 {
-    let s = key.wrapping_add(index.wrapping_add(1).wrapping_mul(WEYL));
-    let t = s as u128 * (s ^ 0xe703_7ed1_a0b4_28db) as u128;
+    let s = key.wrapping_add(weyl(index));
+    let t = s as u128 * (s ^ WY_MIX) as u128;
     (t >> 64) as u64 ^ t as u64
 }
 
 /// wyrand's increment: odd, with its bits spread, so successive terms differ in most bits.
 const WEYL: u64 = 0xa076_1d64_78bd_642f;
+
+/// The Weyl step [`hash_dim`] adds to its key for `index`.
+#[inline]
+pub fn weyl(index: u64) -> u64 {
+    index.wrapping_add(1).wrapping_mul(WEYL)
+}
+
+/// wyrand's mixing constant, which [`hash_dim`]'s term is multiplied by after an xor.
+pub const WY_MIX: u64 = 0xe703_7ed1_a0b4_28db;
 
 /// A divisor with its 64-bit reciprocal, for the quotients and remainders the samplers
 /// take per dimension without a hardware division (Lemire, Kaser and Kurz, "Faster
