@@ -2,6 +2,7 @@
 //! integrator draws them (per pixel and pass, a handful of dimensions).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use penumbra::math::Point2;
 use penumbra::sampling::{Effect, PixelSampler, SamplerKind, SamplerSetup};
 use penumbra::simd::LANES;
 
@@ -38,34 +39,29 @@ fn bench_samplers(c: &mut Criterion) {
         std::array::from_fn(|i| setup.pixel(first + i as u64, pass))
     };
     let dims: [(Effect, u32); DIMS as usize] = std::array::from_fn(|d| (Effect::Pixel, d as u32));
-    let mut pass = 0;
-    g.bench_function("jittered_packets", |b| {
-        b.iter(|| {
-            pass = (pass + 1) % 16;
-            let mut sum = 0.0f32;
-            for first in (0..PIXELS).step_by(LANES) {
-                let lanes = samplers(first, pass);
-                for (effect, dim) in dims {
-                    for p in PixelSampler::get_packet(&lanes, effect, dim) {
-                        sum += p.x + p.y;
-                    }
-                }
-            }
-            sum
-        })
+    let mut packets = |name: &str, draw: &dyn Fn(&[PixelSampler]) -> f32| {
+        let mut pass = 0;
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                pass = (pass + 1) % 16;
+                (0..PIXELS)
+                    .step_by(LANES)
+                    .map(|first| draw(&samplers(first, pass)))
+                    .sum::<f32>()
+            })
+        });
+    };
+    let sum = |points: &[Point2]| points.iter().map(|p| p.x + p.y).sum::<f32>();
+    packets("jittered_packets", &|lanes| {
+        dims.iter()
+            .map(|&(effect, dim)| sum(&PixelSampler::get_packet(lanes, effect, dim)))
+            .sum()
     });
-    g.bench_function("jittered_packets_all_dimensions", |b| {
-        b.iter(|| {
-            pass = (pass + 1) % 16;
-            let mut sum = 0.0f32;
-            for first in (0..PIXELS).step_by(LANES) {
-                let lanes = samplers(first, pass);
-                for points in PixelSampler::get_packets(&lanes, dims) {
-                    sum += points.iter().map(|p| p.x + p.y).sum::<f32>();
-                }
-            }
-            sum
-        })
+    packets("jittered_packets_all_dimensions", &|lanes| {
+        PixelSampler::get_packets(lanes, dims)
+            .iter()
+            .map(|p| sum(p))
+            .sum()
     });
     g.finish();
 }

@@ -298,21 +298,7 @@ mod lanes {
         }
     }
 
-    impl std::ops::BitAnd for I8 {
-        type Output = I8;
-        #[inline(always)]
-        fn bitand(self, o: I8) -> I8 {
-            I8(avx!(_mm256_and_si256(self.0, o.0)))
-        }
-    }
-
-    impl std::ops::Add for I8 {
-        type Output = I8;
-        #[inline(always)]
-        fn add(self, o: I8) -> I8 {
-            I8(avx!(_mm256_add_epi32(self.0, o.0)))
-        }
-    }
+    operators!(I8: BitAnd bitand _mm256_and_si256, Add add _mm256_add_epi32);
 
     impl I8 {
         /// Each lane's low 32 bits (`x as u32`): `a`'s four lanes, then `b`'s.

@@ -31,7 +31,7 @@ mod avx2;
 use crate::math::Point2;
 use crate::simd::LANES;
 #[cfg(target_arch = "x86_64")]
-use crate::simd::{lanes8, Avx2};
+use crate::simd::{padded, Avx2};
 use arrayvec::ArrayVec;
 use poisson::Pattern;
 use rng::{hash_dim, hash_with, unit_f32, unit_pair, Divisor, Permutation};
@@ -558,8 +558,8 @@ impl PixelSampler<'_> {
         }
         let avx = Avx2::detect()?;
         let keys = |key: fn(&PixelSampler) -> u64| {
-            let lane = |l: usize| samplers.get(l).unwrap_or(&samplers[0]).borrow();
-            lanes8(|l| key(lane(l)))
+            let keys: ArrayVec<u64, LANES> = samplers.iter().map(|s| key(s.borrow())).collect();
+            padded(&keys)
         };
         let points = avx.run(avx2::Jittered {
             set_keys: keys(|s| s.set_key),
@@ -849,8 +849,11 @@ mod tests {
                                 .iter()
                                 .map(|&p| setup.pixel(p, pass))
                                 .collect();
-                            for (effect, dim) in [(Effect::Pixel, 0), (Effect::Light, 5)] {
+                            let dims = [(Effect::Pixel, 0), (Effect::Light, 5)];
+                            let together = PixelSampler::get_packets(&lanes, dims);
+                            for ((effect, dim), drawn) in dims.into_iter().zip(together) {
                                 let got = PixelSampler::get_packet(&lanes, effect, dim);
+                                assert_eq!(got, drawn, "one dimension a call or both");
                                 assert_eq!(got.len(), n);
                                 for (s, p) in lanes.iter().zip(&got) {
                                     let want = s.get(effect, dim);
