@@ -957,7 +957,7 @@ fn write_stats(path: &Path, r: &Report) -> Result<(), String> {
         "scene_bytes": r.setup.scene_bytes,
         "bytes_per_primitive": (r.setup.hierarchy_bytes + r.setup.scene_bytes) as f64
             / r.scene.primitives.len().max(1) as f64,
-        "film_bytes_per_pixel": crate::memory::FILM_BYTES_PER_PIXEL,
+        "film_bytes_per_pixel": crate::memory::film_bytes_per_pixel(r.scene.settings.error_estimate),
         "history": r.history.iter().map(|p| serde_json::json!({
             "pass": p.pass,
             "seconds": p.time.as_secs_f64(),

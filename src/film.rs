@@ -96,6 +96,10 @@ pub struct Film {
     height: u32,
     /// The sums of the even passes, then of the odd ones.
     sums: [Vec<Fixed>; 2],
+    /// Each sum's luminance, as [`Fixed::luminance`] gives it, in a film that estimates
+    /// (empty in one that does not). A pass changes one half, and the estimate reads both:
+    /// kept, the other half's is one `f64` to read, not three `i128` to convert.
+    luminance: [Vec<f64>; 2],
     /// Passes held in each half.
     counts: [u32; 2],
     /// The index, in the render's whole pattern, of the next pass added.
@@ -114,21 +118,17 @@ impl Film {
     /// An empty film whose first pass is pass `first` of the render's pattern.
     pub fn starting_at(width: u32, height: u32, first: u32) -> Result<Self, String> {
         let n = width as usize * height as usize;
-        let zeros = || -> Result<Vec<Fixed>, String> {
-            let mut v = Vec::new();
-            v.try_reserve_exact(n)
-                .map_err(|_| format!("cannot allocate a film of {width} x {height} pixels"))?;
-            v.resize(n, Fixed::default());
-            Ok(v)
-        };
-        Ok(Self {
+        let zeros = || zeros(n).map_err(|e| format!("{e} for a film of {width} x {height} pixels"));
+        Self {
             width,
             height,
             sums: [zeros()?, zeros()?],
+            luminance: [Vec::new(), Vec::new()],
             counts: [0, 0],
             next: first,
-            estimating: true,
-        })
+            estimating: false,
+        }
+        .estimating(true)
     }
 
     /// A film of given sums (a film file's), checked for size.
@@ -144,23 +144,38 @@ impl Film {
                 "a film of {width} x {height} needs {n} sums per half"
             ));
         }
-        Ok(Self {
+        Self {
             width,
             height,
             sums,
+            luminance: [Vec::new(), Vec::new()],
             counts,
             next,
-            estimating: true,
-        })
+            estimating: false,
+        }
+        .estimating(true)
     }
 
     /// This film, estimating its error from its halves (the default) only if `on`: a film
     /// of passes that follow one pattern of the whole target
     /// ([`crate::sampling::SamplerSetup::whole`]) has halves that are not independent, and
-    /// their difference would be no estimate of the error.
-    pub fn estimating(mut self, on: bool) -> Self {
+    /// their difference would be no estimate of the error. Fails where the memory the
+    /// estimate keeps (an `f64` per sum) cannot be had.
+    pub fn estimating(mut self, on: bool) -> Result<Self, String> {
         self.estimating = on;
-        self
+        if !on {
+            self.luminance = [Vec::new(), Vec::new()];
+            return Ok(self);
+        }
+        for (sums, luminance) in self.sums.iter().zip(&mut self.luminance) {
+            if luminance.len() != sums.len() {
+                *luminance = zeros(sums.len()).map_err(|e| format!("{e} for a film's estimate"))?;
+                sums.par_iter()
+                    .zip(luminance.par_iter_mut())
+                    .for_each(|(s, l)| *l = s.luminance());
+            }
+        }
+        Ok(self)
     }
 
     /// Whether the film estimates its error ([`Film::estimating`]).
@@ -212,31 +227,29 @@ impl Film {
         self.counts[half] += 1;
         self.next += 1;
         let kernel = Kernel::of(self.counts, self.estimating);
-        let [even, odd] = &mut self.sums;
-        let (mine, other) = if half == 0 {
-            (even, &*odd)
-        } else {
-            (odd, &*even)
-        };
+        let mine = &mut self.sums[half];
         if !self.estimating {
             let chunks = mine.par_chunks_mut(CHUNK).zip(samples.par_chunks(CHUNK));
             chunks.for_each(|(sums, samples)| add_samples(sums, samples));
             return None;
         }
+        let [luminance, other_luminance] = pick(&mut self.luminance, half);
         // Each pixel on its own, and each chunk's moments summed in order, so any split over
         // threads gives the same sums and the same estimate. A pixel's moments are taken as
         // its sample is added, while its sum is at hand.
         let parts: Vec<[f64; 2]> = mine
             .par_chunks_mut(CHUNK)
+            .zip(luminance.par_chunks_mut(CHUNK))
             .zip(samples.par_chunks(CHUNK))
-            .zip(other.par_chunks(CHUNK))
-            .map(|((sums, samples), other)| {
-                let each = sums.iter_mut().zip(samples).zip(other);
-                kernel.chunk(each.map(|((sum, sample), other)| {
+            .zip(other_luminance.par_chunks(CHUNK))
+            .map(|(((sums, luminance), samples), other)| {
+                let each = sums.iter_mut().zip(luminance).zip(samples).zip(other);
+                kernel.chunk(each.map(|(((sum, luminance), sample), other)| {
                     sum.add(Fixed::of(*sample));
+                    *luminance = sum.luminance();
                     match half {
-                        0 => (*sum, *other),
-                        _ => (*other, *sum),
+                        0 => (*luminance, *other),
+                        _ => (*other, *luminance),
                     }
                 }))
             })
@@ -247,11 +260,25 @@ impl Film {
     /// The image-wide sums of the error estimate, as [`Film::add_pass`] returns them.
     pub fn moments(&self) -> Moments {
         let kernel = Kernel::of(self.counts, self.estimating);
-        let parts: Vec<[f64; 2]> = self.sums[0]
-            .par_chunks(CHUNK)
-            .zip(self.sums[1].par_chunks(CHUNK))
-            .map(|(even, odd)| kernel.chunk(even.iter().copied().zip(odd.iter().copied())))
-            .collect();
+        let parts: Vec<[f64; 2]> = if self.estimating {
+            let [even, odd] = &self.luminance;
+            let pairs = even.par_chunks(CHUNK).zip(odd.par_chunks(CHUNK));
+            pairs
+                .map(|(even, odd)| kernel.chunk(even.iter().copied().zip(odd.iter().copied())))
+                .collect()
+        } else {
+            let [even, odd] = &self.sums;
+            let pairs = even.par_chunks(CHUNK).zip(odd.par_chunks(CHUNK));
+            pairs
+                .map(|(even, odd)| {
+                    kernel.chunk(
+                        even.iter()
+                            .zip(odd)
+                            .map(|(e, o)| (e.luminance(), o.luminance())),
+                    )
+                })
+                .collect()
+        };
         kernel.total(&parts, self.sums[0].len())
     }
 
@@ -267,9 +294,14 @@ impl Film {
         if other.estimating != self.estimating {
             return Err("a film of independent halves and one of a whole pattern are not parts of one render".into());
         }
-        for (mine, theirs) in self.sums.iter_mut().zip(&other.sums) {
+        let halves = self.sums.iter_mut().zip(&other.sums);
+        for ((mine, theirs), luminance) in halves.zip(&mut self.luminance) {
             for (a, b) in mine.iter_mut().zip(theirs) {
                 a.add(*b);
+            }
+            // Empty where the film does not estimate.
+            for (l, sum) in luminance.iter_mut().zip(mine.iter()) {
+                *l = sum.luminance();
             }
         }
         self.counts = [0, 1].map(|h| self.counts[h] + other.counts[h]);
@@ -308,16 +340,34 @@ impl Film {
         if kernel.error_ratio.is_none() {
             return Vec::new();
         }
-        self.sums[0]
-            .iter()
-            .zip(&self.sums[1])
-            .map(|(e, o)| kernel.pixel(e, o)[1].sqrt() as f32)
+        let [even, odd] = &self.luminance;
+        even.iter()
+            .zip(odd)
+            .map(|(&e, &o)| kernel.pixel(e, o)[1].sqrt() as f32)
             .collect()
     }
 }
 
 /// Pixels per chunk of the film's sweeps: chunks are summed on their own, then in order.
 const CHUNK: usize = 4096;
+
+/// A vector of `n` zeros, or an error (not an abort) where the memory cannot be had.
+fn zeros<T: Clone + Default>(n: usize) -> Result<Vec<T>, String> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(n)
+        .map_err(|_| format!("cannot allocate {n} values"))?;
+    v.resize(n, T::default());
+    Ok(v)
+}
+
+/// Half `half` of a pair (mutable) and the other half.
+fn pick<T>(pair: &mut [T; 2], half: usize) -> [&mut T; 2] {
+    let [even, odd] = pair;
+    match half {
+        0 => [even, odd],
+        _ => [odd, even],
+    }
+}
 
 /// Adds each of a pass's samples to its pixel's sum.
 fn add_samples(sums: &mut [Fixed], samples: &[Rgb]) {
@@ -375,13 +425,13 @@ impl Kernel {
     }
 
     /// A pixel's squared resolved luminance and squared half difference of luminance
-    /// scaled to the variance of the mean of all passes (0 without both halves).
+    /// scaled to the variance of the mean of all passes (0 without both halves), from the
+    /// luminance of its even and odd sums (luminance is linear: each half's sum is weighed
+    /// once, in f64).
     // Inlined: returned from a call, the pair was stored as two halves and reloaded
     // whole, which stalls store forwarding.
     #[inline(always)]
-    fn pixel(&self, even: &Fixed, odd: &Fixed) -> [f64; 2] {
-        // Luminance is linear: each half's sum is weighed once, in f64.
-        let (e, o) = (even.luminance(), odd.luminance());
+    fn pixel(&self, e: f64, o: f64) -> [f64; 2] {
         let l = (e + o) * self.inv_total;
         let error = self.error_ratio.map_or(0.0, |ratio| {
             let d = e * self.inv_counts[0] - o * self.inv_counts[1];
@@ -390,11 +440,11 @@ impl Kernel {
         [l * l, error]
     }
 
-    /// The two sums over a chunk of pixels' (even, odd) sums, in order.
+    /// The two sums over a chunk of pixels' (even, odd) luminance, in order.
     #[inline(always)]
-    fn chunk(&self, pixels: impl Iterator<Item = (Fixed, Fixed)>) -> [f64; 2] {
+    fn chunk(&self, pixels: impl Iterator<Item = (f64, f64)>) -> [f64; 2] {
         pixels.fold([0.0; 2], |acc, (e, o)| {
-            let [l, err] = self.pixel(&e, &o);
+            let [l, err] = self.pixel(e, o);
             [acc[0] + l, acc[1] + err]
         })
     }
@@ -515,6 +565,50 @@ mod tests {
         assert!(differ > 0, "f64 sums would have differed somewhere");
     }
 
+    /// Whether the film keeps each sum's own luminance, bit for bit (none if it does not
+    /// estimate).
+    fn keeps_the_sums_luminance(f: &Film) -> bool {
+        let fresh = |h: usize| -> Vec<u64> {
+            let l = f.sums[h].iter().map(|s| s.luminance().to_bits());
+            l.take(if f.estimating { usize::MAX } else { 0 }).collect()
+        };
+        (0..2).all(|h| f.luminance[h].iter().map(|l| l.to_bits()).eq(fresh(h)))
+    }
+
+    #[test]
+    fn the_kept_luminance_follows_the_sums_through_every_change() {
+        // The estimate reads the luminance kept beside the sums, never the sums: a stale
+        // value anywhere would change it. Samples over 30 orders of magnitude reach sums
+        // past 2^63 units, where the luminance takes the two-part conversion.
+        let (w, h) = (6u32, 5u32);
+        let pass = |p: u64| wild_pass(p, (w * h) as u64);
+        let mut f = Film::new(w, h).unwrap();
+        assert!(keeps_the_sums_luminance(&f), "zeros");
+        for p in 0..7 {
+            let moments = f.add_pass(&pass(p));
+            assert!(keeps_the_sums_luminance(&f), "after pass {p}");
+            assert_eq!(moments, Some(f.moments()));
+        }
+        let mut part = Film::starting_at(w, h, 7).unwrap();
+        part.add_pass(&pass(7));
+        f.absorb(&part).unwrap();
+        assert!(keeps_the_sums_luminance(&f), "after absorbing");
+        let [even, odd] = f.sums().map(<[Fixed]>::to_vec);
+        let read = Film::from_sums((w, h), [even, odd], f.half_passes(), 8).unwrap();
+        assert!(keeps_the_sums_luminance(&read), "from sums");
+        assert_eq!(read.moments(), f.moments());
+        let off = f.clone().estimating(false).unwrap();
+        assert!(off.luminance.iter().all(Vec::is_empty) && keeps_the_sums_luminance(&off));
+        let on = off.estimating(true).unwrap();
+        assert!(keeps_the_sums_luminance(&on), "turned on again");
+        assert_eq!(
+            (on.moments(), on.pixel_errors()),
+            (f.moments(), f.pixel_errors())
+        );
+        let big = f.sums[0].iter().flat_map(|s| s.0).any(|v| v >= 1 << 63);
+        assert!(big, "some sum takes the two-part conversion");
+    }
+
     #[test]
     fn a_film_of_a_whole_pattern_resolves_alike_and_estimates_nothing() {
         // The same passes into a film of halves and one of a whole pattern: the same sums
@@ -522,7 +616,7 @@ mod tests {
         // pixel, and the two are not parts of one render.
         let pass = |k: u32| [Rgb::splat(k as f32), Rgb::splat(1.0 + (k % 3) as f32)];
         let mut split = Film::new(2, 1).unwrap();
-        let mut whole = Film::new(2, 1).unwrap().estimating(false);
+        let mut whole = Film::new(2, 1).unwrap().estimating(false).unwrap();
         for k in 0..6 {
             split.add_pass(&pass(k));
             assert_eq!(whole.add_pass(&pass(k)), None);

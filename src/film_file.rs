@@ -269,7 +269,7 @@ fn read_checked(path: &Path) -> Result<(Header, Film), String> {
     }
     let next = header.passes.last().map_or(0, |r| r[1]);
     let film = Film::from_sums((p.width, p.height), sums, header.half_passes(), next)?
-        .estimating(p.settings.error_estimate);
+        .estimating(p.settings.error_estimate)?;
     Ok((header, film))
 }
 

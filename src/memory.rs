@@ -32,8 +32,15 @@ impl fmt::Display for Bytes {
     }
 }
 
-/// Film: two fixed-point RGB sums per pixel (even and odd passes), `i128` a channel.
-pub const FILM_BYTES_PER_PIXEL: u64 = 96;
+/// Film: two fixed-point RGB sums per pixel (even and odd passes), `i128` a channel, and
+/// where it estimates its error, each sum's luminance (an `f64`).
+pub const fn film_bytes_per_pixel(estimating: bool) -> u64 {
+    if estimating {
+        112
+    } else {
+        96
+    }
+}
 /// The pass being rendered, and the resolved image: one `f32` RGB each.
 pub const PASS_BYTES_PER_PIXEL: u64 = 12;
 
@@ -70,7 +77,8 @@ impl Estimate {
             ImageFormat::Exr => 24,
             ImageFormat::Pfm => 0,
         };
-        let (scene_data, film) = (scene_bytes(scene), pixels * FILM_BYTES_PER_PIXEL);
+        let film = pixels * film_bytes_per_pixel(s.error_estimate);
+        let scene_data = scene_bytes(scene);
         let (plan, hierarchy) = match plan {
             Some(p) => (p.bytes(), p.finished_bytes()),
             None => (Bvh::plan_bytes_bound(scene.primitives.len()), 0),
@@ -288,21 +296,28 @@ mod tests {
         let scene = crate::scene::parse(src, std::path::Path::new("s.toml")).unwrap();
         let e = Estimate::render(&scene, ImageFormat::Png, None);
         let px = 8192u64 * 8192;
-        // Film 96 B, then max(pass 12 B, resolve 12 B + PNG 6 B) per pixel: 114 B, 7.1 GiB.
-        assert_eq!(e.peak, BASELINE + px * 114);
+        // Film 112 B (sums 96 B, their luminance 16 B), then max(pass 12 B, resolve 12 B +
+        // PNG 6 B) per pixel: 130 B, 8.1 GiB.
+        assert_eq!(e.peak, BASELINE + px * 130);
+        // A film that makes no estimate keeps no luminance: 114 B.
+        let whole = src.replace("height = 8192\n", "height = 8192\nerror_estimate = false\n");
+        let whole = crate::scene::parse(&whole, std::path::Path::new("s.toml")).unwrap();
+        let w = Estimate::render(&whole, ImageFormat::Png, None);
+        assert_eq!(w.peak, BASELINE + px * 114);
         let limit = Limit {
             bytes: 4_500_000_000,
             address_space: true,
             source: "the address-space limit (ulimit -v)".into(),
         };
         let err = e.check(&limit, 2).unwrap_err();
-        assert!(err.contains("film 6.0 GiB"), "{err}");
+        assert!(err.contains("film 7.0 GiB"), "{err}");
         assert!(
             err.contains("over the address-space limit (ulimit -v) of 4.2 GiB"),
             "{err}"
         );
+        // 8.1 GiB and two threads' 132 MiB of address space fit in 9 GiB.
         let roomy = Limit {
-            bytes: 8 << 30,
+            bytes: 9 << 30,
             ..limit
         };
         assert!(e.check(&roomy, 2).is_ok());

@@ -167,7 +167,7 @@ impl RenderSession {
         if s.adaptive && !s.error_estimate {
             return Err("adaptive sampling plans by the error estimate, which error_estimate = false turns off".into());
         }
-        let film = Film::starting_at(s.width, s.height, first)?.estimating(s.error_estimate);
+        let film = Film::starting_at(s.width, s.height, first)?.estimating(s.error_estimate)?;
         let mut pass_buffer = Vec::new();
         pass_buffer
             .try_reserve_exact(film.width() as usize * film.height() as usize)

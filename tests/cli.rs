@@ -130,7 +130,8 @@ fn renders_png_with_reproduction_metadata_and_stats() {
     assert!(stats["seconds"].as_f64().unwrap() > 0.0);
     // What the scene costs: a sphere and a triangle, their hierarchy and film.
     assert_eq!(stats["primitives"], 2);
-    assert_eq!(stats["film_bytes_per_pixel"], 96);
+    // Two sums of three i128 channels, and the luminance of each (an estimating film).
+    assert_eq!(stats["film_bytes_per_pixel"], 112);
     let (scene, tree) = (
         stats["scene_bytes"].as_u64().unwrap(),
         stats["hierarchy_bytes"].as_u64().unwrap(),

@@ -216,12 +216,12 @@ fn non_regular_inputs_are_refused_without_hanging() {
 fn renders_over_the_memory_limit_are_refused_before_allocating() {
     let big = SCENE.replace("width = 16\nheight = 12", "width = 8192\nheight = 8192");
     let d = with_scene("memory", &big);
-    // 8192^2 pixels need 96 B of film and 18 B of resolved and encoded image each: 7.1 GiB
+    // 8192^2 pixels need 112 B of film and 18 B of resolved and encoded image each: 8.1 GiB
     // with the baseline, over a 4.5 GB address space.
     let (out, err) = penumbra(&["render", "scene.toml", "--max-memory", "2G"], &d);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(
-        err.contains("film 6.0 GiB") && err.contains("--max-memory limit of 2.0 GiB"),
+        err.contains("film 7.0 GiB") && err.contains("--max-memory limit of 2.0 GiB"),
         "{err}"
     );
     let bin = env!("CARGO_BIN_EXE_penumbra");
