@@ -562,9 +562,10 @@ impl Integrator<'_> {
         if !surface.is_lit() {
             return (e, g);
         }
+        let origin = surface.hit.above();
         for (i, j) in surface.block.shadow_rays() {
             let sample = self.light_sample(surface, (i, j), sampler);
-            let Some(s) = sample.and_then(|sample| self.shadow_ray(surface, sample)) else {
+            let Some(s) = sample.and_then(|sample| self.shadow_ray(surface, origin, sample)) else {
                 continue;
             };
             counts.shadow += 1;
@@ -603,6 +604,7 @@ impl Integrator<'_> {
         }
         let block = Block::of(self.scene, 0);
         let points: ArrayVec<Point3, PACKET> = lit.iter().map(|(_, s)| s.hit.point).collect();
+        let origins: ArrayVec<Point3, PACKET> = lit.iter().map(|(_, s)| s.hit.above()).collect();
         let lit_samplers: ArrayVec<&PixelSampler, PACKET> =
             lit.iter().map(|&(lane, _)| &samplers[lane]).collect();
         // Two shadow rays' light samples at a time: drawn together, in lanes, one's chain of
@@ -622,7 +624,7 @@ impl Integrator<'_> {
                 }
             };
             for (light, u) in drawn {
-                self.shadow_packet(light, (&lit, &points), &u, counts, sums);
+                self.shadow_packet(light, (&lit, &points, &origins), &u, counts, sums);
             }
         }
         let n = block.shadow as f32;
@@ -632,13 +634,13 @@ impl Integrator<'_> {
         }
     }
 
-    /// The shadow rays of the `lit` lanes (at `points`) toward light `light`, with the
-    /// light samples `u`, traced together; what each unblocked one adds goes into its lane's
-    /// sums.
+    /// The shadow rays of the `lit` lanes (at `points`, leaving from `origins`, their hits'
+    /// [`Hit::above`]) toward light `light`, with the light samples `u`, traced together;
+    /// what each unblocked one adds goes into its lane's sums.
     fn shadow_packet(
         &self,
         light: u32,
-        (lit, points): (&[(usize, &Surface)], &[Point3]),
+        (lit, points, origins): (&[(usize, &Surface)], &[Point3], &[Point3]),
         u: &[Point2],
         counts: &mut RayCounts,
         sums: &mut [(Rgb, Rgb); PACKET],
@@ -649,8 +651,8 @@ impl Integrator<'_> {
         let mut rays: ArrayVec<Ray, PACKET> = ArrayVec::new();
         let mut ends: ArrayVec<f32, PACKET> = ArrayVec::new();
         let mut adds: ArrayVec<(usize, Rgb, Rgb), PACKET> = ArrayVec::new();
-        for (&(lane, s), sample) in lit.iter().zip(samples) {
-            if let Some(r) = sample.and_then(|sample| self.shadow_ray(s, sample)) {
+        for ((&(lane, s), sample), &origin) in lit.iter().zip(samples).zip(origins) {
+            if let Some(r) = sample.and_then(|sample| self.shadow_ray(s, origin, sample)) {
                 rays.push(r.ray);
                 ends.push(r.distance);
                 adds.push((lane, r.e, r.g));
@@ -682,11 +684,11 @@ impl Integrator<'_> {
         self.scene.lights[i as usize].sample_by(method, surface.hit.point, u)
     }
 
-    /// The shadow ray of light sample `s` from `surface`, with what it adds to the
-    /// irradiance and to the glossy lobe if nothing blocks it; `None` where it would add
-    /// nothing.
+    /// The shadow ray of light sample `s` from `surface`, leaving from `origin` (its hit's
+    /// [`Hit::above`]), with what it adds to the irradiance and to the glossy lobe if
+    /// nothing blocks it; `None` where it would add nothing.
     #[inline(always)]
-    fn shadow_ray(&self, surface: &Surface, s: LightSample) -> Option<ShadowRay> {
+    fn shadow_ray(&self, surface: &Surface, origin: Point3, s: LightSample) -> Option<ShadowRay> {
         let Surface {
             hit,
             m,
@@ -709,7 +711,8 @@ impl Integrator<'_> {
         });
         Some(ShadowRay {
             // The offset origin is closer to the light than the hit point, never further.
-            ray: hit.spawn(s.dir),
+            // The light is above the surface, so its side is the normal's.
+            ray: hit.spawn_above(origin, s.dir),
             distance: s.distance,
             e: if lit { s.weight * cos } else { Rgb::ZERO },
             g,

@@ -91,12 +91,23 @@ impl Hit {
     /// A ray leaving this point in direction `dir`, started far enough off the surface on
     /// `dir`'s side that it cannot re-hit the surface through rounding.
     pub fn spawn(&self, dir: Dir3) -> Ray {
-        let side = if dir.dot(self.normal) >= 0.0 {
-            self.normal
+        if dir.dot(self.normal) >= 0.0 {
+            self.spawn_above(self.above(), dir)
         } else {
-            -self.normal
-        };
-        Ray::at_time(offset_ray_origin(self.point, side), dir, self.time)
+            Ray::at_time(offset_ray_origin(self.point, -self.normal), dir, self.time)
+        }
+    }
+
+    /// The origin [`Hit::spawn`] gives every ray on the geometric normal's side: found once
+    /// for a hit's shadow rays, which all leave on that side.
+    pub fn above(&self) -> Point3 {
+        offset_ray_origin(self.point, self.normal)
+    }
+
+    /// [`Hit::spawn`]'s ray in direction `dir`, on the normal's side, from `origin`, which
+    /// is [`Hit::above`].
+    pub fn spawn_above(&self, origin: Point3, dir: Dir3) -> Ray {
+        Ray::at_time(origin, dir, self.time)
     }
 }
 
