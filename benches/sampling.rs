@@ -3,7 +3,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use penumbra::math::Point2;
-use penumbra::sampling::{Effect, PixelSampler, SamplerKind, SamplerSetup};
+use penumbra::sampling::{Effect, PixelSampler, SamplerKind, SamplerPacket, SamplerSetup};
 use penumbra::simd::LANES;
 
 /// Pixels and dimensions per iteration: a 64 x 64 tile, eight dimensions each (about what
@@ -35,33 +35,29 @@ fn bench_samplers(c: &mut Criterion) {
     // The same points drawn a packet of eight pixels at a time, as the camera rays' and
     // their first shadow rays' are: one dimension a call, and all eight in one call.
     let setup = SamplerSetup::new(SamplerKind::Jittered, 16, 7);
-    let samplers = |first: u64, pass: u32| -> [PixelSampler; LANES] {
-        std::array::from_fn(|i| setup.pixel(first + i as u64, pass))
-    };
     let dims: [(Effect, u32); DIMS as usize] = std::array::from_fn(|d| (Effect::Pixel, d as u32));
-    let mut packets = |name: &str, draw: &dyn Fn(&[PixelSampler]) -> f32| {
+    let mut packets = |name: &str, draw: &dyn Fn(&SamplerPacket) -> f32| {
         let mut pass = 0;
         g.bench_function(name, |b| {
             b.iter(|| {
                 pass = (pass + 1) % 16;
                 (0..PIXELS)
                     .step_by(LANES)
-                    .map(|first| draw(&samplers(first, pass)))
+                    .map(|first| {
+                        let samplers: [PixelSampler; LANES] =
+                            std::array::from_fn(|i| setup.pixel(first + i as u64, pass));
+                        draw(&SamplerPacket::new(&samplers))
+                    })
                     .sum::<f32>()
             })
         });
     };
     let sum = |points: &[Point2]| points.iter().map(|p| p.x + p.y).sum::<f32>();
-    packets("jittered_packets", &|lanes| {
-        dims.iter()
-            .map(|&(effect, dim)| sum(&PixelSampler::get_packet(lanes, effect, dim)))
-            .sum()
+    packets("jittered_packets", &|packet| {
+        dims.iter().map(|&dim| sum(&packet.get([dim])[0])).sum()
     });
-    packets("jittered_packets_all_dimensions", &|lanes| {
-        PixelSampler::get_packets(lanes, dims)
-            .iter()
-            .map(|p| sum(p))
-            .sum()
+    packets("jittered_packets_all_dimensions", &|packet| {
+        packet.get(dims).iter().map(|p| sum(p)).sum()
     });
     g.finish();
 }

@@ -31,7 +31,7 @@ use crate::light;
 use crate::light::LightSample;
 use crate::material::{dielectric, mirror, Material};
 use crate::math::{Dir3, Frame, Point2, Point3, Ray};
-use crate::sampling::{Effect, PixelSampler};
+use crate::sampling::{Effect, PixelSampler, SamplerPacket};
 use crate::scene::Scene;
 use arrayvec::ArrayVec;
 use std::f32::consts::FRAC_1_PI;
@@ -280,7 +280,7 @@ impl Integrator<'_> {
         &self,
         rays: &[Ray],
         hits: &[Option<Hit>],
-        samplers: &[PixelSampler],
+        packet: &SamplerPacket,
         counts: &mut RayCounts,
     ) -> ArrayVec<Rgb, PACKET> {
         let ends: ArrayVec<f32, PACKET> = hits.iter().map(|h| reach(h.as_ref())).collect();
@@ -292,8 +292,8 @@ impl Integrator<'_> {
             .map(|((ray, hit), seen)| self.find(ray, hit.as_ref(), seen, (0, None)))
             .collect();
         let mut direct = [(Rgb::ZERO, Rgb::ZERO); PACKET];
-        self.direct_packet(&found, samplers, counts, &mut direct);
-        let each = found.iter().zip(rays).zip(samplers).zip(direct);
+        self.direct_packet(&found, packet, counts, &mut direct);
+        let each = found.iter().zip(rays).zip(packet.samplers()).zip(direct);
         each.map(|(((found, ray), sampler), direct)| match found {
             Found::Radiance(l) => *l,
             Found::Surface(s) => self.shade_surface(ray, s, direct, sampler, counts),
@@ -587,7 +587,7 @@ impl Integrator<'_> {
     fn direct_packet(
         &self,
         found: &[Found],
-        samplers: &[PixelSampler],
+        packet: &SamplerPacket,
         counts: &mut RayCounts,
         sums: &mut [(Rgb, Rgb); PACKET],
     ) {
@@ -605,26 +605,25 @@ impl Integrator<'_> {
         let block = Block::of(self.scene, 0);
         let points: ArrayVec<Point3, PACKET> = lit.iter().map(|(_, s)| s.hit.point).collect();
         let origins: ArrayVec<Point3, PACKET> = lit.iter().map(|(_, s)| s.hit.above()).collect();
-        let lit_samplers: ArrayVec<&PixelSampler, PACKET> =
-            lit.iter().map(|&(lane, _)| &samplers[lane]).collect();
         // Two shadow rays' light samples at a time: drawn together, in lanes, one's chain of
-        // steps overlaps the other's (see `PixelSampler::get_packets`).
+        // steps overlaps the other's (see `SamplerPacket::get`).
         let dim = |(i, j): (u32, u32)| (Effect::Light, block.light(i, j));
+        let lanes = (&lit[..], &points[..], &origins[..]);
         let mut rays = block.shadow_rays();
         while let Some(first) = rays.next() {
-            let drawn: ArrayVec<(u32, ArrayVec<Point2, PACKET>), 2> = match rays.next() {
-                Some(second) => {
-                    let [u, v] =
-                        PixelSampler::get_packets(&lit_samplers, [dim(first), dim(second)]);
-                    [(first.0, u), (second.0, v)].into_iter().collect()
-                }
+            let second = rays.next();
+            let drawn = match second {
+                Some(second) => packet.get([dim(first), dim(second)]),
                 None => {
-                    let [u] = PixelSampler::get_packets(&lit_samplers, [dim(first)]);
-                    [(first.0, u)].into_iter().collect()
+                    let [u] = packet.get([dim(first)]);
+                    [u, [Point2::ZERO; PACKET]]
                 }
             };
-            for (light, u) in drawn {
-                self.shadow_packet(light, (&lit, &points, &origins), &u, counts, sums);
+            // One call of `shadow_packet`, which is then inlined, as its answers were
+            // copied through memory out of line.
+            let lights = [Some(first), second].into_iter().flatten().map(|(i, _)| i);
+            for (light, u) in lights.zip(&drawn) {
+                self.shadow_packet(light, lanes, u, counts, sums);
             }
         }
         let n = block.shadow as f32;
@@ -635,18 +634,25 @@ impl Integrator<'_> {
     }
 
     /// The shadow rays of the `lit` lanes (at `points`, leaving from `origins`, their hits'
-    /// [`Hit::above`]) toward light `light`, with the light samples `u`, traced together;
-    /// what each unblocked one adds goes into its lane's sums.
+    /// [`Hit::above`]) toward light `light`, with the light samples `u` (by lane of the
+    /// packet), traced together; what each unblocked one adds goes into its lane's sums.
     fn shadow_packet(
         &self,
         light: u32,
         (lit, points, origins): (&[(usize, &Surface)], &[Point3], &[Point3]),
-        u: &[Point2],
+        u: &[Point2; PACKET],
         counts: &mut RayCounts,
         sums: &mut [(Rgb, Rgb); PACKET],
     ) {
         let method = self.scene.settings.light_sampling;
-        let samples = self.scene.lights[light as usize].sample_packet(method, points, u);
+        // The lit lanes' samples, in a plain array: collected into an `ArrayVec`, they were
+        // copied once more, by a call.
+        let mut lit_u = [Point2::ZERO; PACKET];
+        for (v, &(lane, _)) in lit_u.iter_mut().zip(lit) {
+            *v = u[lane];
+        }
+        let light = &self.scene.lights[light as usize];
+        let samples = light.sample_packet(method, points, &lit_u[..lit.len()]);
         // Apart, so that the packet's rays and ranges are slices of their own.
         let mut rays: ArrayVec<Ray, PACKET> = ArrayVec::new();
         let mut ends: ArrayVec<f32, PACKET> = ArrayVec::new();
@@ -781,7 +787,8 @@ mod tests {
                     .map(|r| bvh.intersect(r, f32::INFINITY, &scene.attributes))
                     .collect();
                 let mut packed = RayCounts::default();
-                let together = it.radiance_of_camera_packet(&rays, &hits, &samplers, &mut packed);
+                let packet = SamplerPacket::new(&samplers);
+                let together = it.radiance_of_camera_packet(&rays, &hits, &packet, &mut packed);
                 let mut alone = RayCounts::default();
                 for (((ray, hit), s), l) in rays.iter().zip(&hits).zip(&samplers).zip(&together) {
                     let one = it.shade(ray, *hit, 0, None, s, &mut alone);

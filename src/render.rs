@@ -19,7 +19,7 @@ use crate::color::Rgb;
 use crate::film::Film;
 use crate::integrator::{Integrator, RayCounts, DIM_LENS, DIM_PIXEL, DIM_TIME};
 use crate::math::Point2;
-use crate::sampling::{Effect, PixelSampler, SamplerSetup};
+use crate::sampling::{Effect, PixelSampler, SamplerPacket, SamplerSetup};
 use crate::scene::{RenderSettings, Scene};
 use arrayvec::ArrayVec;
 use rayon::prelude::*;
@@ -423,9 +423,9 @@ fn render_row(
         if traced.is_empty() {
             continue;
         }
+        let packet = SamplerPacket::new(&samplers);
         let columns = traced.iter().map(|&i| (chunk * PACKET + i) as u32);
-        let (film, lens, time) =
-            camera_samples(camera, &samplers, (columns, y), (w, h), sample_time);
+        let (film, lens, time) = camera_samples(camera, &packet, (columns, y), (w, h), sample_time);
         let rays = camera.ray_packet(&film, aspect, &lens, &time);
         let far = [f32::INFINITY; PACKET];
         let attributes = &integrator.scene.attributes;
@@ -433,7 +433,7 @@ fn render_row(
             .bvh
             .intersect_packet(&rays, &far[..rays.len()], attributes);
         counts.camera += rays.len() as u64;
-        let radiance = integrator.radiance_of_camera_packet(&rays, &hits, &samplers, &mut counts);
+        let radiance = integrator.radiance_of_camera_packet(&rays, &hits, &packet, &mut counts);
         for (i, l) in traced.iter().zip(radiance) {
             outs[*i] = if l.is_finite() {
                 l
@@ -446,46 +446,50 @@ fn render_row(
     counts
 }
 
-/// The camera samples of the pixels of `samplers`, at `columns` of row `y` of an image of
+/// The camera samples of the pixels of `packet`, at `columns` of row `y` of an image of
 /// `(w, h)`: their film positions, lens samples and times.
 fn camera_samples(
     camera: &Camera,
-    samplers: &[PixelSampler],
+    packet: &SamplerPacket,
     (columns, y): (impl Iterator<Item = u32>, u32),
     (w, h): (u32, u32),
     sample_time: bool,
 ) -> CameraSamples {
     // A scene pays only for the effects it uses: no lens or time sample otherwise. Those it
-    // uses are drawn together (see `PixelSampler::get_packets`).
+    // uses are drawn together (see `SamplerPacket::get`).
     const PIXEL: (Effect, u32) = (Effect::Pixel, DIM_PIXEL);
     const LENS: (Effect, u32) = (Effect::Lens, DIM_LENS);
     const TIME: (Effect, u32) = (Effect::Time, DIM_TIME);
     let (pixel, lens, time) = match (camera.has_lens(), sample_time) {
         (false, false) => {
-            let [u] = PixelSampler::get_packets(samplers, [PIXEL]);
+            let [u] = packet.get([PIXEL]);
             (u, None, None)
         }
         (true, false) => {
-            let [u, l] = PixelSampler::get_packets(samplers, [PIXEL, LENS]);
+            let [u, l] = packet.get([PIXEL, LENS]);
             (u, Some(l), None)
         }
         (false, true) => {
-            let [u, t] = PixelSampler::get_packets(samplers, [PIXEL, TIME]);
+            let [u, t] = packet.get([PIXEL, TIME]);
             (u, None, Some(t))
         }
         (true, true) => {
-            let [u, l, t] = PixelSampler::get_packets(samplers, [PIXEL, LENS, TIME]);
+            let [u, l, t] = packet.get([PIXEL, LENS, TIME]);
             (u, Some(l), Some(t))
         }
     };
+    let n = packet.len();
     let film = columns
         .zip(pixel)
         .map(|(x, u)| Point2::new((x as f32 + u.x) / w as f32, (y as f32 + u.y) / h as f32))
         .collect();
-    let lens = lens.unwrap_or_else(|| samplers.iter().map(|_| Point2::splat(0.5)).collect());
+    let lens = match lens {
+        Some(l) => l[..n].iter().copied().collect(),
+        None => (0..n).map(|_| Point2::splat(0.5)).collect(),
+    };
     let time = match time {
-        Some(u) => u.iter().map(|u| camera.time(u.x)).collect(),
-        None => samplers.iter().map(|_| camera.shutter[0]).collect(),
+        Some(u) => u[..n].iter().map(|u| camera.time(u.x)).collect(),
+        None => (0..n).map(|_| camera.shutter[0]).collect(),
     };
     (film, lens, time)
 }

@@ -1,11 +1,11 @@
-//! The AVX2 kernel behind [`PixelSampler::get_packet`]: a packet's jittered points,
+//! The AVX2 kernel behind [`SamplerPacket::get`]: a packet's jittered points,
 //! [`PixelSampler::jittered`]'s arithmetic lane for lane, so that its points are the scalar
 //! path's bit for bit. AVX2 has no 64-bit multiply: [`hash_dim`]'s 128-bit product is four
 //! 32-bit ones ([`L4::mul_wide`]). A cell is a load per lane from the pass's row of the
 //! table; its corner, which the scalar path loads from a table of its own, a rounded
 //! quotient in lanes.
 //!
-//! [`PixelSampler::get_packet`]: super::PixelSampler::get_packet
+//! [`SamplerPacket::get`]: super::SamplerPacket::get
 //! [`PixelSampler::jittered`]: super::PixelSampler::jittered
 //! [`hash_dim`]: super::rng::hash_dim
 

@@ -27,15 +27,13 @@ pub mod warp;
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
+mod packet;
+
+pub use packet::SamplerPacket;
 
 use crate::math::Point2;
-use crate::simd::LANES;
-#[cfg(target_arch = "x86_64")]
-use crate::simd::{padded, Avx2};
-use arrayvec::ArrayVec;
 use poisson::Pattern;
 use rng::{hash_dim, hash_with, unit_f32, unit_pair, Divisor, Permutation};
-use std::borrow::Borrow;
 use std::sync::Arc;
 
 /// The dimension the adaptive choice hashes: far past any the integrator numbers.
@@ -498,84 +496,6 @@ impl PixelSampler<'_> {
         self.jitter_in(layout, layout.corners[cell as usize], dim)
     }
 
-    /// [`Self::get`] of dimension `dim` for each sampler of a packet, the pixels of one
-    /// pass of one setup: the same points, bit for bit. Jittered points of a tabled set are
-    /// worked out in AVX2 lanes where the CPU has it (`sampling::avx2`): one point alone is
-    /// some fifty instructions, a chain of two hashes and two dependent loads.
-    pub fn get_packet<'s, S: Borrow<PixelSampler<'s>>>(
-        samplers: &[S],
-        effect: Effect,
-        dim: u32,
-    ) -> ArrayVec<Point2, LANES> {
-        let [points] = Self::get_packets(samplers, [(effect, dim)]);
-        points
-    }
-
-    /// [`Self::get_packet`] of several dimensions, each with the effect it serves: in
-    /// lanes, one dimension's chain of steps overlaps the next's. Out of line, so that a
-    /// profile shows sample generation's whole share.
-    #[inline(never)]
-    pub fn get_packets<'s, S: Borrow<PixelSampler<'s>>, const N: usize>(
-        samplers: &[S],
-        dims: [(Effect, u32); N],
-    ) -> [ArrayVec<Point2, LANES>; N] {
-        assert!(
-            samplers.len() <= LANES,
-            "a packet holds at most {LANES} samplers"
-        );
-        #[cfg(target_arch = "x86_64")]
-        if let Some(points) = Self::jittered_packet(samplers, dims) {
-            return points;
-        }
-        dims.map(|(effect, dim)| {
-            samplers
-                .iter()
-                .map(|s| s.borrow().get(effect, dim))
-                .collect()
-        })
-    }
-
-    /// [`Self::get_packets`] in lanes, where it can be: jittered samplers of one tabled set
-    /// and pass, drawing every dimension asked for, on a CPU with AVX2.
-    #[cfg(target_arch = "x86_64")]
-    fn jittered_packet<'s, S: Borrow<PixelSampler<'s>>, const N: usize>(
-        samplers: &[S],
-        dims: [(Effect, u32); N],
-    ) -> Option<[ArrayVec<Point2, LANES>; N]> {
-        let first = samplers.first()?.borrow();
-        let Shuffle::Table { by_pass } = &first.share.deal else {
-            return None;
-        };
-        let alike = samplers
-            .iter()
-            .map(S::borrow)
-            .all(|s| std::ptr::eq(s.share, first.share) && s.in_set == first.in_set);
-        let drawn = dims
-            .iter()
-            .all(|&(effect, _)| first.isolate.is_none_or(|only| only == effect));
-        if !(alike && drawn && first.kind == SamplerKind::Jittered) {
-            return None;
-        }
-        let avx = Avx2::detect()?;
-        let keys = |key: fn(&PixelSampler) -> u64| {
-            let keys: ArrayVec<u64, LANES> = samplers.iter().map(|s| key(s.borrow())).collect();
-            padded(&keys)
-        };
-        let points = avx.run(avx2::Jittered {
-            set_keys: keys(|s| s.set_key),
-            sample_keys: keys(|s| s.sample_key),
-            row: Shuffle::pass_row(by_pass, first.in_set),
-            dims: dims.map(|(_, dim)| dim),
-            grid: &first.share.layouts,
-        });
-        let lanes = |[x, y]: [[f32; LANES]; 2]| {
-            (0..samplers.len())
-                .map(|l| Point2::new(x[l], y[l]))
-                .collect()
-        };
-        Some(points.map(lanes))
-    }
-
     /// [`Self::jittered`] in a grid too large for tables: apart and out of line, so the
     /// tabled path, the interactive sample counts, saves no registers for its calls.
     #[inline(never)]
@@ -807,75 +727,6 @@ mod tests {
             same < 8,
             "{same} of 256 passes share strata across dimensions"
         );
-    }
-
-    #[test]
-    fn a_packet_draws_each_pixels_own_points() {
-        // Every kind; tabled (16, 9, 600 samples: 8, 5 and 300 cells a half) and computed
-        // (2100) permutations; split and whole setups; each effect isolated or none; packets
-        // of one to eight pixels, neighbours and scattered. Each lane must be `get`'s point
-        // for its pixel, bit for bit, whether the lanes ran in AVX2 or one by one.
-        let pixels = [
-            0u64,
-            1,
-            2,
-            3,
-            4,
-            5,
-            6,
-            7,
-            640,
-            99_999,
-            3,
-            12,
-            1 << 40,
-            77,
-            5,
-            8,
-        ];
-        for (kind, _) in SamplerKind::ALL {
-            for samples in [16u32, 9, 600, 2100] {
-                for whole in [false, true] {
-                    for isolate in [None, Some(Effect::Light), Some(Effect::Pixel)] {
-                        let setup = if whole {
-                            SamplerSetup::whole(kind, samples, 4)
-                        } else {
-                            SamplerSetup::new(kind, samples, 4)
-                        };
-                        let setup = setup.isolating(isolate);
-                        for (pass, n) in [(0u32, 8usize), (1, 3), (7, 1), (600, 8), (2099, 5)] {
-                            let at = (pass as usize) % 8;
-                            let lanes: Vec<PixelSampler> = pixels[at..at + n]
-                                .iter()
-                                .map(|&p| setup.pixel(p, pass))
-                                .collect();
-                            let dims = [(Effect::Pixel, 0), (Effect::Light, 5)];
-                            let together = PixelSampler::get_packets(&lanes, dims);
-                            for ((effect, dim), drawn) in dims.into_iter().zip(together) {
-                                let got = PixelSampler::get_packet(&lanes, effect, dim);
-                                assert_eq!(got, drawn, "one dimension a call or both");
-                                assert_eq!(got.len(), n);
-                                for (s, p) in lanes.iter().zip(&got) {
-                                    let want = s.get(effect, dim);
-                                    assert_eq!(
-                                        (p.x.to_bits(), p.y.to_bits()),
-                                        (want.x.to_bits(), want.y.to_bits()),
-                                        "{kind:?} {samples} whole {whole} {isolate:?} pass {pass}"
-                                    );
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        let setup = SamplerSetup::new(SamplerKind::Jittered, 16, 4);
-        let none: [PixelSampler; 0] = [];
-        assert!(PixelSampler::get_packet(&none, Effect::Pixel, 0).is_empty());
-        // Pixels of two passes in one packet are drawn one by one, each its own.
-        let mixed = [setup.pixel(1, 0), setup.pixel(2, 2)];
-        let got = PixelSampler::get_packet(&mixed, Effect::Pixel, 1);
-        assert_eq!(got[1], mixed[1].get(Effect::Pixel, 1));
     }
 
     #[test]

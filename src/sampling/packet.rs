@@ -1,0 +1,259 @@
+//! A packet's pixel samplers: the samplers of up to [`LANES`] neighbouring pixels of one
+//! pass, whose camera rays, and their first hits' shadow rays, are traced together. They
+//! draw their points together too: jittered points of a tabled set run in AVX2 lanes
+//! (`sampling::avx2`), where one point alone is some fifty instructions, a chain of two
+//! hashes and two dependent loads. What the lanes need (the samplers' keys, the pass's row
+//! of the table) is gathered once per packet, not once per draw.
+
+#[cfg(target_arch = "x86_64")]
+use super::{avx2, Layout, SamplerKind, Shuffle, TABLE_ROWS};
+use super::{Effect, PixelSampler};
+use crate::math::Point2;
+use crate::simd::LANES;
+#[cfg(target_arch = "x86_64")]
+use crate::simd::{lanes8, padded, Avx2};
+use arrayvec::ArrayVec;
+
+/// The samplers of a packet's pixels, which hand out each dimension's points for all of
+/// them at once: each sampler's own ([`PixelSampler::get`]'s), bit for bit.
+pub struct SamplerPacket<'p, 'a> {
+    /// Borrowed: the samplers are most of a kilobyte, which a move copies.
+    samplers: &'p [PixelSampler<'a>],
+    /// Where the packet's points can run in lanes: what the kernel reads.
+    #[cfg(target_arch = "x86_64")]
+    lanes: Option<Lanes<'a>>,
+}
+
+/// What the AVX2 kernel reads of a packet of jittered samplers of one tabled set and pass.
+#[cfg(target_arch = "x86_64")]
+struct Lanes<'a> {
+    avx: Avx2,
+    /// Each lane's set key and sample key (lanes past the packet's end repeat the first).
+    set_keys: [u64; LANES],
+    sample_keys: [u64; LANES],
+    /// The pass's row of its set's table of permutations.
+    row: &'a [u16; TABLE_ROWS],
+    grid: &'a [Layout; 2],
+    /// The effect every other one is frozen for, if any ([`PixelSampler::get`]).
+    isolate: Option<Effect>,
+}
+
+impl<'p, 'a> SamplerPacket<'p, 'a> {
+    /// The packet of `samplers` (at most [`LANES`]).
+    pub fn new(samplers: &'p [PixelSampler<'a>]) -> Self {
+        assert!(
+            samplers.len() <= LANES,
+            "a packet holds at most {LANES} samplers"
+        );
+        Self {
+            #[cfg(target_arch = "x86_64")]
+            lanes: Lanes::of(samplers),
+            samplers,
+        }
+    }
+
+    /// The packet's samplers, in lane order.
+    pub fn samplers(&self) -> &'p [PixelSampler<'a>] {
+        self.samplers
+    }
+
+    /// How many pixels the packet holds.
+    pub fn len(&self) -> usize {
+        self.samplers.len()
+    }
+
+    /// Whether it holds none.
+    pub fn is_empty(&self) -> bool {
+        self.samplers.is_empty()
+    }
+
+    /// The points of dimensions `dims`, each with the effect it serves, of every sampler,
+    /// by lane (lanes past [`Self::len`] hold the origin). Several dimensions a call: in
+    /// lanes, one dimension's chain of steps overlaps the next's. Out of line, so that a
+    /// profile shows sample generation's whole share.
+    #[inline(never)]
+    pub fn get<const N: usize>(&self, dims: [(Effect, u32); N]) -> [[Point2; LANES]; N] {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(points) = self.lanes.as_ref().and_then(|l| l.get(dims, self.len())) {
+            return points;
+        }
+        dims.map(|(effect, dim)| {
+            let mut points = [Point2::ZERO; LANES];
+            for (p, s) in points.iter_mut().zip(self.samplers) {
+                *p = s.get(effect, dim);
+            }
+            points
+        })
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl<'a> Lanes<'a> {
+    /// The lanes of `samplers`, if they can run in lanes: jittered samplers of one tabled
+    /// set and pass, on a CPU with AVX2.
+    fn of(samplers: &[PixelSampler<'a>]) -> Option<Self> {
+        let first = samplers.first()?;
+        let Shuffle::Table { by_pass } = &first.share.deal else {
+            return None;
+        };
+        let alike = samplers
+            .iter()
+            .all(|s| std::ptr::eq(s.share, first.share) && s.in_set == first.in_set);
+        if !(alike && first.kind == SamplerKind::Jittered) {
+            return None;
+        }
+        let keys = |key: fn(&PixelSampler) -> u64| {
+            let keys: ArrayVec<u64, LANES> = samplers.iter().map(key).collect();
+            padded(&keys)
+        };
+        Some(Self {
+            avx: Avx2::detect()?,
+            set_keys: keys(|s| s.set_key),
+            sample_keys: keys(|s| s.sample_key),
+            row: Shuffle::pass_row(by_pass, first.in_set),
+            grid: &first.share.layouts,
+            isolate: first.isolate,
+        })
+    }
+
+    /// The points of `dims` for the packet's `n` lanes, where every one is drawn (not
+    /// frozen by an isolated effect).
+    #[inline(always)]
+    fn get<const N: usize>(
+        &self,
+        dims: [(Effect, u32); N],
+        n: usize,
+    ) -> Option<[[Point2; LANES]; N]> {
+        let drawn = |&(effect, _): &(Effect, u32)| self.isolate.is_none_or(|only| only == effect);
+        if !dims.iter().all(drawn) {
+            return None;
+        }
+        let points = self.avx.run(avx2::Jittered {
+            set_keys: self.set_keys,
+            sample_keys: self.sample_keys,
+            row: self.row,
+            dims: dims.map(|(_, dim)| dim),
+            grid: self.grid,
+        });
+        let lanes = |[x, y]: [[f32; LANES]; 2]| {
+            lanes8(|l| match l < n {
+                true => Point2::new(x[l], y[l]),
+                false => Point2::ZERO,
+            })
+        };
+        Some(points.map(lanes))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{SamplerKind, SamplerSetup};
+    use super::*;
+
+    /// Each of the packet's lanes must hold its own sampler's point, bit for bit, whether
+    /// the lanes ran in AVX2 or one by one, and the lanes past its end the origin.
+    fn assert_each_lane_is_its_own(
+        packet: &SamplerPacket,
+        dims: &[(Effect, u32)],
+        got: &[[Point2; LANES]],
+        what: &str,
+    ) {
+        for (&(effect, dim), points) in dims.iter().zip(got) {
+            for (lane, p) in points.iter().enumerate() {
+                let want = packet
+                    .samplers()
+                    .get(lane)
+                    .map_or(Point2::ZERO, |s| s.get(effect, dim));
+                assert_eq!(
+                    (p.x.to_bits(), p.y.to_bits()),
+                    (want.x.to_bits(), want.y.to_bits()),
+                    "{what}, lane {lane}, dimension {dim}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_packet_draws_each_pixels_own_points() {
+        // Every kind; tabled (16, 9, 600 samples: 8, 5 and 300 cells a half) and computed
+        // (2100) permutations; split and whole setups; each effect isolated or none; packets
+        // of one to eight pixels, neighbours and scattered; one, two and three dimensions a
+        // call.
+        let pixels = [
+            0u64,
+            1,
+            2,
+            3,
+            4,
+            5,
+            6,
+            7,
+            640,
+            99_999,
+            3,
+            12,
+            1 << 40,
+            77,
+            5,
+            8,
+        ];
+        let dims = [(Effect::Pixel, 0), (Effect::Light, 5), (Effect::Lens, 1)];
+        for (kind, _) in SamplerKind::ALL {
+            for samples in [16u32, 9, 600, 2100] {
+                for whole in [false, true] {
+                    for isolate in [None, Some(Effect::Light), Some(Effect::Pixel)] {
+                        let setup = match whole {
+                            true => SamplerSetup::whole(kind, samples, 4),
+                            false => SamplerSetup::new(kind, samples, 4),
+                        };
+                        let setup = setup.isolating(isolate);
+                        for (pass, n) in [(0u32, 8usize), (1, 3), (7, 1), (600, 8), (2099, 5)] {
+                            let at = (pass as usize) % 8;
+                            let lanes: Vec<PixelSampler> = pixels[at..at + n]
+                                .iter()
+                                .map(|&p| setup.pixel(p, pass))
+                                .collect();
+                            let packet = SamplerPacket::new(&lanes);
+                            let what =
+                                format!("{kind:?} {samples} whole {whole} {isolate:?} pass {pass}");
+                            assert_each_lane_is_its_own(
+                                &packet,
+                                &dims[..1],
+                                &packet.get([dims[0]]),
+                                &what,
+                            );
+                            assert_each_lane_is_its_own(
+                                &packet,
+                                &dims[1..],
+                                &packet.get([dims[1], dims[2]]),
+                                &what,
+                            );
+                            assert_each_lane_is_its_own(&packet, &dims, &packet.get(dims), &what);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn packets_of_no_pixel_or_of_two_passes_draw_each_their_own() {
+        let setup = SamplerSetup::new(SamplerKind::Jittered, 16, 4);
+        let none = SamplerPacket::new(&[]);
+        assert!(none.is_empty());
+        assert_eq!(none.get([(Effect::Pixel, 0)]), [[Point2::ZERO; LANES]]);
+        // Pixels of two passes in one packet are drawn one by one, each its own.
+        let mixed = [setup.pixel(1, 0), setup.pixel(2, 2)];
+        let packet = SamplerPacket::new(&mixed);
+        let dims = [(Effect::Pixel, 1)];
+        assert_each_lane_is_its_own(&packet, &dims, &packet.get(dims), "two passes");
+    }
+
+    #[test]
+    #[should_panic(expected = "at most 8 samplers")]
+    fn a_packet_holds_at_most_eight_samplers() {
+        let setup = SamplerSetup::new(SamplerKind::Jittered, 16, 4);
+        let nine: Vec<PixelSampler> = (0..9).map(|p| setup.pixel(p, 0)).collect();
+        SamplerPacket::new(&nine);
+    }
+}
