@@ -12,6 +12,7 @@ use crate::math::Point2;
 use crate::simd::LANES;
 #[cfg(target_arch = "x86_64")]
 use crate::simd::{lanes8, padded, Avx2};
+#[cfg(target_arch = "x86_64")]
 use arrayvec::ArrayVec;
 
 /// The samplers of a packet's pixels, which hand out each dimension's points for all of
