@@ -260,24 +260,10 @@ impl Film {
     /// The image-wide sums of the error estimate, as [`Film::add_pass`] returns them.
     pub fn moments(&self) -> Moments {
         let kernel = Kernel::of(self.counts, self.estimating);
-        let parts: Vec<[f64; 2]> = if self.estimating {
-            let [even, odd] = &self.luminance;
-            let pairs = even.par_chunks(CHUNK).zip(odd.par_chunks(CHUNK));
-            pairs
-                .map(|(even, odd)| kernel.chunk(even.iter().copied().zip(odd.iter().copied())))
-                .collect()
+        let parts = if self.estimating {
+            kernel.chunks(&self.luminance, |&l| l)
         } else {
-            let [even, odd] = &self.sums;
-            let pairs = even.par_chunks(CHUNK).zip(odd.par_chunks(CHUNK));
-            pairs
-                .map(|(even, odd)| {
-                    kernel.chunk(
-                        even.iter()
-                            .zip(odd)
-                            .map(|(e, o)| (e.luminance(), o.luminance())),
-                    )
-                })
-                .collect()
+            kernel.chunks(&self.sums, |s| s.luminance())
         };
         kernel.total(&parts, self.sums[0].len())
     }
@@ -447,6 +433,25 @@ impl Kernel {
             let [l, err] = self.pixel(e, o);
             [acc[0] + l, acc[1] + err]
         })
+    }
+
+    /// [`Self::chunk`] of each chunk of the halves `[even, odd]`, whose pixels' luminance
+    /// `luminance` gives.
+    fn chunks<T: Sync>(
+        &self,
+        [even, odd]: &[Vec<T>; 2],
+        luminance: impl Fn(&T) -> f64 + Sync,
+    ) -> Vec<[f64; 2]> {
+        let pairs = even.par_chunks(CHUNK).zip(odd.par_chunks(CHUNK));
+        pairs
+            .map(|(even, odd)| {
+                self.chunk(
+                    even.iter()
+                        .zip(odd)
+                        .map(|(e, o)| (luminance(e), luminance(o))),
+                )
+            })
+            .collect()
     }
 
     /// The chunks' sums, added in order, over `pixels` pixels.

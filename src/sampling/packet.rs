@@ -137,9 +137,12 @@ impl<'a> Lanes<'a> {
             grid: self.grid,
         });
         let lanes = |[x, y]: [[f32; LANES]; 2]| {
-            lanes8(|l| match l < n {
-                true => Point2::new(x[l], y[l]),
-                false => Point2::ZERO,
+            lanes8(|l| {
+                if l < n {
+                    Point2::new(x[l], y[l])
+                } else {
+                    Point2::ZERO
+                }
             })
         };
         Some(points.map(lanes))
