@@ -275,30 +275,41 @@ impl Integrator<'_> {
     /// Radiance arriving at each of a packet's camera rays' origins along it, given their
     /// nearest hits (which the renderer finds for the packet at once): what each ray's own
     /// shading gives, bit for bit, with the first hits' shadow rays traced as packets too,
-    /// one per light and shadow ray ([`Bvh::occluded_packet`]).
+    /// one per light and shadow ray ([`Bvh::occluded_packet`]). Lane `i` is ray `i`'s; lanes
+    /// past the rays are black.
+    // Plain arrays filled in place, here and in `direct_packet`: each `ArrayVec` collected
+    // was copied once more on the way out (the surfaces found are most of a kilobyte).
     pub fn radiance_of_camera_packet(
         &self,
         rays: &[Ray],
         hits: &[Option<Hit>],
         packet: &SamplerPacket,
         counts: &mut RayCounts,
-    ) -> ArrayVec<Rgb, PACKET> {
-        let ends: ArrayVec<f32, PACKET> = hits.iter().map(|h| reach(h.as_ref())).collect();
-        let seen = light::nearest_packet(&self.scene.lights, rays, &ends);
-        let found: ArrayVec<Found, PACKET> = rays
-            .iter()
-            .zip(hits)
-            .zip(seen)
-            .map(|((ray, hit), seen)| self.find(ray, hit.as_ref(), seen, (0, None)))
-            .collect();
+    ) -> [Rgb; PACKET] {
+        let n = rays.len();
+        let mut ends = [0.0; PACKET];
+        for (end, hit) in ends.iter_mut().zip(hits) {
+            *end = reach(hit.as_ref());
+        }
+        let seen = light::nearest_packet(&self.scene.lights, rays, &ends[..n]);
+        let mut found = [const { Found::Radiance(Rgb::ZERO) }; PACKET];
+        for (((found, ray), hit), &seen) in found.iter_mut().zip(rays).zip(hits).zip(&seen) {
+            *found = self.find(ray, hit.as_ref(), seen, (0, None));
+        }
+        let found = &found[..n];
         let mut direct = [(Rgb::ZERO, Rgb::ZERO); PACKET];
-        self.direct_packet(&found, packet, counts, &mut direct);
-        let each = found.iter().zip(rays).zip(packet.samplers()).zip(direct);
-        each.map(|(((found, ray), sampler), direct)| match found {
-            Found::Radiance(l) => *l,
-            Found::Surface(s) => self.shade_surface(ray, s, direct, sampler, counts),
-        })
-        .collect()
+        self.direct_packet(found, packet, counts, &mut direct);
+        let mut radiance = [Rgb::ZERO; PACKET];
+        let each = radiance.iter_mut().zip(found).zip(rays);
+        for (((l, found), ray), (sampler, &direct)) in
+            each.zip(packet.samplers().iter().zip(&direct))
+        {
+            *l = match found {
+                Found::Radiance(l) => *l,
+                Found::Surface(s) => self.shade_surface(ray, s, direct, sampler, counts),
+            };
+        }
+        radiance
     }
 
     /// The radiance along `ray`, whose nearest surface hit is `hit`: a light in front of it,
@@ -591,24 +602,25 @@ impl Integrator<'_> {
         counts: &mut RayCounts,
         sums: &mut [(Rgb, Rgb); PACKET],
     ) {
-        let lit: ArrayVec<(usize, &Surface), PACKET> = found
-            .iter()
-            .enumerate()
-            .filter_map(|(lane, f)| match f {
-                Found::Surface(s) if s.is_lit() => Some((lane, s)),
-                _ => None,
-            })
-            .collect();
+        let mut lit: ArrayVec<(usize, &Surface), PACKET> = ArrayVec::new();
+        let (mut points, mut origins) = ([Point3::ZERO; PACKET], [Point3::ZERO; PACKET]);
+        for (lane, found) in found.iter().enumerate() {
+            let s = match found {
+                Found::Surface(s) if s.is_lit() => s,
+                _ => continue,
+            };
+            points[lit.len()] = s.hit.point;
+            origins[lit.len()] = s.hit.above();
+            lit.push((lane, s));
+        }
         if lit.is_empty() {
             return;
         }
         let block = Block::of(self.scene, 0);
-        let points: ArrayVec<Point3, PACKET> = lit.iter().map(|(_, s)| s.hit.point).collect();
-        let origins: ArrayVec<Point3, PACKET> = lit.iter().map(|(_, s)| s.hit.above()).collect();
         // Two shadow rays' light samples at a time: drawn together, in lanes, one's chain of
         // steps overlaps the other's (see `SamplerPacket::get`).
         let dim = |(i, j): (u32, u32)| (Effect::Light, block.light(i, j));
-        let lanes = (&lit[..], &points[..], &origins[..]);
+        let lanes = (&lit[..], &points[..lit.len()], &origins[..lit.len()]);
         let mut rays = block.shadow_rays();
         while let Some(first) = rays.next() {
             let second = rays.next();
@@ -657,7 +669,7 @@ impl Integrator<'_> {
         let mut rays: ArrayVec<Ray, PACKET> = ArrayVec::new();
         let mut ends: ArrayVec<f32, PACKET> = ArrayVec::new();
         let mut adds: ArrayVec<(usize, Rgb, Rgb), PACKET> = ArrayVec::new();
-        for ((&(lane, s), sample), &origin) in lit.iter().zip(samples).zip(origins) {
+        for ((&(lane, s), &sample), &origin) in lit.iter().zip(&samples).zip(origins) {
             if let Some(r) = sample.and_then(|sample| self.shadow_ray(s, origin, sample)) {
                 rays.push(r.ray);
                 ends.push(r.distance);

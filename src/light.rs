@@ -21,7 +21,6 @@ use crate::sampling::warp::Cone;
 #[cfg(target_arch = "x86_64")]
 use crate::simd::Avx2;
 use crate::simd::LANES;
-use arrayvec::ArrayVec;
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
@@ -168,40 +167,46 @@ impl SphereLight {
     }
 
     /// [`Self::sample_by`] from each of up to [`LANES`] points `p[i]` with the 2D sample
-    /// `u[i]`: the same samples bit for bit. Cone samples are worked out eight at a time
-    /// where the CPU has AVX2, where one at a time each waited on its own chain of square
-    /// roots and divisions.
+    /// `u[i]`: the same samples bit for bit, in lane `i`; lanes past `p` hold `None`. Cone
+    /// samples are worked out eight at a time where the CPU has AVX2, where one at a time
+    /// each waited on its own chain of square roots and divisions.
     ///
     /// # Panics
     /// If `p` is empty, longer than [`LANES`], or of another length than `u`.
+    // A plain array filled in place: collected into an `ArrayVec`, the samples were copied
+    // once more on the way out.
     pub fn sample_packet(
         &self,
         method: LightSampling,
         p: &[Point3],
         u: &[Point2],
-    ) -> ArrayVec<Option<LightSample>, LANES> {
+    ) -> [Option<LightSample>; LANES] {
         assert!(
             (1..=LANES).contains(&p.len()) && p.len() == u.len(),
             "a packet holds 1 to {LANES} points, each with its sample"
         );
+        let mut out = [None; LANES];
         #[cfg(target_arch = "x86_64")]
         if let (LightSampling::Cone, Some(avx)) = (method, Avx2::detect()) {
             let s = avx2::sample(avx, self, p, u);
-            let lane = |l: usize| {
-                if s.cone & (1 << l) == 0 {
-                    return self.sample(p[l], u[l]);
-                }
-                Some(LightSample {
-                    dir: Dir3::new(s.dir[0][l], s.dir[1][l], s.dir[2][l]),
-                    distance: s.distance[l],
-                    weight: self.intensity * s.factor[l],
-                    pdf: s.pdf[l],
-                })
-            };
-            return (0..p.len()).map(lane).collect();
+            for (l, out) in out.iter_mut().enumerate().take(p.len()) {
+                *out = if s.cone & (1 << l) == 0 {
+                    self.sample(p[l], u[l])
+                } else {
+                    Some(LightSample {
+                        dir: Dir3::new(s.dir[0][l], s.dir[1][l], s.dir[2][l]),
+                        distance: s.distance[l],
+                        weight: self.intensity * s.factor[l],
+                        pdf: s.pdf[l],
+                    })
+                };
+            }
+            return out;
         }
-        let each = p.iter().zip(u);
-        each.map(|(&p, &u)| self.sample_by(method, p, u)).collect()
+        for ((out, &p), &u) in out.iter_mut().zip(p).zip(u) {
+            *out = self.sample_by(method, p, u);
+        }
+        out
     }
 
     /// A shadow ray's direction by `method`: [`Self::sample`] or [`Self::sample_surface`].
@@ -303,7 +308,8 @@ pub fn nearest(lights: &[SphereLight], ray: &Ray, t_max: f32) -> Option<(f32, us
 }
 
 /// [`nearest`] for each of up to [`LANES`] rays, with its own `t_max[i]`: the same answers
-/// bit for bit, each light tested against all the rays at once where the CPU has AVX2.
+/// bit for bit, in lane `i` (lanes past `rays` hold `None`), each light tested against all
+/// the rays at once where the CPU has AVX2.
 ///
 /// # Panics
 /// If `rays` is empty, longer than [`LANES`], or of another length than `t_max`.
@@ -311,18 +317,20 @@ pub fn nearest_packet(
     lights: &[SphereLight],
     rays: &[Ray],
     t_max: &[f32],
-) -> ArrayVec<Option<(f32, usize)>, LANES> {
+) -> [Option<(f32, usize)>; LANES] {
     assert!(
         (1..=LANES).contains(&rays.len()) && rays.len() == t_max.len(),
         "a packet holds 1 to {LANES} rays, each with its range"
     );
     #[cfg(target_arch = "x86_64")]
     if let Some(avx) = Avx2::detect() {
-        let seen = avx2::nearest(avx, lights, rays, t_max);
-        return seen.into_iter().take(rays.len()).collect();
+        return avx2::nearest(avx, lights, rays, t_max);
     }
-    let each = rays.iter().zip(t_max);
-    each.map(|(ray, &t)| nearest(lights, ray, t)).collect()
+    let mut seen = [None; LANES];
+    for ((seen, ray), &t) in seen.iter_mut().zip(rays).zip(t_max) {
+        *seen = nearest(lights, ray, t);
+    }
+    seen
 }
 
 #[cfg(test)]
@@ -345,13 +353,16 @@ mod tests {
         })
     }
 
-    /// A packet's samples are `sample_by`'s bit for bit, lane by lane, on both methods.
+    /// A packet's samples are `sample_by`'s bit for bit, lane by lane, on both methods, and
+    /// its lanes past the points hold none.
     fn packet_agrees(l: &SphereLight, p: &[Point3], u: &[Point2]) {
         for (method, _) in LightSampling::ALL {
             let packet = l.sample_packet(method, p, u);
             for (k, got) in packet.into_iter().enumerate() {
-                let want = l.sample_by(method, p[k], u[k]);
-                assert_eq!(bits(got), bits(want), "lane {k}: {:?} {:?}", p[k], u[k]);
+                let want = (k < p.len())
+                    .then(|| l.sample_by(method, p[k], u[k]))
+                    .flatten();
+                assert_eq!(bits(got), bits(want), "lane {k} of {}", p.len());
             }
         }
     }
@@ -425,7 +436,7 @@ mod tests {
             }
             let seen = nearest_packet(&lights, &packet, &ends);
             for (l, got) in seen.iter().enumerate() {
-                let want = nearest(&lights, &packet[l], ends[l]);
+                let want = packet.get(l).and_then(|ray| nearest(&lights, ray, ends[l]));
                 let bits = |s: Option<(f32, usize)>| s.map(|(t, i)| (t.to_bits(), i));
                 proptest::prop_assert_eq!(bits(*got), bits(want), "lane {}", l);
             }

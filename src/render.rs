@@ -433,8 +433,9 @@ fn render_row(
             .bvh
             .intersect_packet(&rays, &far[..rays.len()], attributes);
         counts.camera += rays.len() as u64;
-        let radiance = integrator.radiance_of_camera_packet(&rays, &hits, &packet, &mut counts);
-        for (i, l) in traced.iter().zip(radiance) {
+        let hits = &hits[..rays.len()];
+        let radiance = integrator.radiance_of_camera_packet(&rays, hits, &packet, &mut counts);
+        for (i, &l) in traced.iter().zip(&radiance) {
             outs[*i] = if l.is_finite() {
                 l
             } else {

@@ -16,7 +16,6 @@ use crate::geometry::{Hit, TriangleAttributes};
 use crate::math::Ray;
 #[cfg(target_arch = "x86_64")]
 use crate::simd::Avx2;
-use arrayvec::ArrayVec;
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
@@ -25,33 +24,36 @@ mod avx2;
 pub const PACKET: usize = crate::simd::LANES;
 
 impl Bvh {
-    /// The nearest hit of each of up to [`PACKET`] rays with `t < t_max[i]`: what
-    /// [`Bvh::intersect`] finds for each, at the same distance. Traced together by the
-    /// AVX2 kernel where the CPU has it, one by one elsewhere. Coherent rays (neighbouring
-    /// camera rays) gain most.
+    /// The nearest hit of each of up to [`PACKET`] rays with `t < t_max[i]`, in lane `i`
+    /// (lanes past `rays` hold `None`): what [`Bvh::intersect`] finds for each, at the same
+    /// distance. Traced together by the AVX2 kernel where the CPU has it, one by one
+    /// elsewhere. Coherent rays (neighbouring camera rays) gain most.
     ///
     /// # Panics
     /// If `rays` is empty, longer than [`PACKET`], or of another length than `t_max`.
+    // A plain array filled in place: collected into an `ArrayVec`, the hits (most of a
+    // kilobyte) were copied once more on the way out.
     pub fn intersect_packet(
         &self,
         rays: &[Ray],
         t_max: &[f32],
         attributes: &[TriangleAttributes],
-    ) -> ArrayVec<Option<Hit>, PACKET> {
+    ) -> [Option<Hit>; PACKET] {
         check(rays, t_max);
+        let mut hits = [const { None }; PACKET];
         #[cfg(target_arch = "x86_64")]
         if let Some(avx) = Avx2::detect() {
             let mut best = [const { None }; PACKET];
             avx2::trace::<true>(avx, self, (rays, t_max), Some(&mut best));
-            return rays
-                .iter()
-                .zip(best)
-                .map(|(ray, best)| best.map(|(raw, nearest)| nearest.hit(ray, raw, attributes)))
-                .collect();
+            for ((hit, ray), best) in hits.iter_mut().zip(rays).zip(best) {
+                *hit = best.map(|(raw, nearest)| nearest.hit(ray, raw, attributes));
+            }
+            return hits;
         }
-        let each = rays.iter().zip(t_max);
-        each.map(|(r, &t)| self.intersect(r, t, attributes))
-            .collect()
+        for ((hit, ray), &t) in hits.iter_mut().zip(rays).zip(t_max) {
+            *hit = self.intersect(ray, t, attributes);
+        }
+        hits
     }
 
     /// Whether anything blocks each of up to [`PACKET`] rays before `t_max[i]`:
@@ -189,6 +191,11 @@ mod tests {
                     }
                 }
             }
+            let past = &hits[rays.len()..];
+            assert!(
+                past.iter().all(Option::is_none),
+                "lanes without a ray hold no hit"
+            );
             // Shadow ranges: to half the nearest hit, exactly to it (which it does not
             // block: ranges are open), and past it.
             for f in [0.5f32, 1.0, 2.0] {
