@@ -26,8 +26,9 @@ pub const PACKET: usize = crate::simd::LANES;
 impl Bvh {
     /// The nearest hit of each of up to [`PACKET`] rays with `t < t_max[i]`, in lane `i`
     /// (lanes past `rays` hold `None`): what [`Bvh::intersect`] finds for each, at the same
-    /// distance. Traced together by the AVX2 kernel where the CPU has it, one by one
-    /// elsewhere. Coherent rays (neighbouring camera rays) gain most.
+    /// distance. Traced together by the AVX2 kernel where the CPU has it, which also works
+    /// out the hit records of packed shapes in lanes; one by one elsewhere. Coherent rays
+    /// (neighbouring camera rays) gain most.
     ///
     /// # Panics
     /// If `rays` is empty, longer than [`PACKET`], or of another length than `t_max`.
@@ -45,9 +46,7 @@ impl Bvh {
         if let Some(avx) = Avx2::detect() {
             let mut best = [const { None }; PACKET];
             avx2::trace::<true>(avx, self, (rays, t_max), Some(&mut best));
-            for ((hit, ray), best) in hits.iter_mut().zip(rays).zip(best) {
-                *hit = best.map(|(raw, nearest)| nearest.hit(ray, raw, attributes));
-            }
+            avx2::resolve(avx, rays, &best, attributes, &mut hits);
             return hits;
         }
         for ((hit, ray), &t) in hits.iter_mut().zip(rays).zip(t_max) {
@@ -85,8 +84,9 @@ fn check(rays: &[Ray], t_max: &[f32]) {
 mod tests {
     use super::*;
     use crate::bvh::tests::mixed;
-    use crate::geometry::{Primitive, Shape, Triangle};
-    use crate::math::{Dir3, Point3};
+    use crate::bvh::Nearest;
+    use crate::geometry::{Primitive, Shape, TexCoords, Triangle};
+    use crate::math::{Dir3, Point2, Point3};
     use crate::sampling::rng::{hash_with, unit_pair};
     use crate::sampling::warp::Cone;
 
@@ -217,6 +217,92 @@ mod tests {
         // Most rays hit something, and ties (on shared edges) are rare.
         assert!(hits_seen > 1500, "{hits_seen} hits");
         assert!(tied < hits_seen / 20, "{tied} ties in {hits_seen} hits");
+    }
+
+    /// Every bit of a hit record, for comparing paths exactly.
+    fn bits(h: &Hit) -> Vec<u32> {
+        let v = |p: Point3| [p.x, p.y, p.z].map(f32::to_bits);
+        let uv = match h.uv {
+            TexCoords::At(uv) => [1, uv.x.to_bits(), uv.y.to_bits()],
+            TexCoords::Sphere => [2, 0, 0],
+        };
+        let flags = [
+            u32::from(h.front_face),
+            h.material,
+            h.t.to_bits(),
+            h.time.to_bits(),
+        ];
+        [v(h.point), v(h.normal), v(h.shading_normal)]
+            .concat()
+            .into_iter()
+            .chain(uv)
+            .chain(flags)
+            .collect()
+    }
+
+    /// The kernel's hit records against `Nearest::hit`'s on the same nearest hits: packed
+    /// triangles with and without vertex attributes (uvs, normals, both), packed spheres,
+    /// moving shapes, and lanes that miss.
+    #[test]
+    fn a_packets_hit_records_are_each_hits_own() {
+        let Some(avx) = Avx2::detect() else {
+            eprintln!("no AVX2 on this CPU: the packet kernel is not exercised");
+            return;
+        };
+        let (mut prims, targets) = terrain(24);
+        let n = Dir3::new(0.3, 1.0, -0.2).normalize();
+        let uvs = [
+            Point2::new(0.1, 0.2),
+            Point2::new(0.9, 0.3),
+            Point2::new(0.4, 0.8),
+        ];
+        let attributes = [
+            TriangleAttributes {
+                uvs: Some(uvs),
+                normals: None,
+            },
+            TriangleAttributes {
+                uvs: None,
+                normals: Some([n, -n, Dir3::Y]),
+            },
+            TriangleAttributes {
+                uvs: Some(uvs),
+                normals: Some([Dir3::Y, n, Dir3::X]),
+            },
+        ];
+        for (i, p) in prims.iter_mut().enumerate().filter(|(i, _)| i % 5 < 3) {
+            p.attributes = (i % 5) as u32;
+        }
+        // Fewer shapes over the terrain than above, so that rays reach it.
+        prims.extend(mixed(120));
+        let bvh = Bvh::build(&prims, [0.0, 1.0]);
+        let mut kinds = [0; 4];
+        for rays in packets(&targets) {
+            let inf = vec![f32::INFINITY; rays.len()];
+            let mut best = [const { None }; PACKET];
+            avx2::trace::<true>(avx, &bvh, (&rays, &inf), Some(&mut best));
+            let mut hits = [const { None }; PACKET];
+            avx2::resolve(avx, &rays, &best, &attributes, &mut hits);
+            for (l, (got, best)) in hits.iter().zip(&best).enumerate() {
+                let want = best
+                    .as_ref()
+                    .map(|(raw, near)| near.hit(&rays[l], *raw, &attributes));
+                assert_eq!(
+                    got.as_ref().map(bits),
+                    want.as_ref().map(bits),
+                    "lane {l} of {rays:?}"
+                );
+                let kind = match best.as_ref().map(|(_, near)| near) {
+                    None => 0,
+                    Some(Nearest::Packed(p, lane)) => 1 + usize::from(p.attributes[*lane] < 3),
+                    Some(Nearest::Sphere(..)) => 1,
+                    Some(Nearest::Prim(_)) => 3,
+                };
+                kinds[kind] += 1;
+            }
+        }
+        // Misses, lanes resolved in lanes, with attributes, and moving shapes all occur.
+        assert!(kinds.iter().all(|&k| k > 100), "{kinds:?}");
     }
 
     #[test]

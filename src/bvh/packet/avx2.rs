@@ -1,10 +1,11 @@
 //! The AVX2 packet kernel behind [`Bvh::intersect_packet`] and [`Bvh::occluded_packet`],
-//! written in [`crate::simd`]'s eight-lane operations.
+//! written in [`crate::simd`]'s eight-lane operations, and the one that turns a packet's
+//! nearest hits into hit records.
 
 use super::PACKET;
 use crate::bvh::{Bvh, Child, Leaf, Nearest, Wide, LEAF, PAIR, STACK, WIDEN};
-use crate::geometry::{RawHit, RayQuery, Shear};
-use crate::math::{Interval, Ray};
+use crate::geometry::{Hit, RawHit, RayQuery, Shear, TexCoords, TriangleAttributes};
+use crate::math::{Dir3, Interval, Point2, Point3, Ray};
 use crate::simd::{lanes8, padded, Avx2, Kernel, F8, M8};
 use arrayvec::ArrayVec;
 
@@ -26,6 +27,180 @@ pub(super) fn trace<'a, const CLOSEST: bool>(
         t_max,
         best,
     })
+}
+
+/// Each lane's hit record from its nearest hit in `best`, into `hits`: what
+/// [`Nearest::hit`] gives, bit for bit. The records of packed triangles without vertex
+/// attributes and of packed spheres are worked out in lanes (`triangle_hit`'s and
+/// `sphere_hit`'s arithmetic, lane for lane), where one at a time each waited on its own
+/// square root and division; the other lanes' one by one.
+pub(super) fn resolve(
+    avx: Avx2,
+    rays: &[Ray],
+    best: &Best,
+    attributes: &[TriangleAttributes],
+    hits: &mut [Option<Hit>; PACKET],
+) {
+    avx.run(Resolve {
+        rays,
+        best,
+        attributes,
+        hits,
+    })
+}
+
+struct Resolve<'a, 'b> {
+    rays: &'a [Ray],
+    best: &'a Best<'b>,
+    attributes: &'a [TriangleAttributes],
+    hits: &'a mut [Option<Hit>; PACKET],
+}
+
+impl Kernel for Resolve<'_, '_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn run(self, avx: Avx2) {
+        let Resolve {
+            rays,
+            best,
+            attributes,
+            hits,
+        } = self;
+        // The lanes' shapes, gathered into arrays: a triangle's vertices and barycentrics,
+        // a sphere's centre, radius and ray parameter, and the texture coordinates and
+        // material of each lane worked out in lanes. Lanes of the other kind hold zeros,
+        // whose answers are not kept. (Gathered straight from the packets into each vector,
+        // every value was a load with its own bounds check: the kernel took twice as long.)
+        let mut v = [[[0.0; PACKET]; 3]; 3];
+        let (mut bary, mut center) = ([[0.0; PACKET]; 3], [[0.0; PACKET]; 3]);
+        let (mut radius, mut t) = ([0.0; PACKET], [0.0; PACKET]);
+        let (mut triangles, mut spheres) = (0u32, 0u32);
+        let mut in_lanes = [None; PACKET];
+        for (l, best) in best.iter().enumerate().take(rays.len()) {
+            let Some((raw, nearest)) = best else { continue };
+            t[l] = raw.t;
+            match *nearest {
+                Nearest::Packed(p, lane)
+                    if attributes.get(p.attributes[lane] as usize).is_none() =>
+                {
+                    for (i, vertex) in p.tris.vertices(lane).iter().enumerate() {
+                        for (axis, &x) in vertex.iter().enumerate() {
+                            v[i][axis][l] = x;
+                        }
+                        bary[i][l] = raw.bary[i];
+                    }
+                    triangles |= 1 << l;
+                    let uv = TexCoords::At(Point2::new(raw.bary[1], raw.bary[2]));
+                    in_lanes[l] = Some((uv, p.material[lane]));
+                }
+                Nearest::Sphere(p, lane) => {
+                    let s = p.spheres.lane(lane);
+                    center[0][l] = s.center.x;
+                    center[1][l] = s.center.y;
+                    center[2][l] = s.center.z;
+                    radius[l] = s.radius;
+                    spheres |= 1 << l;
+                    in_lanes[l] = Some((TexCoords::Sphere, p.material[lane]));
+                }
+                Nearest::Packed(..) | Nearest::Prim(_) => {}
+            }
+        }
+        let ray: [Ray; PACKET] = padded(rays);
+        let origin = avx.vec3s(&lanes8(|l| ray[l].origin));
+        let dir = avx.vec3s(&lanes8(|l| ray[l].dir));
+        // Only the kinds the packet holds: most packets meet one kind.
+        let mut point = [avx.splat(0.0); 3];
+        let mut outward = [avx.splat(0.0); 3];
+        if triangles != 0 {
+            let mut vertices = [[avx.splat(0.0); 3]; 3];
+            for (lanes, v) in vertices.iter_mut().zip(&v) {
+                *lanes = [avx.f8(v[0]), avx.f8(v[1]), avx.f8(v[2])];
+            }
+            let bary = [avx.f8(bary[0]), avx.f8(bary[1]), avx.f8(bary[2])];
+            (point, outward) = triangle_surface(avx, &vertices, &bary);
+        }
+        if spheres != 0 {
+            let center = [avx.f8(center[0]), avx.f8(center[1]), avx.f8(center[2])];
+            let at = ray_at(origin, dir, avx.f8(t));
+            let (p, n) = sphere_surface(avx, center, avx.f8(radius), at);
+            let is_sphere = M8::from_bits(avx, spheres);
+            for a in 0..3 {
+                point[a] = F8::select(is_sphere, p[a], point[a]);
+                outward[a] = F8::select(is_sphere, n[a], outward[a]);
+            }
+        }
+        // `Hit::new`: the normals turned to face the ray.
+        let facing = outward[0] * dir[0] + outward[1] * dir[1] + outward[2] * dir[2];
+        let front = facing.lt(avx.splat(0.0));
+        let flip = F8::select(front, avx.splat(1.0), avx.splat(-1.0));
+        let normal = [flip * outward[0], flip * outward[1], flip * outward[2]];
+        let (point, normal) = (point.map(F8::to_array), normal.map(F8::to_array));
+        let front = front.bits();
+        let each = hits.iter_mut().zip(best).zip(&in_lanes).enumerate();
+        for (l, ((hit, best), in_lanes)) in each.take(rays.len()) {
+            let Some((raw, nearest)) = best else { continue };
+            let Some((uv, material)) = *in_lanes else {
+                *hit = Some(nearest.hit(&rays[l], *raw, attributes));
+                continue;
+            };
+            let n = Dir3::new(normal[0][l], normal[1][l], normal[2][l]);
+            *hit = Some(Hit {
+                t: raw.t,
+                point: Point3::new(point[0][l], point[1][l], point[2][l]),
+                normal: n,
+                shading_normal: n,
+                uv,
+                front_face: front >> l & 1 != 0,
+                material,
+                time: rays[l].time,
+            });
+        }
+    }
+}
+
+/// `triangle_surface`'s point and outward normal without vertex attributes, lane for lane:
+/// `b[0] v[0] + b[1] v[1] + b[2] v[2]`, and the normalised `(v[1] - v[0]) x (v[2] - v[0])`.
+#[inline(always)]
+fn triangle_surface(avx: Avx2, v: &[[F8; 3]; 3], b: &[F8; 3]) -> ([F8; 3], [F8; 3]) {
+    let mut point = [avx.splat(0.0); 3];
+    let (mut e1, mut e2) = ([avx.splat(0.0); 3], [avx.splat(0.0); 3]);
+    for a in 0..3 {
+        point[a] = b[0] * v[0][a] + b[1] * v[1][a] + b[2] * v[2][a];
+        e1[a] = v[1][a] - v[0][a];
+        e2[a] = v[2][a] - v[0][a];
+    }
+    let area = [
+        e1[1] * e2[2] - e2[1] * e1[2],
+        e1[2] * e2[0] - e2[2] * e1[0],
+        e1[0] * e2[1] - e2[0] * e1[1],
+    ];
+    (point, normalize(avx, area))
+}
+
+/// `Sphere::surface_at(ray.at(t))`, lane for lane: the point projected onto the sphere,
+/// and the outward normal there.
+#[inline(always)]
+fn sphere_surface(avx: Avx2, c: [F8; 3], r: F8, p: [F8; 3]) -> ([F8; 3], [F8; 3]) {
+    let n = normalize(avx, [p[0] - c[0], p[1] - c[1], p[2] - c[2]]);
+    ([c[0] + r * n[0], c[1] + r * n[1], c[2] + r * n[2]], n)
+}
+
+/// `Ray::at`, lane for lane.
+#[inline(always)]
+fn ray_at(origin: [F8; 3], dir: [F8; 3], t: F8) -> [F8; 3] {
+    [
+        origin[0] + t * dir[0],
+        origin[1] + t * dir[1],
+        origin[2] + t * dir[2],
+    ]
+}
+
+/// `Vec3::normalize`, lane for lane: each component times `1 / sqrt(x x + y y + z z)`.
+#[inline(always)]
+fn normalize(avx: Avx2, v: [F8; 3]) -> [F8; 3] {
+    let recip = avx.splat(1.0) / (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    [v[0] * recip, v[1] * recip, v[2] * recip]
 }
 
 /// The per-ray constants of a packet, in lanes: the box test's ([`BoxQuery`]'s) and the
