@@ -56,6 +56,21 @@ fn with_avx2<K: Kernel>(avx2: Avx2, kernel: K) -> K::Output {
 #[cfg(target_arch = "x86_64")]
 pub use lanes::{F8, I8, L4, M8};
 
+/// `a.dot(b)` of three-vectors in lanes, summed as glam sums it: `(x x' + y y') + z z'`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub fn dot3(a: &[F8; 3], b: &[F8; 3]) -> F8 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// `v.normalize()` of three-vectors in lanes, as glam does it: `v * (1 / |v|)`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub fn normalize3(avx: Avx2, v: [F8; 3]) -> [F8; 3] {
+    let inv = avx.splat(1.0) / dot3(&v, &v).sqrt();
+    [v[0] * inv, v[1] * inv, v[2] * inv]
+}
+
 /// Lanes in an AVX register of `f32`: [`F8`]'s, and so a packet's.
 pub const LANES: usize = 8;
 
@@ -515,6 +530,19 @@ mod tests {
         assert_eq!(bits(x.sqrt()), one(f32::sqrt));
         assert_eq!(bits(x.abs()), one(f32::abs));
         assert_eq!(bits(-x), one(|p| -p));
+        // Three-vectors: glam's dot product and normalisation, summed in its order.
+        let c = [0.3, 1e-20, -7.0, 2.0, 0.0, 1e19, -0.5, 4.0];
+        let v = |i: usize| glam::Vec3::new(a[i], b[i], c[i]);
+        let lanes = [x, y, avx.f8(c)];
+        let dot: [u32; 8] = std::array::from_fn(|i| key(v(i).dot(v((i + 1) % 8))));
+        let next = [1, 2, 3, 4, 5, 6, 7, 0].map(|i| [a[i], b[i], c[i]]);
+        let shifted = [0, 1, 2].map(|k| avx.f8(next.map(|p| p[k])));
+        assert_eq!(bits(dot3(&lanes, &shifted)), dot);
+        let unit = normalize3(avx, lanes);
+        for (k, axis) in unit.iter().enumerate() {
+            let want: [u32; 8] = std::array::from_fn(|i| key(v(i).normalize()[k]));
+            assert_eq!(bits(*axis), want, "axis {k}");
+        }
         // Integer lanes, on values `as i32` keeps (in range, not NaN).
         let t = avx.f8([0.0, 0.99, 1.5, 3.999, -2.5, 7.0, 1e6, -0.0]);
         let q = t.to_i32();

@@ -10,7 +10,7 @@
 use super::Camera;
 use crate::math::Point2;
 use crate::sampling::warp::avx2::concentric_disk;
-use crate::simd::{padded, Avx2, Kernel, F8, LANES};
+use crate::simd::{normalize3, padded, Avx2, Kernel, F8, LANES};
 
 /// The rays' origins and unit directions, component by component.
 pub(super) struct Rays {
@@ -68,7 +68,7 @@ impl Kernel for Packet<'_> {
         if !c.has_lens() {
             return Rays {
                 origin: [eye[0].to_array(), eye[1].to_array(), eye[2].to_array()],
-                dir: normalized(avx, through),
+                dir: normalize3(avx, through).map(F8::to_array),
             };
         }
         let disk = concentric_disk(avx, avx.vec2s(&padded(lens)));
@@ -87,7 +87,7 @@ impl Kernel for Packet<'_> {
                 origin[1].to_array(),
                 origin[2].to_array(),
             ],
-            dir: normalized(avx, to_focus),
+            dir: normalize3(avx, to_focus).map(F8::to_array),
         }
     }
 }
@@ -96,16 +96,4 @@ impl Kernel for Packet<'_> {
 #[inline(always)]
 fn along(avx: Avx2, (forward, right, up): (f32, f32, f32), x: F8, y: F8) -> F8 {
     avx.splat(forward) + x * avx.splat(right) + y * avx.splat(up)
-}
-
-/// `v.normalize()` lane for lane, as glam does it: `v * (1 / |v|)`.
-#[inline(always)]
-fn normalized(avx: Avx2, v: [F8; 3]) -> [[f32; LANES]; 3] {
-    let length = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-    let inv = avx.splat(1.0) / length;
-    [
-        (v[0] * inv).to_array(),
-        (v[1] * inv).to_array(),
-        (v[2] * inv).to_array(),
-    ]
 }

@@ -6,7 +6,7 @@ use super::PACKET;
 use crate::bvh::{Bvh, Child, Leaf, Nearest, Wide, LEAF, PAIR, STACK, WIDEN};
 use crate::geometry::{Hit, RawHit, RayQuery, Shear, TexCoords, TriangleAttributes};
 use crate::math::{Dir3, Interval, Point2, Point3, Ray};
-use crate::simd::{lanes8, padded, Avx2, Kernel, F8, M8};
+use crate::simd::{dot3, lanes8, normalize3, padded, Avx2, Kernel, F8, M8};
 use arrayvec::ArrayVec;
 
 /// Each lane's nearest hit, where it has one.
@@ -107,7 +107,6 @@ impl Kernel for Resolve<'_, '_> {
             }
         }
         let ray: [Ray; PACKET] = padded(rays);
-        let origin = avx.vec3s(&lanes8(|l| ray[l].origin));
         let dir = avx.vec3s(&lanes8(|l| ray[l].dir));
         // Only the kinds the packet holds: most packets meet one kind.
         let mut point = [avx.splat(0.0); 3];
@@ -122,6 +121,7 @@ impl Kernel for Resolve<'_, '_> {
         }
         if spheres != 0 {
             let center = [avx.f8(center[0]), avx.f8(center[1]), avx.f8(center[2])];
+            let origin = avx.vec3s(&lanes8(|l| ray[l].origin));
             let at = ray_at(origin, dir, avx.f8(t));
             let (p, n) = sphere_surface(avx, center, avx.f8(radius), at);
             let is_sphere = M8::from_bits(avx, spheres);
@@ -131,7 +131,7 @@ impl Kernel for Resolve<'_, '_> {
             }
         }
         // `Hit::new`: the normals turned to face the ray.
-        let facing = outward[0] * dir[0] + outward[1] * dir[1] + outward[2] * dir[2];
+        let facing = dot3(&outward, &dir);
         let front = facing.lt(avx.splat(0.0));
         let flip = F8::select(front, avx.splat(1.0), avx.splat(-1.0));
         let normal = [flip * outward[0], flip * outward[1], flip * outward[2]];
@@ -175,14 +175,14 @@ fn triangle_surface(avx: Avx2, v: &[[F8; 3]; 3], b: &[F8; 3]) -> ([F8; 3], [F8; 
         e1[2] * e2[0] - e2[2] * e1[0],
         e1[0] * e2[1] - e2[0] * e1[1],
     ];
-    (point, normalize(avx, area))
+    (point, normalize3(avx, area))
 }
 
 /// `Sphere::surface_at(ray.at(t))`, lane for lane: the point projected onto the sphere,
 /// and the outward normal there.
 #[inline(always)]
 fn sphere_surface(avx: Avx2, c: [F8; 3], r: F8, p: [F8; 3]) -> ([F8; 3], [F8; 3]) {
-    let n = normalize(avx, [p[0] - c[0], p[1] - c[1], p[2] - c[2]]);
+    let n = normalize3(avx, [p[0] - c[0], p[1] - c[1], p[2] - c[2]]);
     ([c[0] + r * n[0], c[1] + r * n[1], c[2] + r * n[2]], n)
 }
 
@@ -194,13 +194,6 @@ fn ray_at(origin: [F8; 3], dir: [F8; 3], t: F8) -> [F8; 3] {
         origin[1] + t * dir[1],
         origin[2] + t * dir[2],
     ]
-}
-
-/// `Vec3::normalize`, lane for lane: each component times `1 / sqrt(x x + y y + z z)`.
-#[inline(always)]
-fn normalize(avx: Avx2, v: [F8; 3]) -> [F8; 3] {
-    let recip = avx.splat(1.0) / (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-    [v[0] * recip, v[1] * recip, v[2] * recip]
 }
 
 /// The per-ray constants of a packet, in lanes: the box test's ([`BoxQuery`]'s) and the
