@@ -412,9 +412,11 @@ mod tests {
 
     #[test]
     fn the_reference_cache_is_named_by_its_key_and_only_ours_are_stale() {
-        let dir = std::env::temp_dir().join(format!("penumbra-chart-cache-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
+        let scratch = tempfile::Builder::new()
+            .prefix("penumbra-chart-cache-")
+            .tempdir()
+            .unwrap();
+        let dir = scratch.path();
         let output = dir.join("c.png");
         let keep = reference_cache(&output, "0123456789abcdef");
         assert_eq!(keep, dir.join("c.reference-0123456789abcdef.exr"));

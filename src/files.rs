@@ -345,28 +345,26 @@ fn write_atomically(
 mod tests {
     use super::*;
 
-    fn dir(tag: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("penumbra-files-{tag}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).unwrap();
-        d
+    fn dir(tag: &str) -> tempfile::TempDir {
+        let prefix = format!("penumbra-files-{tag}-");
+        tempfile::Builder::new().prefix(&prefix).tempdir().unwrap()
     }
 
     #[test]
     fn bounded_reads_refuse_large_and_special_files() {
         let d = dir("read");
-        let f = d.join("a.txt");
+        let f = d.path().join("a.txt");
         std::fs::write(&f, b"12345").unwrap();
         assert_eq!(read_bounded(&f, 5, "scene file").unwrap(), b"12345");
         let e = read_bounded(&f, 4, "scene file").unwrap_err();
         assert!(e.contains("5 bytes, over the limit of 4 bytes"), "{e}");
-        let e = read_bounded(&d, 100, "mesh").unwrap_err();
+        let e = read_bounded(d.path(), 100, "mesh").unwrap_err();
         assert!(e.contains("is a directory"), "{e}");
         #[cfg(unix)]
         {
             let e = read_bounded(Path::new("/dev/zero"), 100, "mesh").unwrap_err();
             assert!(e.contains("a character device, not a regular file"), "{e}");
-            let fifo = d.join("fifo");
+            let fifo = d.path().join("fifo");
             assert!(std::process::Command::new("mkfifo")
                 .arg(&fifo)
                 .status()
@@ -381,32 +379,36 @@ mod tests {
     #[test]
     fn outputs_never_land_on_inputs_or_each_other() {
         let d = dir("ids");
-        let scene = d.join("scene.png");
+        let scene = d.path().join("scene.png");
         std::fs::write(&scene, b"[camera]").unwrap();
         let inputs = [scene.clone()];
         let check = |outs: &[(&str, &Path)]| check_outputs(outs, &inputs);
         let e = check(&[("-o", &scene)]).unwrap_err();
         assert!(e.contains("which this render reads"), "{e}");
         // The same file spelt another way, through a symlink and through a hard link.
-        let dotted = d.join("sub/../scene.png");
-        std::fs::create_dir_all(d.join("sub")).unwrap();
+        let dotted = d.path().join("sub/../scene.png");
+        std::fs::create_dir_all(d.path().join("sub")).unwrap();
         assert!(check(&[("-o", &dotted)]).is_err());
         #[cfg(unix)]
         {
-            let link = d.join("link.png");
+            let link = d.path().join("link.png");
             std::os::unix::fs::symlink(&scene, &link).unwrap();
             assert!(check(&[("-o", &link)]).is_err());
-            let hard = d.join("hard.png");
+            let hard = d.path().join("hard.png");
             std::fs::hard_link(&scene, &hard).unwrap();
             assert!(check(&[("-o", &hard)]).is_err());
         }
-        let out = d.join("out.png");
-        let e = check(&[("-o", &out), ("--stats-json", &d.join("sub/../out.png"))]).unwrap_err();
+        let out = d.path().join("out.png");
+        let e = check(&[
+            ("-o", &out),
+            ("--stats-json", &d.path().join("sub/../out.png")),
+        ])
+        .unwrap_err();
         assert!(e.contains("same file as the output of -o"), "{e}");
-        assert!(check(&[("-o", &out), ("--stats-json", &d.join("s.json"))]).is_ok());
-        let e = check(&[("-o", &d.join("missing/out.png"))]).unwrap_err();
+        assert!(check(&[("-o", &out), ("--stats-json", &d.path().join("s.json"))]).is_ok());
+        let e = check(&[("-o", &d.path().join("missing/out.png"))]).unwrap_err();
         assert!(e.contains("cannot be used"), "{e}");
-        let hidden = std::fs::read_dir(&d)
+        let hidden = std::fs::read_dir(d.path())
             .unwrap()
             .filter(|e| {
                 e.as_ref()
@@ -431,7 +433,7 @@ mod tests {
             .file_type()
             .is_char_device());
         let d = dir("dev");
-        let fifo = d.join("fifo");
+        let fifo = d.path().join("fifo");
         std::process::Command::new("mkfifo")
             .arg(&fifo)
             .status()
@@ -439,7 +441,7 @@ mod tests {
         let e = write_output(&fifo, |w| w.write_all(b"x")).unwrap_err();
         assert!(e.to_string().contains("no reader"), "{e}");
         assert!(std::fs::metadata(&fifo).unwrap().file_type().is_fifo());
-        let e = target(&d).unwrap_err();
+        let e = target(d.path()).unwrap_err();
         assert!(e.contains("is a directory"), "{e}");
     }
 
@@ -447,9 +449,9 @@ mod tests {
     #[test]
     fn a_symlinked_output_stays_a_link() {
         let d = dir("link");
-        let real = d.join("real.png");
+        let real = d.path().join("real.png");
         std::fs::write(&real, b"old").unwrap();
-        let link = d.join("link.png");
+        let link = d.path().join("link.png");
         std::os::unix::fs::symlink(&real, &link).unwrap();
         write_output(&link, |w| w.write_all(b"new")).unwrap();
         assert!(std::fs::symlink_metadata(&link)
@@ -457,21 +459,21 @@ mod tests {
             .file_type()
             .is_symlink());
         assert_eq!(std::fs::read(&real).unwrap(), b"new");
-        let dangling = d.join("dangling.png");
-        std::os::unix::fs::symlink(d.join("nowhere"), &dangling).unwrap();
+        let dangling = d.path().join("dangling.png");
+        std::os::unix::fs::symlink(d.path().join("nowhere"), &dangling).unwrap();
         assert!(target(&dangling).unwrap_err().contains("missing file"));
     }
 
     #[test]
     fn failed_write_leaves_nothing_behind() {
         let d = dir("fail");
-        let path = d.join("b.png");
+        let path = d.path().join("b.png");
         std::fs::write(&path, b"old").unwrap();
         let err = write_output(&path, |_| Err(io::Error::other("disk full")));
         assert!(err.is_err());
         assert_eq!(std::fs::read(&path).unwrap(), b"old", "target untouched");
         assert_eq!(
-            std::fs::read_dir(&d).unwrap().count(),
+            std::fs::read_dir(d.path()).unwrap().count(),
             1,
             "no temporary left"
         );

@@ -304,12 +304,9 @@ fn write_pfm(w: &mut impl Write, image: Image) -> io::Result<()> {
 mod tests {
     use super::*;
 
-    use std::path::PathBuf;
-
-    fn tmp_dir(tag: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("penumbra-output-{tag}-{}", std::process::id()));
-        std::fs::create_dir_all(&d).unwrap();
-        d
+    fn tmp_dir(tag: &str) -> tempfile::TempDir {
+        let prefix = format!("penumbra-output-{tag}-");
+        tempfile::Builder::new().prefix(&prefix).tempdir().unwrap()
     }
 
     const PIXELS: [Rgb; 6] = [
@@ -332,7 +329,8 @@ mod tests {
 
     #[test]
     fn exr_round_trips_exactly() {
-        let path = tmp_dir("exr").join("a.exr");
+        let dir = tmp_dir("exr");
+        let path = dir.path().join("a.exr");
         write_image(&path, image(), &[]).unwrap();
         let back = image::open(&path).unwrap().into_rgb32f();
         let got: Vec<f32> = back.into_raw();
@@ -342,7 +340,8 @@ mod tests {
 
     #[test]
     fn pfm_is_bottom_up_little_endian() {
-        let path = tmp_dir("pfm").join("a.pfm");
+        let dir = tmp_dir("pfm");
+        let path = dir.path().join("a.pfm");
         write_image(&path, image(), &[]).unwrap();
         let bytes = std::fs::read(&path).unwrap();
         let header = b"PF\n3 2\n-1\n";
@@ -354,7 +353,8 @@ mod tests {
 
     #[test]
     fn png_carries_text_chunks_and_srgb() {
-        let path = tmp_dir("png").join("a.png");
+        let dir = tmp_dir("png");
+        let path = dir.path().join("a.png");
         let meta = vec![("penumbra.seed".to_string(), "7".to_string())];
         write_image(&path, image(), &meta).unwrap();
         let decoder = png::Decoder::new(io::BufReader::new(std::fs::File::open(&path).unwrap()));
@@ -369,7 +369,8 @@ mod tests {
 
     #[test]
     fn unknown_formats_are_refused() {
-        let path = tmp_dir("fail").join("c.bmp");
+        let dir = tmp_dir("fail");
+        let path = dir.path().join("c.bmp");
         let e = write_image(&path, image(), &[]).unwrap_err();
         assert!(e.contains("unknown image format"), "{e}");
         assert!(!path.exists());

@@ -279,8 +279,11 @@ mod tests {
     #[test]
     fn sixteen_bit_ppm_is_big_endian_and_srgb() {
         // One pixel with 16-bit samples 0x1234, 0x8000, 0xFFFF, stored big-endian.
-        let dir = std::env::temp_dir().join(format!("penumbra-tex-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let scratch = tempfile::Builder::new()
+            .prefix("penumbra-tex-")
+            .tempdir()
+            .unwrap();
+        let dir = scratch.path();
         let path = dir.join("one.ppm");
         let mut bytes = b"P6\n1 1\n65535\n".to_vec();
         bytes.extend_from_slice(&[0x12, 0x34, 0x80, 0x00, 0xFF, 0xFF]);

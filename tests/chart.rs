@@ -2,7 +2,7 @@
 //! shows, the chart image, the reference cache and its invalidation, and bad flags.
 
 mod common;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
 fn chart(args: &[&str], cwd: &Path) -> (Output, String) {
@@ -16,7 +16,7 @@ fn chart(args: &[&str], cwd: &Path) -> (Output, String) {
     (out, err)
 }
 
-fn setup(tag: &str) -> PathBuf {
+fn setup(tag: &str) -> common::Scratch {
     let d = common::fresh_dir("chart", tag);
     std::fs::write(d.join("edges.toml"), common::EDGE_SCENE).unwrap();
     d

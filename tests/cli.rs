@@ -2,7 +2,7 @@
 //! input answered with exit status 2, a `file:line:col` message, and no output file.
 
 mod common;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
 const SCENE: &str = r#"[render]
@@ -32,7 +32,7 @@ vertices = [[-4, 0, -4], [4, 0, -4], [4, 0, 4]]
 material = "floor"
 "#;
 
-fn dir(tag: &str) -> PathBuf {
+fn dir(tag: &str) -> common::Scratch {
     common::fresh_dir("cli", tag)
 }
 
@@ -46,7 +46,7 @@ fn penumbra(args: &[&str], cwd: &Path) -> Output {
 
 /// Renders `src` as `scene.toml` with `extra` flags; returns the output, the directory and
 /// the stderr text.
-fn run(tag: &str, src: &str, extra: &[&str]) -> (Output, PathBuf, String) {
+fn run(tag: &str, src: &str, extra: &[&str]) -> (Output, common::Scratch, String) {
     let d = dir(tag);
     std::fs::write(d.join("scene.toml"), src).unwrap();
     let mut args = vec!["render", "scene.toml"];

@@ -220,8 +220,8 @@ fn meshes_load_transformed_and_skip_degenerate_faces() {
     assert_eq!(tris, 3 * 320 + 2, "three icospheres and the floor");
     assert!(s.has_motion());
     // A mesh with a zero-area face loads, counting the face it skipped.
-    let dir = std::env::temp_dir().join(format!("penumbra-mesh-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let scratch = common::fresh_dir("effects", "mesh");
+    let dir: &std::path::Path = &scratch;
     std::fs::write(
         dir.join("flat.obj"),
         "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 2 0 0\nf 1 2 3\nf 1 2 4\n",
@@ -241,8 +241,8 @@ fn a_sixteen_bit_ppm_texture_renders_its_exact_value() {
     // A 1 x 1 texture of 16-bit samples 0x1234, 0x8000, 0xFFFF (big-endian) under ambient 1
     // on a fully diffuse quad: every pixel is the decoded texel. Read little-endian, red
     // would come out 0.034 instead of 0.0061.
-    let dir = std::env::temp_dir().join(format!("penumbra-ppm16-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let scratch = common::fresh_dir("effects", "ppm16");
+    let dir: &std::path::Path = &scratch;
     let mut bytes = b"P6\n1 1\n65535\n".to_vec();
     bytes.extend_from_slice(&[0x12, 0x34, 0x80, 0x00, 0xFF, 0xFF]);
     std::fs::write(dir.join("t.ppm"), bytes).unwrap();

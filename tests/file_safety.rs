@@ -5,7 +5,7 @@
 
 mod common;
 use std::os::unix::fs::FileTypeExt;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output, Stdio};
 
 const SCENE: &str = r#"[render]
@@ -27,7 +27,7 @@ radius = 1
 material = "floor"
 "#;
 
-fn dir(tag: &str) -> PathBuf {
+fn dir(tag: &str) -> common::Scratch {
     common::fresh_dir("safety", tag)
 }
 
@@ -44,7 +44,7 @@ fn penumbra(args: &[&str], cwd: &Path) -> (Output, String) {
 }
 
 /// A folder holding `scene.toml` (with `src`).
-fn with_scene(tag: &str, src: &str) -> PathBuf {
+fn with_scene(tag: &str, src: &str) -> common::Scratch {
     let d = dir(tag);
     std::fs::write(d.join("scene.toml"), src).unwrap();
     d

@@ -9,7 +9,7 @@ use penumbra::film_file;
 use penumbra::render::RenderSession;
 use penumbra::sampling::SamplerKind;
 use penumbra::scene::Scene;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 use std::sync::Arc;
 
@@ -78,7 +78,7 @@ fn even_shares_cover_the_pattern_as_cli_parts_do() {
     assert!(lens.iter().all(|&l| l == 9 || l == 10), "{lens:?}");
 }
 
-fn dir(tag: &str) -> PathBuf {
+fn dir(tag: &str) -> common::Scratch {
     let d = common::fresh_dir("merge", tag);
     std::fs::write(d.join("scene.toml"), SCENE).unwrap();
     d

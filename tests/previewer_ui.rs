@@ -7,7 +7,7 @@ use egui::accesskit::Role;
 use egui_kittest::kittest::{NodeT, Queryable};
 use egui_kittest::Harness;
 use penumbra::app::Previewer;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicU8;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -37,12 +37,31 @@ vertices = [[-4, 0, -4], [-4, 0, 4], [4, 0, 4]]
 material = "floor"
 "#;
 
-fn scene_file(tag: &str, src: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("penumbra-ui-{tag}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("scene.toml");
+/// `scene.toml` holding `src`, in a scratch folder removed when the value is dropped.
+struct SceneFile {
+    path: PathBuf,
+    _dir: tempfile::TempDir,
+}
+
+impl std::ops::Deref for SceneFile {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl AsRef<Path> for SceneFile {
+    fn as_ref(&self) -> &Path {
+        &self.path
+    }
+}
+
+fn scene_file(tag: &str, src: &str) -> SceneFile {
+    let prefix = format!("penumbra-ui-{tag}-");
+    let dir = tempfile::Builder::new().prefix(&prefix).tempdir().unwrap();
+    let path = dir.path().join("scene.toml");
     std::fs::write(&path, src).unwrap();
-    path
+    SceneFile { path, _dir: dir }
 }
 
 fn harness(path: &Path) -> Harness<'static, Previewer> {
@@ -491,7 +510,11 @@ fn recent_files_are_kept_listed_and_reopened() {
     step_until(&mut h, |s| s.frame().is_some());
     h.state_mut().open(&b);
     step_until(&mut h, |s| s.settings.samples == 3 && !s.is_loading());
-    assert_eq!(h.state().recent(), [b.clone(), a.clone()], "newest first");
+    assert_eq!(
+        h.state().recent(),
+        [b.to_path_buf(), a.to_path_buf()],
+        "newest first"
+    );
     // A new window reads the list, and its Recent menu opens an entry.
     let mut app = new_app();
     app.remember_recent_in(&list);

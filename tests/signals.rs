@@ -5,7 +5,7 @@
 //! runs itself as a child that starts writing and then signals itself.
 
 mod common;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, ExitCode};
 use std::time::{Duration, Instant};
 
@@ -43,7 +43,7 @@ fn main() -> ExitCode {
     }
 }
 
-fn dir(tag: &str) -> PathBuf {
+fn dir(tag: &str) -> common::Scratch {
     common::fresh_dir("signals", tag)
 }
 

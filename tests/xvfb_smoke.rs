@@ -69,8 +69,11 @@ fn display() -> (String, Option<Xvfb>) {
 fn previewer_window_renders_and_saves_a_snapshot() {
     let _turn = one_at_a_time();
     let (display, _server) = display();
-    let out = std::env::temp_dir().join(format!("penumbra-smoke-{}.png", std::process::id()));
-    let _ = std::fs::remove_file(&out);
+    let scratch = tempfile::Builder::new()
+        .prefix("penumbra-smoke-")
+        .tempdir()
+        .unwrap();
+    let out = scratch.path().join("snapshot.png");
     let mut child = Command::new(env!("CARGO_BIN_EXE_penumbra"))
         .args([
             "view",
@@ -81,7 +84,8 @@ fn previewer_window_renders_and_saves_a_snapshot() {
         ])
         .arg(&out)
         .env("DISPLAY", &display)
-        .env("XDG_STATE_HOME", std::env::temp_dir())
+        // The recent-files list goes here, not into the user's home.
+        .env("XDG_STATE_HOME", scratch.path())
         .env_remove("WAYLAND_DISPLAY")
         .spawn()
         .unwrap();
@@ -175,18 +179,20 @@ fn the_real_window_watches_a_broken_scene_saves_reloads_while_idle_and_opens_wit
                  intensity = 60\n[[spheres]]\ncenter = [0, 1, 0]\nradius = 1\nmaterial = \"m\"\n";
     let _turn = one_at_a_time();
     let (display, _server) = display();
-    let dir = std::env::temp_dir().join(format!("penumbra-window-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let scratch = tempfile::Builder::new()
+        .prefix("penumbra-window-")
+        .tempdir()
+        .unwrap();
+    let dir = scratch.path();
     let path = dir.join("scene.toml");
     std::fs::write(&path, scene.replace("radius = 1", "radius = -1")).unwrap();
     let mut child = Command::new(env!("CARGO_BIN_EXE_penumbra"))
         .args(["view", "scene.toml"])
-        .current_dir(&dir)
+        .current_dir(dir)
         .env("DISPLAY", &display)
         .env("PENUMBRA_TIMING", "1")
         // The recent-files list goes here, not into the user's home.
-        .env("XDG_STATE_HOME", &dir)
+        .env("XDG_STATE_HOME", dir)
         .env_remove("WAYLAND_DISPLAY")
         // No session bus, so no desktop portal: the window's own dialogs.
         .env_remove("DBUS_SESSION_BUS_ADDRESS")

@@ -28,9 +28,9 @@ def run(cmd, **kw):
     return subprocess.run(cmd, check=True, capture_output=True, text=True, **kw).stdout
 
 
-def main():
+def main(work):
+    """Runs the comparison with its scratch files in `work`."""
     rounds = int(sys.argv[1]) if len(sys.argv) > 1 else 3
-    work = tempfile.mkdtemp(prefix="penumbra-embree-")
     harness = os.path.join(work, "embree_bench")
     run(["gcc", "-O3", "-march=native", "-fopenmp", os.path.join(HERE, "embree_bench.c"),
          "-lembree3", "-lm", "-o", harness])
@@ -71,4 +71,5 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    with tempfile.TemporaryDirectory(prefix="penumbra-embree-") as scratch:
+        main(scratch)

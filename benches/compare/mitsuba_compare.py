@@ -127,7 +127,8 @@ def time_to(points, target):
     return math.exp((math.log(target) - icpt) / slope), slope
 
 
-def main():
+def main(work):
+    """Runs the comparison with its scratch files in `work`."""
     ap = argparse.ArgumentParser()
     ap.add_argument("--dof", action="store_true")
     ap.add_argument("--target", type=float, default=0.01)
@@ -136,7 +137,6 @@ def main():
     import drjit as dr
     mi.set_variant("llvm_ad_rgb")
     subprocess.run(["cargo", "build", "--release", "--bin", "penumbra"], check=True, capture_output=True)
-    work = tempfile.mkdtemp(prefix="penumbra-mitsuba-")
     scene = mitsuba_scene(mi, args.dof)
     run_mitsuba(mi, dr, scene, 16, 0)  # compiles the kernels
     ref_m, _ = run_mitsuba(mi, dr, scene, 4096, 1000)
@@ -166,4 +166,5 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    with tempfile.TemporaryDirectory(prefix="penumbra-mitsuba-") as scratch:
+        main(scratch)

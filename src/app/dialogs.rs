@@ -308,17 +308,17 @@ impl PathDialog {
 mod tests {
     use super::*;
 
-    fn folder(tag: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("penumbra-dialog-{tag}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(d.join("scenes/stability")).unwrap();
+    fn folder(tag: &str) -> tempfile::TempDir {
+        let prefix = format!("penumbra-dialog-{tag}-");
+        let d = tempfile::Builder::new().prefix(&prefix).tempdir().unwrap();
+        std::fs::create_dir_all(d.path().join("scenes/stability")).unwrap();
         for f in [
             "scenes/demo.toml",
             "scenes/dof.toml",
             "scenes/notes.txt",
             "shot.png",
         ] {
-            std::fs::write(d.join(f), "").unwrap();
+            std::fs::write(d.path().join(f), "").unwrap();
         }
         d
     }
@@ -326,14 +326,14 @@ mod tests {
     #[test]
     fn the_listing_shows_folders_first_then_the_files_of_its_purpose() {
         let d = folder("list");
-        let open = PathDialog::new(Purpose::Open, &d.join("scenes"), "", "test");
+        let open = PathDialog::new(Purpose::Open, &d.path().join("scenes"), "", "test");
         let names: Vec<&str> = open.entries().iter().map(|(n, _)| n.as_str()).collect();
         assert_eq!(
             names,
             ["stability", "demo.toml", "dof.toml"],
             "no notes.txt"
         );
-        let save = PathDialog::new(Purpose::SaveAs, &d, "", "test");
+        let save = PathDialog::new(Purpose::SaveAs, d.path(), "", "test");
         let names: Vec<&str> = save.entries().iter().map(|(n, _)| n.as_str()).collect();
         assert_eq!(names, ["scenes", "shot.png"]);
     }
@@ -341,11 +341,11 @@ mod tests {
     #[test]
     fn tab_completes_the_shared_prefix_and_enters_a_lone_folder() {
         let d = folder("complete");
-        let mut dlg = PathDialog::new(Purpose::Open, &d, "sc", "test");
+        let mut dlg = PathDialog::new(Purpose::Open, d.path(), "sc", "test");
         dlg.complete();
         assert_eq!(
             dlg.folder(),
-            d.join("scenes"),
+            d.path().join("scenes"),
             "the only match, a folder, is entered"
         );
         dlg.typed = "d".into();
@@ -354,29 +354,32 @@ mod tests {
         dlg.typed = "de".into();
         dlg.complete();
         assert_eq!(dlg.typed, "demo.toml");
-        assert_eq!(dlg.accept(), Answer::Chosen(d.join("scenes/demo.toml")));
+        assert_eq!(
+            dlg.accept(),
+            Answer::Chosen(d.path().join("scenes/demo.toml"))
+        );
     }
 
     #[test]
     fn open_takes_only_an_existing_file_and_save_any_name() {
         let d = folder("accept");
-        let mut open = PathDialog::new(Purpose::Open, &d, "missing.toml", "test");
+        let mut open = PathDialog::new(Purpose::Open, d.path(), "missing.toml", "test");
         assert_eq!(open.accept(), Answer::Open);
         assert!(open
             .list_error
             .as_deref()
             .unwrap()
             .ends_with("missing.toml: no such file"));
-        let mut save = PathDialog::new(Purpose::SaveAs, &d, "new.exr", "test");
-        assert_eq!(save.accept(), Answer::Chosen(d.join("new.exr")));
-        let mut into = PathDialog::new(Purpose::SaveAs, &d, "scenes", "test");
+        let mut save = PathDialog::new(Purpose::SaveAs, d.path(), "new.exr", "test");
+        assert_eq!(save.accept(), Answer::Chosen(d.path().join("new.exr")));
+        let mut into = PathDialog::new(Purpose::SaveAs, d.path(), "scenes", "test");
         assert_eq!(
             into.accept(),
             Answer::Open,
             "a folder is entered, not chosen"
         );
-        assert_eq!(into.folder(), d.join("scenes"));
-        let gone = PathDialog::new(Purpose::Open, &d.join("nowhere"), "", "test");
+        assert_eq!(into.folder(), d.path().join("scenes"));
+        let gone = PathDialog::new(Purpose::Open, &d.path().join("nowhere"), "", "test");
         assert!(gone.list_error.is_some(), "an unreadable folder says so");
     }
 }

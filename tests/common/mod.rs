@@ -5,7 +5,7 @@
 use penumbra::color::Rgb;
 use penumbra::render::RenderSession;
 use penumbra::scene::{self, Scene};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// A scene from TOML source; panics with the loader's message if it is invalid.
 pub fn scene(src: &str) -> Scene {
@@ -74,13 +74,29 @@ pub fn log_log_slope(xs: &[f64], ys: &[f64]) -> f64 {
     cov / var
 }
 
-/// An empty folder `penumbra-GROUP-TAG-PID` in the system's temporary folder, emptied if a
-/// previous run left it.
-pub fn fresh_dir(group: &str, tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("penumbra-{group}-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh folder `penumbra-GROUP-TAG-*` in the system's temporary folder, removed with
+/// everything in it when the value is dropped, so test runs leave nothing behind.
+pub struct Scratch(tempfile::TempDir);
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        self.0.path()
+    }
+}
+
+impl AsRef<Path> for Scratch {
+    fn as_ref(&self) -> &Path {
+        self.0.path()
+    }
+}
+
+/// A new, empty [`Scratch`] folder for one test.
+pub fn fresh_dir(group: &str, tag: &str) -> Scratch {
+    let dir = tempfile::Builder::new()
+        .prefix(&format!("penumbra-{group}-{tag}-"))
+        .tempdir();
+    Scratch(dir.expect("a scratch folder in the temporary folder"))
 }
 
 /// Every sampled dimension in use: a lens, an open shutter with a moving sphere, a glossy
