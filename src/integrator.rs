@@ -33,9 +33,13 @@ use crate::material::{dielectric, mirror, Material};
 use crate::math::{Dir3, Frame, Point2, Point3, Ray};
 use crate::sampling::{Effect, PixelSampler, SamplerPacket};
 use crate::scene::Scene;
-use arrayvec::ArrayVec;
 use std::f32::consts::FRAC_1_PI;
 use std::ops::AddAssign;
+
+#[cfg(target_arch = "x86_64")]
+mod avx2;
+#[cfg(target_arch = "x86_64")]
+use crate::simd::Avx2;
 
 /// The dimension of the pixel-area sample.
 pub const DIM_PIXEL: u32 = 0;
@@ -244,6 +248,135 @@ struct ShadowRay {
     distance: f32,
     e: Rgb,
     g: Rgb,
+}
+
+/// A packet's surfaces that light sampling reaches, lane by lane (lane `i`: camera ray
+/// `i`'s), laid out for their shadow rays' tests in lanes.
+struct LitLanes<'s, 'a> {
+    surfaces: [Option<&'s Surface<'a>>; PACKET],
+    /// The hits' points, which light samples are drawn from, and their [`Hit::above`],
+    /// which shadow rays leave from.
+    points: [Point3; PACKET],
+    origins: [[f32; PACKET]; 3],
+    /// The geometric and the shading normals, by component.
+    normal: [[f32; PACKET]; 3],
+    shading: [[f32; PACKET]; 3],
+    /// The hits' instants, which their shadow rays sample.
+    time: [f32; PACKET],
+    /// The lanes with a surface light sampling reaches.
+    lit: u32,
+    /// The lit lanes whose shadow rays add to the diffuse part alone: diffuse, without a
+    /// glossy lobe that light sampling covers.
+    plain: u32,
+}
+
+impl<'s, 'a> LitLanes<'s, 'a> {
+    /// The lit surfaces among `found`, by lane; `None` if there is none.
+    fn of(found: &'s [Found<'a>]) -> Option<Self> {
+        let mut lanes = LitLanes {
+            surfaces: [None; PACKET],
+            points: [Point3::ZERO; PACKET],
+            origins: [[0.0; PACKET]; 3],
+            normal: [[0.0; PACKET]; 3],
+            shading: [[0.0; PACKET]; 3],
+            time: [0.0; PACKET],
+            lit: 0,
+            plain: 0,
+        };
+        for (l, found) in found.iter().enumerate() {
+            let s = match found {
+                Found::Surface(s) if s.is_lit() => s,
+                _ => continue,
+            };
+            let hit = s.hit;
+            lanes.surfaces[l] = Some(s);
+            lanes.points[l] = hit.point;
+            for c in 0..3 {
+                lanes.normal[c][l] = hit.normal[c];
+                lanes.shading[c][l] = hit.shading_normal[c];
+            }
+            lanes.time[l] = hit.time;
+            lanes.lit |= 1 << l;
+            if s.m.diffuse > 0.0 && s.glossy.is_none() {
+                lanes.plain |= 1 << l;
+            }
+        }
+        if lanes.lit == 0 {
+            return None;
+        }
+        lanes.find_origins();
+        Some(lanes)
+    }
+
+    /// Each lit lane's [`Hit::above`], in lanes where the CPU has AVX2.
+    fn find_origins(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(avx) = Avx2::detect() {
+            self.origins = avx2::above(avx, &self.points, &self.normal);
+            return;
+        }
+        for l in bits(self.lit) {
+            let origin = self.surfaces[l]
+                .expect("a lit lane holds its surface")
+                .hit
+                .above();
+            for c in 0..3 {
+                self.origins[c][l] = origin[c];
+            }
+        }
+    }
+
+    /// Lane `l`'s origin.
+    fn origin(&self, l: usize) -> Point3 {
+        Point3::new(self.origins[0][l], self.origins[1][l], self.origins[2][l])
+    }
+}
+
+/// Colours by lane, channel by channel.
+#[derive(Clone, Copy, Default)]
+struct LaneColors([[f32; PACKET]; 3]);
+
+impl LaneColors {
+    fn lane(&self, l: usize) -> Rgb {
+        Rgb::new(self.0[0][l], self.0[1][l], self.0[2][l])
+    }
+
+    fn set(&mut self, l: usize, c: Rgb) {
+        for (channel, v) in self.0.iter_mut().zip(c.to_array()) {
+            channel[l] = v;
+        }
+    }
+}
+
+/// A packet's shadow-ray sums by lane: irradiance and the glossy lobe's part, as
+/// [`ShadowRay`]'s `e` and `g`.
+#[derive(Clone, Copy, Default)]
+struct LaneSums {
+    e: LaneColors,
+    g: LaneColors,
+}
+
+impl LaneSums {
+    /// Adds `other`'s sums in the lanes of `lanes`.
+    fn add(&mut self, other: &LaneSums, lanes: u32) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(avx) = Avx2::detect() {
+            return avx2::accumulate(avx, self, other, lanes);
+        }
+        for l in bits(lanes) {
+            self.e.set(l, self.e.lane(l) + other.e.lane(l));
+            self.g.set(l, self.g.lane(l) + other.g.lane(l));
+        }
+    }
+}
+
+/// The lanes of a mask, lowest first.
+fn bits(mut mask: u32) -> impl Iterator<Item = usize> {
+    std::iter::from_fn(move || {
+        let l = (mask != 0).then(|| mask.trailing_zeros() as usize)?;
+        mask &= mask - 1;
+        Some(l)
+    })
 }
 
 /// What the integrator reads: the scene's shading data and the hierarchy.
@@ -591,10 +724,11 @@ impl Integrator<'_> {
 
     /// [`Self::direct`] of each camera ray's hit in a packet (black where it found no
     /// surface), each shadow ray sampled and traced with those of the other lanes toward
-    /// the same light in the same dimension: the samples' arithmetic runs in lanes, and
-    /// rays from neighbouring points to one light share node loads. The sums run in the
-    /// order `direct`'s do, so the answers are its answers. Written into `sums`, which
-    /// starts black, not returned: returned, they were a 0.2 KiB copy per packet.
+    /// the same light in the same dimension: the samples' arithmetic and most of the
+    /// shadow rays' tests run in lanes, and rays from neighbouring points to one light share
+    /// node loads. The sums run in the order `direct`'s do, so the answers are its answers.
+    /// Written into `sums`, which starts black, not returned: returned, they were a 0.2 KiB
+    /// copy per packet.
     fn direct_packet(
         &self,
         found: &[Found],
@@ -602,25 +736,14 @@ impl Integrator<'_> {
         counts: &mut RayCounts,
         sums: &mut [(Rgb, Rgb); PACKET],
     ) {
-        let mut lit: ArrayVec<(usize, &Surface), PACKET> = ArrayVec::new();
-        let (mut points, mut origins) = ([Point3::ZERO; PACKET], [Point3::ZERO; PACKET]);
-        for (lane, found) in found.iter().enumerate() {
-            let s = match found {
-                Found::Surface(s) if s.is_lit() => s,
-                _ => continue,
-            };
-            points[lit.len()] = s.hit.point;
-            origins[lit.len()] = s.hit.above();
-            lit.push((lane, s));
-        }
-        if lit.is_empty() {
+        let Some(lanes) = LitLanes::of(found) else {
             return;
-        }
+        };
         let block = Block::of(self.scene, 0);
+        let mut lane_sums = LaneSums::default();
         // Two shadow rays' light samples at a time: drawn together, in lanes, one's chain of
         // steps overlaps the other's (see `SamplerPacket::get`).
         let dim = |(i, j): (u32, u32)| (Effect::Light, block.light(i, j));
-        let lanes = (&lit[..], &points[..lit.len()], &origins[..lit.len()]);
         let mut rays = block.shadow_rays();
         while let Some(first) = rays.next() {
             let second = rays.next();
@@ -635,58 +758,67 @@ impl Integrator<'_> {
             // copied through memory out of line.
             let lights = [Some(first), second].into_iter().flatten().map(|(i, _)| i);
             for (light, u) in lights.zip(&drawn) {
-                self.shadow_packet(light, lanes, u, counts, sums);
+                self.shadow_packet(light, &lanes, u, counts, &mut lane_sums);
             }
         }
         let n = block.shadow as f32;
-        for (e, g) in sums {
-            *e /= n;
-            *g /= n;
+        for (l, sum) in sums.iter_mut().enumerate() {
+            if lanes.lit >> l & 1 != 0 {
+                *sum = (lane_sums.e.lane(l) / n, lane_sums.g.lane(l) / n);
+            }
         }
     }
 
-    /// The shadow rays of the `lit` lanes (at `points`, leaving from `origins`, their hits'
-    /// [`Hit::above`]) toward light `light`, with the light samples `u` (by lane of the
-    /// packet), traced together; what each unblocked one adds goes into its lane's sums.
+    /// The shadow rays of the lit lanes toward light `light`, with the light samples `u`
+    /// (by lane), traced together; what each unblocked one adds goes into its lane's sums.
+    /// [`Self::shadow_ray`]'s tests run in lanes for the plain lanes, whose rays add to the
+    /// diffuse part alone, and one by one for the others.
     fn shadow_packet(
         &self,
         light: u32,
-        (lit, points, origins): (&[(usize, &Surface)], &[Point3], &[Point3]),
+        lanes: &LitLanes,
         u: &[Point2; PACKET],
         counts: &mut RayCounts,
-        sums: &mut [(Rgb, Rgb); PACKET],
+        sums: &mut LaneSums,
     ) {
         let method = self.scene.settings.light_sampling;
-        // The lit lanes' samples, in a plain array: collected into an `ArrayVec`, they were
-        // copied once more, by a call.
-        let mut lit_u = [Point2::ZERO; PACKET];
-        for (v, &(lane, _)) in lit_u.iter_mut().zip(lit) {
-            *v = u[lane];
-        }
         let light = &self.scene.lights[light as usize];
-        let samples = light.sample_packet(method, points, &lit_u[..lit.len()]);
-        // Apart, so that the packet's rays and ranges are slices of their own.
-        let mut rays: ArrayVec<Ray, PACKET> = ArrayVec::new();
-        let mut ends: ArrayVec<f32, PACKET> = ArrayVec::new();
-        let mut adds: ArrayVec<(usize, Rgb, Rgb), PACKET> = ArrayVec::new();
-        for ((&(lane, s), &sample), &origin) in lit.iter().zip(&samples).zip(origins) {
-            if let Some(r) = sample.and_then(|sample| self.shadow_ray(s, origin, sample)) {
-                rays.push(r.ray);
-                ends.push(r.distance);
-                adds.push((lane, r.e, r.g));
+        let s = light.sample_packet(method, &lanes.points, u, lanes.lit);
+        let (mut add, mut traced) = (LaneSums::default(), 0u32);
+        let mut rays = [Ray::new(Point3::ZERO, Dir3::Z); PACKET];
+        let mut ends = [0.0; PACKET];
+        // The plain lanes' tests in lanes where the CPU has AVX2; the other lanes', and
+        // all of them elsewhere, one by one.
+        #[cfg_attr(not(target_arch = "x86_64"), allow(unused_mut))]
+        let mut one_by_one = lanes.lit & s.some;
+        #[cfg(target_arch = "x86_64")]
+        if let Some(avx) = Avx2::detect() {
+            let (through, e) = avx2::diffuse(avx, &s, lanes);
+            add.e = e;
+            traced = through & lanes.plain & s.some;
+            one_by_one &= !lanes.plain;
+            for l in bits(traced) {
+                let dir = Dir3::new(s.dir[0][l], s.dir[1][l], s.dir[2][l]);
+                rays[l] = Ray::at_time(lanes.origin(l), dir, lanes.time[l]);
+                ends[l] = s.distance[l];
             }
         }
-        if rays.is_empty() {
+        for l in bits(one_by_one) {
+            let surface = lanes.surfaces[l].expect("a lit lane holds its surface");
+            let sample = s.get(l).expect("the lane holds a sample");
+            if let Some(r) = self.shadow_ray(surface, lanes.origin(l), sample) {
+                (rays[l], ends[l]) = (r.ray, r.distance);
+                add.e.set(l, r.e);
+                add.g.set(l, r.g);
+                traced |= 1 << l;
+            }
+        }
+        if traced == 0 {
             return;
         }
-        counts.shadow += rays.len() as u64;
-        let blocked = self.bvh.occluded_packet(&rays, &ends);
-        for (k, &(lane, e, g)) in adds.iter().enumerate() {
-            if blocked & (1 << k) == 0 {
-                sums[lane].0 += e;
-                sums[lane].1 += g;
-            }
-        }
+        counts.shadow += u64::from(traced.count_ones());
+        let clear = traced & !self.bvh.occluded_lanes(&rays, &ends, traced);
+        sums.add(&add, clear);
     }
 
     /// The light sample of shadow ray `j` toward light `i` from `surface`.
@@ -747,20 +879,36 @@ mod tests {
     fn a_packet_of_camera_rays_shades_as_each_ray_alone() {
         // Every lit path of the first hit: a diffuse and glossy scene (glossy lobes lit by
         // light sampling with mis), several shadow rays per light, textures and glass (the
-        // demo), lights seen directly and rays that escape; packets of 1 to 8 camera rays
-        // of pixels spread over the image. Radiance and ray counts must match the
-        // one-by-one shading exactly.
-        for (file, edit) in [
+        // demo), lights seen directly and rays that escape, a point light and points inside
+        // a light (the camera's, sampled one by one), hits at different instants (motion
+        // blur); packets of 1 to 8 camera rays of pixels spread over the image. Radiance and
+        // ray counts must match the one-by-one shading exactly.
+        let around_the_camera = "[[lights]]\ncenter = [0.0, 4.0, 7.5]\nradius = 6.5\n\
+                                 intensity = 5.0\n[[lights]]\ncenter = [1.0, 3.0, 1.0]\n\
+                                 radius = 0.0\nintensity = 20.0\n";
+        for (file, edit, more) in [
             (
                 "scenes/demo.toml",
                 "[render]\nshadow_rays = 3\nglossy_lights = \"mis\"\n",
+                "",
             ),
-            ("scenes/glossy.toml", "[render]\nglossy_lights = \"mis\"\n"),
-            ("scenes/soft_shadows.toml", "[render]\nshadow_rays = 2\n"),
+            (
+                "scenes/glossy.toml",
+                "[render]\nglossy_lights = \"mis\"\n",
+                "",
+            ),
+            (
+                "scenes/soft_shadows.toml",
+                "[render]\nshadow_rays = 2\n",
+                "",
+            ),
+            ("scenes/soft_shadows.toml", "[render]\n", around_the_camera),
+            ("scenes/motion.toml", "[render]\nshadow_rays = 2\n", ""),
         ] {
             let src = std::fs::read_to_string(file)
                 .unwrap()
-                .replacen("[render]\n", edit, 1);
+                .replacen("[render]\n", edit, 1)
+                + more;
             let scene = crate::scene::parse(&src, std::path::Path::new(file)).unwrap();
             let bvh = Bvh::build(&scene.primitives, scene.camera.shutter);
             let it = Integrator {
@@ -786,11 +934,12 @@ mod tests {
                             ((p % w as u64) as f32 + u.x) / w as f32,
                             ((p / w as u64) as f32 + u.y) / h as f32,
                         );
+                        let time = scene.camera.time(s.get(Effect::Time, DIM_TIME).x);
                         scene.camera.ray(
                             film,
                             w as f32 / h as f32,
                             s.get(Effect::Lens, DIM_LENS),
-                            0.0,
+                            time,
                         )
                     })
                     .collect();

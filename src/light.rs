@@ -80,6 +80,45 @@ pub struct LightSample {
     pub pdf: f32,
 }
 
+/// Up to [`LANES`] light samples, lane by lane: [`LightSample`]'s fields, component by
+/// component, in arrays.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct LightSamples {
+    /// The unit directions' components.
+    pub dir: [[f32; LANES]; 3],
+    /// The shadow rays' extents.
+    pub distance: [f32; LANES],
+    /// The weights' channels.
+    pub weight: [[f32; LANES]; 3],
+    /// The directions' densities by solid angle.
+    pub pdf: [f32; LANES],
+    /// Bit `i` set where lane `i` holds a sample; the other lanes' fields mean nothing.
+    pub some: u32,
+}
+
+impl LightSamples {
+    /// Lane `l`'s sample, where it holds one.
+    pub fn get(&self, l: usize) -> Option<LightSample> {
+        (self.some >> l & 1 != 0).then(|| LightSample {
+            dir: Dir3::new(self.dir[0][l], self.dir[1][l], self.dir[2][l]),
+            distance: self.distance[l],
+            weight: Rgb::new(self.weight[0][l], self.weight[1][l], self.weight[2][l]),
+            pdf: self.pdf[l],
+        })
+    }
+
+    /// Puts `s` in lane `l`.
+    fn set(&mut self, l: usize, s: LightSample) {
+        for c in 0..3 {
+            self.dir[c][l] = s.dir[c];
+            self.weight[c][l] = s.weight[c];
+        }
+        self.distance[l] = s.distance;
+        self.pdf[l] = s.pdf;
+        self.some |= 1 << l;
+    }
+}
+
 impl SphereLight {
     /// Emitted radiance of the surface (zero for a point light, which has no surface). A
     /// radius so small that the radiance overflows (the scene loader refuses one, a slider
@@ -166,45 +205,41 @@ impl SphereLight {
         })
     }
 
-    /// [`Self::sample_by`] from each of up to [`LANES`] points `p[i]` with the 2D sample
-    /// `u[i]`: the same samples bit for bit, in lane `i`; lanes past `p` hold `None`. Cone
-    /// samples are worked out eight at a time where the CPU has AVX2, where one at a time
-    /// each waited on its own chain of square roots and divisions.
-    ///
-    /// # Panics
-    /// If `p` is empty, longer than [`LANES`], or of another length than `u`.
-    // A plain array filled in place: collected into an `ArrayVec`, the samples were copied
-    // once more on the way out.
+    /// [`Self::sample_by`] from the points `p[i]` of the lanes `i` in `lanes`, with the 2D
+    /// samples `u[i]`: the same samples bit for bit, in lane `i` of the answer. Cone samples
+    /// are worked out eight at a time where the CPU has AVX2, where one at a time each
+    /// waited on its own chain of square roots and divisions. The answer stays in lanes, as
+    /// the shadow rays' tests that follow work on it.
     pub fn sample_packet(
         &self,
         method: LightSampling,
-        p: &[Point3],
-        u: &[Point2],
-    ) -> [Option<LightSample>; LANES] {
-        assert!(
-            (1..=LANES).contains(&p.len()) && p.len() == u.len(),
-            "a packet holds 1 to {LANES} points, each with its sample"
-        );
-        let mut out = [None; LANES];
+        p: &[Point3; LANES],
+        u: &[Point2; LANES],
+        lanes: u32,
+    ) -> LightSamples {
+        let mut out = LightSamples::default();
+        #[cfg_attr(not(target_arch = "x86_64"), allow(unused_mut))]
+        let mut one_by_one = lanes;
         #[cfg(target_arch = "x86_64")]
         if let (LightSampling::Cone, Some(avx)) = (method, Avx2::detect()) {
             let s = avx2::sample(avx, self, p, u);
-            for (l, out) in out.iter_mut().enumerate().take(p.len()) {
-                *out = if s.cone & (1 << l) == 0 {
-                    self.sample(p[l], u[l])
-                } else {
-                    Some(LightSample {
-                        dir: Dir3::new(s.dir[0][l], s.dir[1][l], s.dir[2][l]),
-                        distance: s.distance[l],
-                        weight: self.intensity * s.factor[l],
-                        pdf: s.pdf[l],
-                    })
-                };
+            let cone = s.cone & lanes;
+            out.dir = s.dir;
+            out.distance = s.distance;
+            out.pdf = s.pdf;
+            // `sample`'s `intensity * factor`, channel by channel.
+            for (w, i) in out.weight.iter_mut().zip(self.intensity.to_array()) {
+                for (w, f) in w.iter_mut().zip(s.factor) {
+                    *w = i * f;
+                }
             }
-            return out;
+            out.some = cone;
+            one_by_one &= !cone;
         }
-        for ((out, &p), &u) in out.iter_mut().zip(p).zip(u) {
-            *out = self.sample_by(method, p, u);
+        for l in (0..LANES).filter(|l| one_by_one >> l & 1 != 0) {
+            if let Some(s) = self.sample_by(method, p[l], u[l]) {
+                out.set(l, s);
+            }
         }
         out
     }
@@ -354,15 +389,15 @@ mod tests {
     }
 
     /// A packet's samples are `sample_by`'s bit for bit, lane by lane, on both methods, and
-    /// its lanes past the points hold none.
-    fn packet_agrees(l: &SphereLight, p: &[Point3], u: &[Point2]) {
+    /// the lanes not asked for hold none.
+    fn packet_agrees(l: &SphereLight, p: &[Point3; LANES], u: &[Point2; LANES], lanes: u32) {
         for (method, _) in LightSampling::ALL {
-            let packet = l.sample_packet(method, p, u);
-            for (k, got) in packet.into_iter().enumerate() {
-                let want = (k < p.len())
+            let packet = l.sample_packet(method, p, u, lanes);
+            for k in 0..LANES {
+                let want = (lanes >> k & 1 != 0)
                     .then(|| l.sample_by(method, p[k], u[k]))
                     .flatten();
-                assert_eq!(bits(got), bits(want), "lane {k} of {}", p.len());
+                assert_eq!(bits(packet.get(k)), bits(want), "lane {k} of {lanes:#b}");
             }
         }
     }
@@ -371,7 +406,7 @@ mod tests {
     fn a_packet_samples_as_each_point_alone_at_the_edges() {
         // Quarter and eighth turns (the sine's quadrant seams), the cone's axis and rim,
         // points on the surface, inside, at the centre, and far from a tiny light.
-        let u: Vec<Point2> = [
+        let u = [
             (0.0, 0.0),
             (0.5, 0.125),
             (0.999_999_94, 0.25),
@@ -381,8 +416,7 @@ mod tests {
             (0.3, 0.75),
             (0.9, 0.999_999_94),
         ]
-        .map(|(x, y)| Point2::new(x, y))
-        .to_vec();
+        .map(|(x, y)| Point2::new(x, y));
         for r in [0.0, 1e-4, 0.5, 2.0] {
             let l = light(r);
             let c = l.center;
@@ -396,8 +430,8 @@ mod tests {
                 c + Point3::new(0.0, 0.0, r + 1e-6),
                 Point3::new(3.0, -1.0, 0.25),
             ];
-            for n in [1, 3, 8] {
-                packet_agrees(&l, &p[..n], &u[..n]);
+            for lanes in [0b1, 0b111, 0xff, 0b1010_0110] {
+                packet_agrees(&l, &p, &u, lanes);
             }
         }
     }
@@ -446,9 +480,10 @@ mod tests {
         fn a_packet_samples_as_each_point_alone(
             radius in proptest::sample::select(vec![0.0f32, 1e-3, 0.3, 1.0, 4.0]),
             center in proptest::array::uniform3(-10.0f32..10.0),
-            points in proptest::collection::vec(
+            points in proptest::array::uniform8(
                 (proptest::array::uniform3(-1.0f32..1.0), 0.0f32..50.0,
-                 0.0f32..1.0, 0.0f32..1.0), 1..=LANES),
+                 0.0f32..1.0, 0.0f32..1.0)),
+            lanes in 1u32..=0xff,
         ) {
             let l = SphereLight {
                 center: center.into(),
@@ -456,12 +491,9 @@ mod tests {
                 intensity: Rgb::new(3.0, 0.5, 7.0),
             };
             // Points at distances from inside the light to far away, in any direction.
-            let p: Vec<Point3> = points
-                .iter()
-                .map(|&(d, s, _, _)| l.center + Point3::from(d) * (s * radius.max(0.1)))
-                .collect();
-            let u: Vec<Point2> = points.iter().map(|&(_, _, x, y)| Point2::new(x, y)).collect();
-            packet_agrees(&l, &p, &u);
+            let p = points.map(|(d, s, _, _)| l.center + Point3::from(d) * (s * radius.max(0.1)));
+            let u = points.map(|(_, _, x, y)| Point2::new(x, y));
+            packet_agrees(&l, &p, &u, lanes);
         }
     }
 

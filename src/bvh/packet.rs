@@ -45,7 +45,8 @@ impl Bvh {
         #[cfg(target_arch = "x86_64")]
         if let Some(avx) = Avx2::detect() {
             let mut best = [const { None }; PACKET];
-            avx2::trace::<true>(avx, self, (rays, t_max), Some(&mut best));
+            let all = (1 << rays.len()) - 1;
+            avx2::trace::<true>(avx, self, (rays, t_max, all), Some(&mut best));
             avx2::resolve(avx, rays, &best, attributes, &mut hits);
             return hits;
         }
@@ -63,12 +64,28 @@ impl Bvh {
     /// As [`Bvh::intersect_packet`].
     pub fn occluded_packet(&self, rays: &[Ray], t_max: &[f32]) -> u32 {
         check(rays, t_max);
+        self.occluded_lanes(rays, t_max, (1 << rays.len()) - 1)
+    }
+
+    /// [`Bvh::occluded_packet`] of the rays in the lanes of `lanes` (bit `i`: ray `i`),
+    /// the others skipped and answered clear: for a packet whose rays were worked out in
+    /// lanes, some of which have no ray to trace, with no gaps to close first.
+    ///
+    /// # Panics
+    /// As [`Bvh::intersect_packet`], or if `lanes` names a lane past `rays`.
+    pub fn occluded_lanes(&self, rays: &[Ray], t_max: &[f32], lanes: u32) -> u32 {
+        check(rays, t_max);
+        assert!(lanes >> rays.len() == 0, "every lane traced holds a ray");
+        if lanes == 0 {
+            return 0;
+        }
         #[cfg(target_arch = "x86_64")]
         if let Some(avx) = Avx2::detect() {
-            return avx2::trace::<false>(avx, self, (rays, t_max), None);
+            return avx2::trace::<false>(avx, self, (rays, t_max, lanes), None);
         }
         let each = rays.iter().zip(t_max).enumerate();
-        each.map(|(i, (r, &t))| u32::from(self.occluded(r, t)) << i)
+        each.filter(|&(i, _)| lanes >> i & 1 != 0)
+            .map(|(i, (r, &t))| u32::from(self.occluded(r, t)) << i)
             .sum()
     }
 }
@@ -212,6 +229,14 @@ mod tests {
                     );
                 }
                 assert_eq!(bits >> rays.len(), 0, "lanes without a ray stay clear");
+                // Every other lane, then every third: the lanes skipped stay clear, the
+                // others are answered as alone.
+                for every in [2, 3] {
+                    let some = (0..rays.len()).filter(|i| i % every == 1).map(|i| 1 << i);
+                    let lanes: u32 = some.sum();
+                    let masked = bvh.occluded_lanes(&rays, &ends, lanes);
+                    assert_eq!(masked, bits & lanes, "lanes {lanes:#b}, x{f}");
+                }
             }
         }
         // Most rays hit something, and ties (on shared edges) are rare.
@@ -280,7 +305,8 @@ mod tests {
         for rays in packets(&targets) {
             let inf = vec![f32::INFINITY; rays.len()];
             let mut best = [const { None }; PACKET];
-            avx2::trace::<true>(avx, &bvh, (&rays, &inf), Some(&mut best));
+            let all = (1 << rays.len()) - 1;
+            avx2::trace::<true>(avx, &bvh, (&rays, &inf, all), Some(&mut best));
             let mut hits = [const { None }; PACKET];
             avx2::resolve(avx, &rays, &best, &attributes, &mut hits);
             for (l, (got, best)) in hits.iter().zip(&best).enumerate() {

@@ -34,16 +34,21 @@ pub(super) struct Samples {
     pub cone: u32,
 }
 
-/// Samples toward `light` from each of up to [`LANES`] points `p` with the 2D samples `u`,
+/// Samples toward `light` from each of the [`LANES`] points `p` with the 2D samples `u`,
 /// compiled with AVX2.
-pub(super) fn sample(avx: Avx2, light: &SphereLight, p: &[Point3], u: &[Point2]) -> Samples {
+pub(super) fn sample(
+    avx: Avx2,
+    light: &SphereLight,
+    p: &[Point3; LANES],
+    u: &[Point2; LANES],
+) -> Samples {
     avx.run(Sample { light, p, u })
 }
 
 struct Sample<'a> {
     light: &'a SphereLight,
-    p: &'a [Point3],
-    u: &'a [Point2],
+    p: &'a [Point3; LANES],
+    u: &'a [Point2; LANES],
 }
 
 impl Kernel for Sample<'_> {
@@ -52,8 +57,7 @@ impl Kernel for Sample<'_> {
     #[inline(always)]
     fn run(self, avx: Avx2) -> Samples {
         let Sample { light, p, u } = self;
-        let (p, u) = (avx.vec3s(&padded(p)), avx.vec2s(&padded(u)));
-        let valid = (1u32 << self.p.len()) - 1;
+        let (p, u) = (avx.vec3s(p), avx.vec2s(u));
         let (zero, one, two) = (avx.splat(0.0), avx.splat(1.0), avx.splat(2.0));
         let r = avx.splat(light.radius);
         let c = light.center;
@@ -65,7 +69,7 @@ impl Kernel for Sample<'_> {
         let [tx, ty, tz] = to_center;
         let d2 = tx * tx + ty * ty + tz * tz;
         let d = d2.sqrt();
-        let cone = r.le(d).and(zero.lt(d)).bits() & valid;
+        let cone = r.le(d).and(zero.lt(d)).bits();
         // Cone::subtended_by_sphere, its cosine, and the weight.
         let x = (r * r / d2).min(one);
         let one_minus_cos = x / (one + (one - x).sqrt());

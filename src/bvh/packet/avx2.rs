@@ -18,13 +18,14 @@ pub(super) type Best<'a> = [Option<(RawHit, Nearest<'a>)>; PACKET];
 pub(super) fn trace<'a, const CLOSEST: bool>(
     avx: Avx2,
     bvh: &'a Bvh,
-    (rays, t_max): (&'a [Ray], &'a [f32]),
+    (rays, t_max, valid): (&'a [Ray], &'a [f32], u32),
     best: Option<&mut Best<'a>>,
 ) -> u32 {
     avx.run(Trace::<CLOSEST> {
         bvh,
         rays,
         t_max,
+        valid,
         best,
     })
 }
@@ -212,7 +213,7 @@ struct Rays {
     /// `axis[c][a]`: the shear's axis `k[c]` is `a`.
     axis: [[M8; 3]; 3],
     shear: [F8; 3],
-    /// Lanes that hold a ray.
+    /// Lanes that hold a ray to trace.
     valid: u32,
 }
 
@@ -225,9 +226,9 @@ impl Rays {
     ///
     /// [`BoxQuery::new`]: crate::bvh::BoxQuery
     #[inline(always)]
-    fn new(avx: Avx2, rays: &[Ray]) -> Self {
-        // Lanes without a ray repeat the first, masked off by `valid`.
-        let valid = (1u32 << rays.len()) - 1;
+    fn new(avx: Avx2, rays: &[Ray], valid: u32) -> Self {
+        // Lanes without a ray repeat the first; they and the lanes of `rays` not traced are
+        // masked off by `valid`.
         let rays: [Ray; PACKET] = padded(rays);
         let origin = avx.vec3s(&lanes8(|l| rays[l].origin));
         let d = avx.vec3s(&lanes8(|l| rays[l].dir));
@@ -517,6 +518,8 @@ struct Trace<'a, 'b, const CLOSEST: bool> {
     bvh: &'a Bvh,
     rays: &'a [Ray],
     t_max: &'a [f32],
+    /// The lanes traced: those of `rays` with a query; the others ride along, masked off.
+    valid: u32,
     best: Option<&'b mut Best<'a>>,
 }
 
@@ -525,9 +528,14 @@ impl<'a, const CLOSEST: bool> Kernel for Trace<'a, '_, CLOSEST> {
 
     #[inline(always)]
     fn run(self, avx: Avx2) -> u32 {
-        // Lane by lane: a copy of the slice was a call to `memcpy` per packet.
-        let t_max = lanes8(|l| self.t_max.get(l).copied().unwrap_or(f32::NEG_INFINITY));
-        let rays = Rays::new(avx, self.rays);
+        // Lane by lane: a copy of the slice was a call to `memcpy` per packet. Lanes not
+        // traced have an empty range.
+        let valid = self.valid;
+        let t_max = lanes8(|l| match self.t_max.get(l) {
+            Some(&t) if valid >> l & 1 != 0 => t,
+            _ => f32::NEG_INFINITY,
+        });
+        let rays = Rays::new(avx, self.rays, valid);
         let mut walk = Walk {
             rays: &rays,
             t_max,
