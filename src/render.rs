@@ -410,15 +410,15 @@ fn render_row(
     for (chunk, outs) in row.chunks_mut(PACKET).enumerate() {
         let mut traced: ArrayVec<usize, PACKET> = ArrayVec::new();
         let mut samplers: ArrayVec<PixelSampler, PACKET> = ArrayVec::new();
+        let run = sampler.run(y as u64 * w as u64 + (chunk * PACKET) as u64, pass);
         for (i, out) in outs.iter_mut().enumerate() {
             let x = chunk * PACKET + i;
-            let pixel = y as u64 * w as u64 + x as u64;
-            if rates.is_some_and(|r| r[x] < 1.0 && sampler.roulette(pixel, pass) >= r[x]) {
+            if rates.is_some_and(|r| r[x] < 1.0 && run.roulette(i) >= r[x]) {
                 *out = adaptive::SKIPPED;
                 continue;
             }
             traced.push(i);
-            samplers.push(sampler.pixel(pixel, pass));
+            samplers.push(run.pixel(i));
         }
         if traced.is_empty() {
             continue;

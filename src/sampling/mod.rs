@@ -27,17 +27,18 @@ pub mod warp;
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
+#[cfg(target_arch = "x86_64")]
+mod avx512;
 mod packet;
+mod run;
 
 pub use packet::SamplerPacket;
+pub use run::PixelRun;
 
 use crate::math::Point2;
 use poisson::Pattern;
 use rng::{hash_dim, hash_with, unit_f32, unit_pair, Divisor, Permutation};
 use std::sync::Arc;
-
-/// The dimension the adaptive choice hashes: far past any the integrator numbers.
-const ROULETTE_DIM: u64 = u64::MAX;
 
 /// The largest `f32` below 1.
 const ONE_MINUS_ULP: f32 = 1.0 - f32::EPSILON / 2.0;
@@ -399,30 +400,40 @@ impl SamplerSetup {
         self
     }
 
-    /// A uniform number in `[0, 1)` for adaptive sampling's choice of whether pass `pass`
-    /// renders pixel `pixel` ([`crate::adaptive`]): drawn apart from every numbered
-    /// dimension, so the passes a pixel renders are no particular strata of its pattern,
-    /// and without making the pixel's sampler, which a skipped pixel does not need.
-    pub fn roulette(&self, pixel: u64, pass: u32) -> f32 {
-        let (share, index) = self.share_of(pass);
-        unit_f32(hash_dim(share.keys(pixel, index)[1], ROULETTE_DIM))
-    }
-
     /// The sampler of one pixel (row-major index) in one pass.
     pub fn pixel(&self, pixel: u64, pass: u32) -> PixelSampler<'_> {
         let (share, index) = self.share_of(pass);
         let [pixel_key, sample_key] = share.keys(pixel, index);
-        // Which set of passes this one belongs to, and its place in it, once per pixel
-        // rather than per dimension.
-        let set = share.set.quotient(index);
-        // The key of the set's permutations (and Poisson shifts), once per pixel and pass
-        // rather than per dimension; jittered and Poisson sets keyed apart. A murmur hash,
-        // unrelated to the pass's key: with [`hash_dim`] of the same pixel key, set 0 would
-        // share the pass's hashes, and of a key with flipped bits, correlate with them.
+        let set_key = hash_with(pixel_key, self.set_tag(share, index));
+        self.sampler(share, index, pixel, [pixel_key, sample_key, set_key])
+    }
+
+    /// What the key of the set of passes that pass `index` of `share` belongs to hashes
+    /// into the pixel's key: the set, and whether it is jittered or Poisson, which are keyed
+    /// apart. A murmur hash (see [`Self::pixel`]), unrelated to the pass's key: with
+    /// [`hash_dim`] of the same pixel key, set 0 would share the pass's hashes, and of a key
+    /// with flipped bits, correlate with them.
+    fn set_tag(&self, share: &Share, index: u32) -> u64 {
+        // Which set of passes this one belongs to, once per pixel rather than per
+        // dimension; the set's permutations (and Poisson shifts) are keyed by it.
+        let set = share.set.quotient(index) as u64;
         let tag = match self.kind {
             SamplerKind::Poisson => 1 << 62,
             _ => 1 << 63,
         };
+        (set << 32) | tag
+    }
+
+    /// The sampler of `pixel` in pass `index` of `share`, with its keys: its own, its
+    /// pass's and its set's.
+    #[inline(always)]
+    fn sampler<'a>(
+        &'a self,
+        share: &'a Share,
+        index: u32,
+        pixel: u64,
+        [pixel_key, sample_key, set_key]: [u64; 3],
+    ) -> PixelSampler<'a> {
         PixelSampler {
             kind: self.kind,
             isolate: self.isolate,
@@ -433,8 +444,9 @@ impl SamplerSetup {
             share,
             pixel_key,
             sample_key,
-            set_key: hash_with(pixel_key, ((set as u64) << 32) | tag),
+            set_key,
             index,
+            // The pass's place in its set, once per pixel rather than per dimension.
             in_set: share.set.remainder(index),
         }
     }

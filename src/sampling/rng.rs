@@ -1,18 +1,24 @@
 //! Counter-based random numbers: every value is a hash of (seed, pixel, pass, dimension), so
 //! a sample never depends on which thread computed it or in what order.
 
+/// The two multipliers of [`mix64`].
+pub const MURMUR: [u64; 2] = [0xff51_afd7_ed55_8ccd, 0xc4ce_b9fe_1a85_ec53];
+
+/// What [`hash_with`] adds to its value before mixing it: the golden ratio's bits.
+pub const GOLDEN: u64 = 0x9e37_79b9_7f4a_7c15;
+
 /// The 64-bit finaliser of MurmurHash3: a bijective mix with full avalanche.
 pub const fn mix64(mut x: u64) -> u64 {
     x ^= x >> 33;
-    x = x.wrapping_mul(0xff51_afd7_ed55_8ccd);
+    x = x.wrapping_mul(MURMUR[0]);
     x ^= x >> 33;
-    x = x.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
+    x = x.wrapping_mul(MURMUR[1]);
     x ^ (x >> 33)
 }
 
 /// Hashes `value` into the running key `key`; distinct call chains give unrelated outputs.
 pub fn hash_with(key: u64, value: u64) -> u64 {
-    mix64(key ^ mix64(value.wrapping_add(0x9e37_79b9_7f4a_7c15)))
+    mix64(key ^ mix64(value.wrapping_add(GOLDEN)))
 }
 
 /// The hash of `index` under `key`: term `index + 1` of a Weyl sequence started at `key`,
