@@ -501,6 +501,9 @@ impl Integrator<'_> {
 
     /// The radiance a surface sends back along `ray`: from its direct light `(e, g)` (see
     /// [`Self::direct`]), the ambient term, and its reflection and transmission rays.
+    // Inlined into its two callers: called, the direct light was handed over through memory
+    // and read back at once, and that load alone was 2% of a diffuse scene's profile.
+    #[inline(always)]
     fn shade_surface(
         &self,
         ray: &Ray,
