@@ -19,8 +19,13 @@
 //! halves that are not independent, and makes no estimate.
 
 use crate::color::Rgb;
+#[cfg(target_arch = "x86_64")]
+use crate::simd::Avx2;
 use glam::DVec3;
 use rayon::prelude::*;
+
+#[cfg(target_arch = "x86_64")]
+mod avx2;
 
 /// A fixed-point RGB sum: each channel in units of [`Fixed::QUANTUM`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -36,22 +41,23 @@ impl Fixed {
     /// A sample, rounded to the nearest unit, ties away from zero (clamped to
     /// [`Self::MAX_SAMPLE`]; NaN to 0).
     pub fn of(c: Rgb) -> Self {
+        Self([Self::unit(c.x), Self::unit(c.y), Self::unit(c.z)])
+    }
+
+    /// One channel of [`Fixed::of`].
+    fn unit(v: f32) -> i128 {
         const EXACT_HALVES: f64 = (1u64 << 52) as f64;
-        let unit = |v: f32| {
-            let units = (v as f64).clamp(-Self::MAX_SAMPLE, Self::MAX_SAMPLE) / Self::QUANTUM;
-            // `f64::round` is a libm call on baseline x86-64 (a few percent of a cheap
-            // pass); adding a half and truncating (one instruction, through i64) rounds the
-            // same way wherever adding the half is exact, which it is below 2^52 units (an
-            // `f32`'s 24 bits and the half then span at most an `f64`'s 53). Above, the
-            // units are whole already (and past i64 for the largest, hence i128). `as`
-            // maps NaN to 0.
-            if units.abs() < EXACT_HALVES {
-                (units + 0.5f64.copysign(units)) as i64 as i128
-            } else {
-                units as i128
-            }
-        };
-        Self([unit(c.x), unit(c.y), unit(c.z)])
+        let units = (v as f64).clamp(-Self::MAX_SAMPLE, Self::MAX_SAMPLE) / Self::QUANTUM;
+        // `f64::round` is a libm call on baseline x86-64 (a few percent of a cheap pass);
+        // adding a half and truncating (one instruction, through i64) rounds the same way
+        // wherever adding the half is exact, which it is below 2^52 units (an `f32`'s 24
+        // bits and the half then span at most an `f64`'s 53). Above, the units are whole
+        // already (and past i64 for the largest, hence i128). `as` maps NaN to 0.
+        if units.abs() < EXACT_HALVES {
+            (units + 0.5f64.copysign(units)) as i64 as i128
+        } else {
+            units as i128
+        }
     }
 
     fn add(&mut self, other: Fixed) {
@@ -243,9 +249,10 @@ impl Film {
             .zip(samples.par_chunks(CHUNK))
             .zip(other_luminance.par_chunks(CHUNK))
             .map(|(((sums, luminance), samples), other)| {
+                let samples = FixedSamples::new(samples);
                 let each = sums.iter_mut().zip(luminance).zip(samples).zip(other);
                 kernel.chunk(each.map(|(((sum, luminance), sample), other)| {
-                    sum.add(Fixed::of(*sample));
+                    sum.add(sample);
                     *luminance = sum.luminance();
                     match half {
                         0 => (*luminance, *other),
@@ -357,8 +364,71 @@ fn pick<T>(pair: &mut [T; 2], half: usize) -> [&mut T; 2] {
 
 /// Adds each of a pass's samples to its pixel's sum.
 fn add_samples(sums: &mut [Fixed], samples: &[Rgb]) {
-    for (sum, s) in sums.iter_mut().zip(samples) {
-        sum.add(Fixed::of(*s));
+    for (sum, s) in sums.iter_mut().zip(FixedSamples::new(samples)) {
+        sum.add(s);
+    }
+}
+
+/// Pixels whose units [`FixedSamples`] works out at a time.
+#[cfg(target_arch = "x86_64")]
+const RUN: usize = 64;
+
+/// A pass's samples, each as [`Fixed::of`] gives it: worked out a run of pixels at a time
+/// by the AVX2 kernel where the CPU has it (`film/avx2.rs`), where one channel at a time
+/// each was a chain of conversions and a branch.
+struct FixedSamples<'a> {
+    samples: &'a [Rgb],
+    /// The next sample's index.
+    at: usize,
+    /// The units of the run of samples from `at` rounded down to [`RUN`], where the kernel
+    /// runs: each channel's, or [`avx2::SLOW`] where it is [`Fixed::unit`]'s to do.
+    #[cfg(target_arch = "x86_64")]
+    units: Option<(Avx2, [i64; 3 * RUN])>,
+}
+
+impl<'a> FixedSamples<'a> {
+    fn new(samples: &'a [Rgb]) -> Self {
+        Self {
+            samples,
+            at: 0,
+            #[cfg(target_arch = "x86_64")]
+            units: Avx2::detect().map(|avx| (avx, [0; 3 * RUN])),
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl FixedSamples<'_> {
+    /// The units of the run of `samples` from `first`, into `units`.
+    #[inline(never)]
+    fn refill(samples: &[Rgb], first: usize, avx: Avx2, units: &mut [i64; 3 * RUN]) {
+        let run = &samples[first..];
+        let run: &[f32] = bytemuck::cast_slice(&run[..run.len().min(RUN)]);
+        avx2::units(avx, run, &mut units[..run.len()]);
+    }
+}
+
+impl Iterator for FixedSamples<'_> {
+    type Item = Fixed;
+
+    // Inlined into the sweeps: called, it was most of the time the kernel saved.
+    #[inline(always)]
+    fn next(&mut self) -> Option<Fixed> {
+        let sample = *self.samples.get(self.at)?;
+        self.at += 1;
+        #[cfg(target_arch = "x86_64")]
+        if let Some((avx, units)) = &mut self.units {
+            let i = (self.at - 1) % RUN;
+            if i == 0 {
+                Self::refill(self.samples, self.at - 1, *avx, units);
+            }
+            let unit = |c: usize| match units[3 * i + c] {
+                avx2::SLOW => Fixed::unit(sample[c]),
+                u => u as i128,
+            };
+            return Some(Fixed([unit(0), unit(1), unit(2)]));
+        }
+        Some(Fixed::of(sample))
     }
 }
 

@@ -55,7 +55,7 @@ fn with_avx2<K: Kernel>(avx2: Avx2, kernel: K) -> K::Output {
 }
 
 #[cfg(target_arch = "x86_64")]
-pub use lanes::{F8, I8, L4, M8};
+pub use lanes::{D4, F8, I8, L4, M8};
 
 /// Proof that this CPU runs AVX-512F and AVX-512DQ: made only by [`Avx512::detect`], so
 /// every [`L8`] (which needs one to be made) may use those instructions. AVX-512DQ's
@@ -532,9 +532,87 @@ mod lanes {
         }
     }
 
+    /// Four `f64` lanes in an AVX register, made only from [`F8`] lanes or with an
+    /// [`Avx2`] proof. IEEE double precision operations lane by lane, as the scalar code's.
+    #[derive(Clone, Copy, Debug)]
+    pub struct D4(__m256d);
+
+    impl Avx2 {
+        /// Four copies of `x`.
+        #[inline(always)]
+        pub fn splat_f64(self, x: f64) -> D4 {
+            // SAFETY: AVX, which `self` proves was detected.
+            D4(unsafe { _mm256_set1_pd(x) })
+        }
+    }
+
+    impl F8 {
+        /// The lanes widened to `f64`, as `x as f64`: lanes 0 to 3, then 4 to 7.
+        #[inline(always)]
+        pub fn to_f64s(self) -> [D4; 2] {
+            avx!([
+                D4(_mm256_cvtps_pd(_mm256_castps256_ps128(self.0))),
+                D4(_mm256_cvtps_pd(_mm256_extractf128_ps::<1>(self.0))),
+            ])
+        }
+    }
+
+    impl D4 {
+        /// The magnitude, as `f64::abs`: the sign bit cleared.
+        #[inline(always)]
+        pub fn abs(self) -> Self {
+            Self(avx!(_mm256_andnot_pd(_mm256_set1_pd(-0.0), self.0)))
+        }
+
+        /// `self`'s magnitude with `sign`'s sign bit, as `f64::copysign`.
+        #[inline(always)]
+        pub fn copysign(self, sign: Self) -> Self {
+            avx!({
+                let bit = _mm256_set1_pd(-0.0);
+                Self(_mm256_or_pd(
+                    _mm256_andnot_pd(bit, self.0),
+                    _mm256_and_pd(bit, sign.0),
+                ))
+            })
+        }
+
+        /// Each lane rounded toward zero, as `f64::trunc`.
+        #[inline(always)]
+        pub fn trunc(self) -> Self {
+            Self(avx!(_mm256_round_pd::<
+                { _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC },
+            >(self.0)))
+        }
+
+        /// Each lane's bits, as `f64::to_bits`.
+        #[inline(always)]
+        pub fn to_bits(self) -> L4 {
+            L4(avx!(_mm256_castpd_si256(self.0)))
+        }
+
+        /// Where `self < o` (false where either is NaN), as a mask for [`D4::select`].
+        #[inline(always)]
+        pub fn lt(self, o: Self) -> Self {
+            Self(avx!(_mm256_cmp_pd::<_CMP_LT_OQ>(self.0, o.0)))
+        }
+
+        /// `a` where mask `m` (from [`D4::lt`]) is set, `b` elsewhere.
+        #[inline(always)]
+        pub fn select(m: Self, a: L4, b: L4) -> L4 {
+            avx!(L4(_mm256_castpd_si256(_mm256_blendv_pd(
+                _mm256_castsi256_pd(b.0),
+                _mm256_castsi256_pd(a.0),
+                m.0
+            ))))
+        }
+    }
+
+    operators!(D4: Add add _mm256_add_pd, Mul mul _mm256_mul_pd);
+
     // Wrapping arithmetic and bitwise operations lane by lane.
     operators!(
         L4: Add add _mm256_add_epi64,
+        Sub sub _mm256_sub_epi64,
         BitXor bitxor _mm256_xor_si256,
         BitAnd bitand _mm256_and_si256,
         BitOr bitor _mm256_or_si256
@@ -578,6 +656,68 @@ mod lanes {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn f64_lanes_compute_what_scalar_code_computes() {
+        let Some(avx) = Avx2::detect() else {
+            return;
+        };
+        let v = [
+            -2.5f32,
+            -0.0,
+            0.5,
+            1.5,
+            f32::NAN,
+            f32::INFINITY,
+            -1e-45,
+            123_456.79,
+        ];
+        let [low, high] = avx.f8(v).to_f64s();
+        let bits = |d: D4| d.to_bits().to_array().map(f64::from_bits);
+        let widened: Vec<f64> = v.iter().map(|&x| x as f64).collect();
+        assert_eq!(
+            [bits(low), bits(high)].concat().map_bits(),
+            widened.map_bits()
+        );
+        for (d, w) in [(low, &widened[..4]), (high, &widened[4..])] {
+            let each = |f: fn(f64) -> f64| w.iter().map(|&x| f(x)).collect::<Vec<_>>();
+            assert_eq!(bits(d.abs()).to_vec().map_bits(), each(f64::abs).map_bits());
+            assert_eq!(
+                bits(d.trunc()).to_vec().map_bits(),
+                each(f64::trunc).map_bits()
+            );
+            let signed = each(|x| 3.0f64.copysign(x));
+            let three = avx.splat_f64(3.0);
+            assert_eq!(
+                bits(three.copysign(d)).to_vec().map_bits(),
+                signed.map_bits()
+            );
+            let sums = each(|x| x + x * 2.0);
+            assert_eq!(
+                bits(d + d * avx.splat_f64(2.0)).to_vec().map_bits(),
+                sums.map_bits()
+            );
+            let one = avx.splat_f64(1.0);
+            let (a, b) = (avx.splat_u64(7), avx.splat_u64(9));
+            let picked = D4::select(d.lt(one), a, b).to_array();
+            let want: Vec<u64> = w.iter().map(|&x| if x < 1.0 { 7 } else { 9 }).collect();
+            assert_eq!(picked.to_vec(), want);
+            assert_eq!((b - a).to_array(), [2; 4]);
+            assert_eq!((a - b).to_array(), [u64::MAX - 1; 4]);
+        }
+    }
+
+    /// The bits of each value, so that NaNs compare.
+    trait MapBits {
+        fn map_bits(&self) -> Vec<u64>;
+    }
+
+    impl MapBits for [f64] {
+        fn map_bits(&self) -> Vec<u64> {
+            self.iter().map(|x| x.to_bits()).collect()
+        }
+    }
 
     #[cfg(target_arch = "x86_64")]
     #[test]
