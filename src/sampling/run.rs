@@ -67,7 +67,7 @@ impl<'a> PixelRun<'a> {
     /// The sampler of pixel `first + i`.
     pub fn pixel(&self, i: usize) -> PixelSampler<'a> {
         let keys = [self.keys[0][i], self.keys[1][i], self.keys[2][i]];
-        let pixel = self.first + i as u64;
+        let pixel = self.first.wrapping_add(i as u64);
         self.setup.sampler(self.share, self.index, pixel, keys)
     }
 
