@@ -33,6 +33,7 @@ use crate::material::{dielectric, mirror, Material};
 use crate::math::{Dir3, Frame, Point2, Point3, Ray};
 use crate::sampling::{Effect, PixelSampler, SamplerPacket};
 use crate::scene::Scene;
+use crate::simd::set_lanes;
 use std::f32::consts::FRAC_1_PI;
 use std::ops::AddAssign;
 
@@ -315,7 +316,7 @@ impl<'s, 'a> LitLanes<'s, 'a> {
             self.origins = avx2::above(avx, &self.points, &self.normal);
             return;
         }
-        for l in bits(self.lit) {
+        for l in set_lanes(self.lit) {
             let origin = self.surfaces[l]
                 .expect("a lit lane holds its surface")
                 .hit
@@ -363,20 +364,11 @@ impl LaneSums {
         if let Some(avx) = Avx2::detect() {
             return avx2::accumulate(avx, self, other, lanes);
         }
-        for l in bits(lanes) {
+        for l in set_lanes(lanes) {
             self.e.set(l, self.e.lane(l) + other.e.lane(l));
             self.g.set(l, self.g.lane(l) + other.g.lane(l));
         }
     }
-}
-
-/// The lanes of a mask, lowest first.
-fn bits(mut mask: u32) -> impl Iterator<Item = usize> {
-    std::iter::from_fn(move || {
-        let l = (mask != 0).then(|| mask.trailing_zeros() as usize)?;
-        mask &= mask - 1;
-        Some(l)
-    })
 }
 
 /// What the integrator reads: the scene's shading data and the hierarchy.
@@ -800,13 +792,13 @@ impl Integrator<'_> {
             add.e = e;
             traced = through & lanes.plain & s.some;
             one_by_one &= !lanes.plain;
-            for l in bits(traced) {
+            for l in set_lanes(traced) {
                 let dir = Dir3::new(s.dir[0][l], s.dir[1][l], s.dir[2][l]);
                 rays[l] = Ray::at_time(lanes.origin(l), dir, lanes.time[l]);
                 ends[l] = s.distance[l];
             }
         }
-        for l in bits(one_by_one) {
+        for l in set_lanes(one_by_one) {
             let surface = lanes.surfaces[l].expect("a lit lane holds its surface");
             let sample = s.get(l).expect("the lane holds a sample");
             if let Some(r) = self.shadow_ray(surface, lanes.origin(l), sample) {

@@ -195,6 +195,16 @@ pub fn normalize3(avx: Avx2, v: [F8; 3]) -> [F8; 3] {
     [v[0] * inv, v[1] * inv, v[2] * inv]
 }
 
+/// The lanes whose bits are set in `mask`, lowest first.
+#[inline]
+pub fn set_lanes(mut mask: u32) -> impl Iterator<Item = usize> {
+    std::iter::from_fn(move || {
+        let l = (mask != 0).then(|| mask.trailing_zeros() as usize)?;
+        mask &= mask - 1;
+        Some(l)
+    })
+}
+
 /// Lanes in an AVX register of `f32`: [`F8`]'s, and so a packet's.
 pub const LANES: usize = 8;
 

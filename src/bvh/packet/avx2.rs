@@ -6,7 +6,7 @@ use super::PACKET;
 use crate::bvh::{Bvh, Child, Leaf, Nearest, Wide, LEAF, PAIR, STACK, WIDEN};
 use crate::geometry::{Hit, RawHit, RayQuery, Shear, TexCoords, TriangleAttributes};
 use crate::math::{Dir3, Interval, Point2, Point3, Ray};
-use crate::simd::{dot3, lanes8, normalize3, padded, Avx2, Kernel, F8, M8};
+use crate::simd::{dot3, lanes8, normalize3, padded, set_lanes, Avx2, Kernel, F8, M8};
 use arrayvec::ArrayVec;
 
 /// Each lane's nearest hit, where it has one.
@@ -360,15 +360,6 @@ fn finite(avx: Avx2, v: F8) -> F8 {
     v.max(avx.splat(-f32::MAX)).min(avx.splat(f32::MAX))
 }
 
-/// The lanes set in `mask`, lowest first.
-fn lanes(mut mask: u32) -> impl Iterator<Item = usize> {
-    std::iter::from_fn(move || {
-        let l = (mask != 0).then(|| mask.trailing_zeros() as usize)?;
-        mask &= mask - 1;
-        Some(l)
-    })
-}
-
 /// A packet's traversal state: each lane's range end (narrowed by hits) and the lanes
 /// still wanting answers.
 struct Walk<'a, 'r> {
@@ -474,7 +465,7 @@ impl Bvh {
                         } else {
                             [[0.0; PACKET]; 5]
                         };
-                        for l in lanes(hit) {
+                        for l in set_lanes(hit) {
                             let inv = 1.0 / det[l];
                             let raw = RawHit {
                                 t: t[l],
@@ -482,7 +473,7 @@ impl Bvh {
                             };
                             walk.record::<CLOSEST>(l, raw, Nearest::Packed(p, j));
                         }
-                        for l in lanes(exact) {
+                        for l in set_lanes(exact) {
                             let range = Interval::new(0.0, walk.t_max[l]);
                             let shear = Shear::new(&walk.rays.rays[l]);
                             if let Some((t, bary)) = p.tris.lane(j).intersect(&shear, range) {
@@ -557,7 +548,7 @@ impl<'a> Walk<'a, '_> {
         items: &'a [T],
         test: impl Fn(&'a T, &Ray, Interval) -> Option<(RawHit, Nearest<'a>)>,
     ) {
-        for l in lanes(live) {
+        for l in set_lanes(live) {
             for item in items {
                 if self.done >> l & 1 != 0 {
                     break;
