@@ -1,12 +1,14 @@
 //! Packets of up to eight rays traced through the hierarchy together: each node's boxes and
-//! each leaf's triangles are loaded once for the packet and tested against all its rays at
-//! once, lane by lane in eight-wide registers where the CPU has AVX2 (`packet/avx2.rs`).
+//! each leaf's triangles and spheres are loaded once for the packet and tested against all
+//! its rays at once, lane by lane in eight-wide registers where the CPU has AVX2
+//! (`packet/avx2.rs`).
 //!
 //! Single-ray traversal is bound by the latency of one node load after another; a packet
 //! of coherent rays (camera rays of neighbouring pixels) shares those loads. Each ray keeps
 //! its own range, so the answers are the single-ray ones: the same nearest distance bit
-//! for bit (the box and triangle arithmetic is the single-ray box test's and
-//! [`Triangle::intersect`](crate::geometry::Triangle::intersect)'s, lane for lane), and
+//! for bit (the box, triangle and sphere arithmetic is the single-ray box test's,
+//! [`Triangle::intersect`](crate::geometry::Triangle::intersect)'s and
+//! [`Sphere::intersect`](crate::geometry::Sphere::intersect)'s, lane for lane), and
 //! the same primitive unless two are hit at exactly that distance.
 //! A packet enters a node when any of its live rays does; a ray rides along where it
 //! missed, masked off.

@@ -94,6 +94,12 @@ impl Sphere4 {
         }
     }
 
+    /// The lanes that hold a sphere (bit `i`: lane `i`), not padding.
+    #[inline]
+    pub fn held(&self) -> u32 {
+        self.radius.cmpgt(Vec4::ZERO).bitmask()
+    }
+
     /// The nearest hit in `range`: its lane and ray parameter. Ties go to the lowest lane,
     /// as when the four are tested one by one with a narrowing range.
     #[inline]
@@ -246,6 +252,9 @@ mod tests {
         let packet = Sphere4::new(&[s]);
         assert_eq!(packet.lane(0), s);
         assert_eq!(packet.lane(3).radius, 0.0);
+        // Only lane 0 holds a sphere; three spheres fill lanes 0 to 2.
+        assert_eq!(packet.held(), 0b1);
+        assert_eq!(Sphere4::new(&[s; 3]).held(), 0b111);
         // Straight through the centre, which the padding lanes share: only lane 0 is hit.
         let ray = Ray::new(Point3::new(0.0, 0.0, 5.0), -Dir3::Z);
         assert_eq!(packet.intersect(&ray, ALL), Some((0, 4.0)));

@@ -3,8 +3,8 @@
 //! nearest hits into hit records.
 
 use super::PACKET;
-use crate::bvh::{Bvh, Child, Leaf, Nearest, Wide, LEAF, PAIR, STACK, WIDEN};
-use crate::geometry::{Hit, RawHit, RayQuery, Shear, TexCoords, TriangleAttributes};
+use crate::bvh::{Bvh, Child, Leaf, Nearest, SpherePacket, Wide, LEAF, PAIR, STACK, WIDEN};
+use crate::geometry::{Hit, RawHit, RayQuery, Shear, Sphere, TexCoords, TriangleAttributes};
 use crate::math::{Dir3, Interval, Point2, Point3, Ray};
 use crate::simd::{dot3, lanes8, normalize3, padded, set_lanes, Avx2, Kernel, F8, M8};
 use arrayvec::ArrayVec;
@@ -206,6 +206,7 @@ struct Rays {
     /// queries were a 0.6 KiB copy, and a sphere needs no shear.
     rays: [Ray; PACKET],
     origin: [F8; 3],
+    dir: [F8; 3],
     inv: [F8; 3],
     inv_far: [F8; 3],
     /// Per axis: the direction is not negative, so the box's min plane is the near one.
@@ -265,6 +266,7 @@ impl Rays {
         }
         Self {
             origin,
+            dir: d,
             inv,
             inv_far,
             positive,
@@ -345,6 +347,41 @@ impl Rays {
             .and_not(negative.and(positive).or(det.eq(zero)));
         let exact = u.eq(zero).or(v.eq(zero)).or(w.eq(zero)).bits() & live;
         ([u, v, w, det, t], inside.bits() & live & !exact, exact)
+    }
+
+    /// A sphere against every ray: [`Sphere4`]'s arithmetic (which is
+    /// [`Sphere::intersect`]'s) with the rays in lanes in place of the spheres, so each
+    /// lane's answer is its ray's alone, bit for bit. Returns the ray parameters and the
+    /// lanes of `live` that hit in `(0, t_max)`.
+    ///
+    /// [`Sphere4`]: crate::geometry::Sphere4
+    #[inline(always)]
+    fn sphere(&self, s: Sphere, t_max: F8, live: u32) -> (F8, u32) {
+        let avx = self.avx;
+        let [dx, dy, dz] = self.dir;
+        let f = [
+            self.origin[0] - avx.splat(s.center.x),
+            self.origin[1] - avx.splat(s.center.y),
+            self.origin[2] - avx.splat(s.center.z),
+        ];
+        let b = -(f[0] * dx + f[1] * dy + f[2] * dz);
+        let closest = [f[0] + b * dx, f[1] + b * dy, f[2] + b * dz];
+        let r2 = avx.splat(s.radius * s.radius);
+        let disc =
+            r2 - (closest[0] * closest[0] + closest[1] * closest[1] + closest[2] * closest[2]);
+        let c = (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]) - r2;
+        // NaN where the discriminant is negative: those lanes are masked off below.
+        let q = b + disc.sqrt().copysign(b);
+        let (t0, t1) = (c / q, q);
+        let ordered = t0.le(t1);
+        let near = F8::select(ordered, t0, t1);
+        let far = F8::select(ordered, t1, t0);
+        let zero = avx.splat(0.0);
+        let near_in = zero.lt(near).and(near.lt(t_max));
+        let far_in = zero.lt(far).and(far.lt(t_max));
+        let t = F8::select(near_in, near, far);
+        let hit = zero.lt(disc).and(near_in.or(far_in));
+        (t, hit.bits() & live)
     }
 }
 
@@ -487,13 +524,10 @@ impl Bvh {
                     }
                 }
             }
-            // Four spheres, or one moving shape, against one ray at a time: camera rays
-            // meet few of them.
             Leaf::Spheres(range) => {
-                walk.lane_by_lane::<CLOSEST, _>(live, &self.spheres[range], |p, ray, range| {
-                    let (lane, t) = p.spheres.intersect(ray, range)?;
-                    Some((RawHit { t, bary: [0.0; 3] }, Nearest::Sphere(p, lane)))
-                })
+                for p in &self.spheres[range] {
+                    walk.spheres::<CLOSEST>(p, live);
+                }
             }
             Leaf::Prims(range) => {
                 walk.lane_by_lane::<CLOSEST, _>(live, &self.prims[range], |p, ray, range| {
@@ -557,6 +591,43 @@ impl<'a> Walk<'a, '_> {
                 if let Some((raw, nearest)) = test(item, &self.rays.rays[l], range) {
                     self.record::<CLOSEST>(l, raw, nearest);
                 }
+            }
+        }
+    }
+
+    /// Tests the `live` lanes against a packet's spheres: each sphere against every lane
+    /// at once where the lanes are at least as many as the spheres, else each lane against
+    /// the four at once. Either way a lane keeps the nearest hit, the lowest sphere of
+    /// equals: a sphere tested after a hit at the same distance is outside the narrowed
+    /// range.
+    #[inline(always)]
+    fn spheres<const CLOSEST: bool>(&mut self, p: &'a SpherePacket, live: u32) {
+        let held = p.spheres.held();
+        if live.count_ones() < held.count_ones() {
+            self.lane_by_lane::<CLOSEST, _>(live, std::slice::from_ref(p), |p, ray, range| {
+                let (lane, t) = p.spheres.intersect(ray, range)?;
+                Some((RawHit { t, bary: [0.0; 3] }, Nearest::Sphere(p, lane)))
+            });
+            return;
+        }
+        for j in set_lanes(held) {
+            let live = live & !self.done;
+            if live == 0 {
+                return;
+            }
+            let t_max = self.rays.avx.f8(self.t_max);
+            let (t, hit) = self.rays.sphere(p.spheres.lane(j), t_max, live);
+            let t = if hit != 0 {
+                t.to_array()
+            } else {
+                [0.0; PACKET]
+            };
+            for l in set_lanes(hit) {
+                let raw = RawHit {
+                    t: t[l],
+                    bary: [0.0; 3],
+                };
+                self.record::<CLOSEST>(l, raw, Nearest::Sphere(p, j));
             }
         }
     }
