@@ -8,7 +8,7 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use penumbra::bvh::{Bvh, PACKET};
 use penumbra::camera::Camera;
 use penumbra::geometry::{Primitive, Shape, Sphere, Triangle};
-use penumbra::math::{Dir3, Point2, Point3, Ray};
+use penumbra::math::{Dir3, Point2, Point3, Ray, RayLanes};
 use penumbra::render::RenderSession;
 use penumbra::sampling::rng::{hash_with, unit_pair};
 use penumbra::sampling::warp::Cone;
@@ -128,13 +128,15 @@ fn bench_bvh(c: &mut Criterion) {
     });
     // The same rays eight at a time, as the renderer traces camera rays (the AVX2 packet
     // kernel where the CPU has it, single rays elsewhere).
+    // Made in lanes, as the renderer makes them.
     let far = [f32::INFINITY; PACKET];
+    let camera_lanes: Vec<RayLanes> = camera.chunks(PACKET).map(RayLanes::of).collect();
     g.bench_function("camera_closest_hit_packets", |b| {
         b.iter(|| {
-            camera
-                .chunks(PACKET)
+            camera_lanes
+                .iter()
                 .map(|r| {
-                    let hits = bvh.intersect_packet(r, &far[..r.len()], &[]);
+                    let hits = bvh.intersect_packet(r, &far[..r.count()], &[]);
                     hits.iter().filter(|h| h.is_some()).count()
                 })
                 .sum::<usize>()
@@ -156,9 +158,10 @@ fn bench_bvh(c: &mut Criterion) {
         b.iter(|| shadow.iter().filter(|(r, t)| bvh.occluded(r, *t)).count())
     });
     let (shadow_rays, shadow_ends): (Vec<Ray>, Vec<f32>) = shadow.iter().copied().unzip();
+    let shadow_lanes: Vec<RayLanes> = shadow_rays.chunks(PACKET).map(RayLanes::of).collect();
     g.bench_function("shadow_any_hit_packets", |b| {
         b.iter(|| {
-            let packets = shadow_rays.chunks(PACKET).zip(shadow_ends.chunks(PACKET));
+            let packets = shadow_lanes.iter().zip(shadow_ends.chunks(PACKET));
             packets
                 .map(|(r, t)| bvh.occluded_packet(r, t).count_ones())
                 .sum::<u32>()

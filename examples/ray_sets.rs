@@ -13,7 +13,7 @@
 //! kernel this CPU runs.
 
 use penumbra::bvh::{Bvh, PACKET};
-use penumbra::math::{Dir3, Point3, Ray};
+use penumbra::math::{Dir3, Point3, Ray, RayLanes};
 use penumbra::simd::Avx2;
 use std::path::Path;
 use std::time::Instant;
@@ -36,6 +36,8 @@ fn main() -> Result<(), String> {
     for set in sets {
         let rays = read_rays(Path::new(set))?;
         let (origins, ends): (Vec<Ray>, Vec<f32>) = rays.iter().copied().unzip();
+        // In lanes, as the renderer makes its packets.
+        let lanes: Vec<RayLanes> = origins.chunks(PACKET).map(RayLanes::of).collect();
         let shadow = set.contains("shadow");
         let single = || {
             rays.iter()
@@ -46,7 +48,7 @@ fn main() -> Result<(), String> {
                 .count()
         };
         let packets = || {
-            let chunks = origins.chunks(PACKET).zip(ends.chunks(PACKET));
+            let chunks = lanes.iter().zip(ends.chunks(PACKET));
             chunks
                 .map(|(r, t)| match shadow {
                     true => bvh.occluded_packet(r, t).count_ones() as usize,

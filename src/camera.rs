@@ -16,12 +16,11 @@
 //! ```
 //! With `up` left out and the view straight down, the image's up is -z (+z straight up).
 
-use crate::math::{Dir3, Point2, Point3, Ray};
+use crate::math::{Dir3, Point2, Point3, Ray, RayLanes};
 use crate::sampling::warp::concentric_disk;
 #[cfg(target_arch = "x86_64")]
 use crate::simd::Avx2;
 use crate::simd::LANES;
-use arrayvec::ArrayVec;
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
@@ -114,8 +113,8 @@ impl Camera {
     }
 
     /// [`Self::ray`] for each of up to [`LANES`] film positions `film[i]`, with lens
-    /// samples `lens[i]` and times `time[i]`: the same rays bit for bit, worked out eight
-    /// at a time where the CPU has AVX2.
+    /// samples `lens[i]` and times `time[i]`, in lane `i`: the same rays bit for bit,
+    /// worked out eight at a time where the CPU has AVX2.
     ///
     /// # Panics
     /// If `film` is empty, longer than [`LANES`], or of another length than `lens` or
@@ -126,24 +125,23 @@ impl Camera {
         aspect: f32,
         lens: &[Point2],
         time: &[f32],
-    ) -> ArrayVec<Ray, LANES> {
+    ) -> RayLanes {
         let n = film.len();
         assert!(
             (1..=LANES).contains(&n) && lens.len() == n && time.len() == n,
             "a packet holds 1 to {LANES} rays, each with its film position, lens sample and time"
         );
+        let mut rays = RayLanes::new(n);
         #[cfg(target_arch = "x86_64")]
         if let Some(avx) = Avx2::detect() {
-            let r = avx2::rays(avx, self, film, aspect, lens);
-            let lane = |l: usize| {
-                let at = |v: &[[f32; LANES]; 3]| Point3::new(v[0][l], v[1][l], v[2][l]);
-                Ray::at_time(at(&r.origin), at(&r.dir), time[l])
-            };
-            return (0..n).map(lane).collect();
+            avx2::rays(avx, self, (film, aspect, lens), &mut rays);
+            rays.time[..n].copy_from_slice(time);
+            return rays;
         }
-        (0..n)
-            .map(|l| self.ray(film[l], aspect, lens[l], time[l]))
-            .collect()
+        for l in 0..n {
+            rays.set(l, &self.ray(film[l], aspect, lens[l], time[l]));
+        }
+        rays
     }
 }
 
@@ -160,11 +158,11 @@ mod tests {
             [o.x, o.y, o.z, d.x, d.y, d.z, r.time].map(f32::to_bits)
         };
         let packet = cam.ray_packet(film, 1.5, lens, time);
-        assert_eq!(packet.len(), film.len());
-        for (l, got) in packet.iter().enumerate() {
+        assert_eq!(packet.count(), film.len());
+        for l in 0..film.len() {
             let want = cam.ray(film[l], 1.5, lens[l], time[l]);
             assert_eq!(
-                bits(got),
+                bits(&packet.ray(l)),
                 bits(&want),
                 "lane {l}: {:?} {:?}",
                 film[l],

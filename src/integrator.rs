@@ -30,7 +30,7 @@ use crate::geometry::Hit;
 use crate::light;
 use crate::light::LightSample;
 use crate::material::{dielectric, mirror, Material};
-use crate::math::{Dir3, Frame, Point2, Point3, Ray};
+use crate::math::{Dir3, Frame, Point2, Point3, Ray, RayLanes};
 use crate::sampling::{Effect, PixelSampler, SamplerPacket};
 use crate::scene::Scene;
 use crate::simd::set_lanes;
@@ -406,32 +406,32 @@ impl Integrator<'_> {
     // was copied once more on the way out (the surfaces found are most of a kilobyte).
     pub fn radiance_of_camera_packet(
         &self,
-        rays: &[Ray],
+        rays: &RayLanes,
         hits: &[Option<Hit>],
         packet: &SamplerPacket,
         counts: &mut RayCounts,
     ) -> [Rgb; PACKET] {
-        let n = rays.len();
+        let n = rays.count();
         let mut ends = [0.0; PACKET];
         for (end, hit) in ends.iter_mut().zip(hits) {
             *end = reach(hit.as_ref());
         }
         let seen = light::nearest_packet(&self.scene.lights, rays, &ends[..n]);
         let mut found = [const { Found::Radiance(Rgb::ZERO) }; PACKET];
-        for (((found, ray), hit), &seen) in found.iter_mut().zip(rays).zip(hits).zip(&seen) {
-            *found = self.find(ray, hit.as_ref(), seen, (0, None));
+        for (l, ((found, hit), &seen)) in found.iter_mut().zip(hits).zip(&seen).enumerate() {
+            *found = self.find(&rays.ray(l), hit.as_ref(), seen, (0, None));
         }
         let found = &found[..n];
         let mut direct = [(Rgb::ZERO, Rgb::ZERO); PACKET];
         self.direct_packet(found, packet, counts, &mut direct);
         let mut radiance = [Rgb::ZERO; PACKET];
-        let each = radiance.iter_mut().zip(found).zip(rays);
-        for (((l, found), ray), (sampler, &direct)) in
+        let each = radiance.iter_mut().zip(found).enumerate();
+        for ((l, (out, found)), (sampler, &direct)) in
             each.zip(packet.samplers().iter().zip(&direct))
         {
-            *l = match found {
+            *out = match found {
                 Found::Radiance(l) => *l,
-                Found::Surface(s) => self.shade_surface(ray, s, direct, sampler, counts),
+                Found::Surface(s) => self.shade_surface(&rays.ray(l), s, direct, sampler, counts),
             };
         }
         radiance
@@ -780,7 +780,9 @@ impl Integrator<'_> {
         let light = &self.scene.lights[light as usize];
         let s = light.sample_packet(method, &lanes.points, u, lanes.lit);
         let (mut add, mut traced) = (LaneSums::default(), 0u32);
-        let mut rays = [Ray::new(Point3::ZERO, Dir3::Z); PACKET];
+        // Every lane's ray as the plain lanes' are; the lanes traced one by one set theirs.
+        let mut rays = RayLanes::new(PACKET);
+        (rays.origin, rays.dir, rays.time) = (lanes.origins, s.dir, lanes.time);
         let mut ends = [0.0; PACKET];
         // The plain lanes' tests in lanes where the CPU has AVX2; the other lanes', and
         // all of them elsewhere, one by one.
@@ -792,17 +794,14 @@ impl Integrator<'_> {
             add.e = e;
             traced = through & lanes.plain & s.some;
             one_by_one &= !lanes.plain;
-            for l in set_lanes(traced) {
-                let dir = Dir3::new(s.dir[0][l], s.dir[1][l], s.dir[2][l]);
-                rays[l] = Ray::at_time(lanes.origin(l), dir, lanes.time[l]);
-                ends[l] = s.distance[l];
-            }
+            ends = s.distance;
         }
         for l in set_lanes(one_by_one) {
             let surface = lanes.surfaces[l].expect("a lit lane holds its surface");
             let sample = s.get(l).expect("the lane holds a sample");
             if let Some(r) = self.shadow_ray(surface, lanes.origin(l), sample) {
-                (rays[l], ends[l]) = (r.ray, r.distance);
+                rays.set(l, &r.ray);
+                ends[l] = r.distance;
                 add.e.set(l, r.e);
                 add.g.set(l, r.g);
                 traced |= 1 << l;
@@ -944,7 +943,8 @@ mod tests {
                     .collect();
                 let mut packed = RayCounts::default();
                 let packet = SamplerPacket::new(&samplers);
-                let together = it.radiance_of_camera_packet(&rays, &hits, &packet, &mut packed);
+                let lanes = RayLanes::of(&rays);
+                let together = it.radiance_of_camera_packet(&lanes, &hits, &packet, &mut packed);
                 let mut alone = RayCounts::default();
                 for (((ray, hit), s), l) in rays.iter().zip(&hits).zip(&samplers).zip(&together) {
                     let one = it.shade(ray, *hit, 0, None, s, &mut alone);

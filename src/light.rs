@@ -16,7 +16,7 @@
 
 use crate::color::Rgb;
 use crate::geometry::Sphere;
-use crate::math::{Dir3, Frame, Interval, Point2, Point3, Ray};
+use crate::math::{Dir3, Frame, Interval, Point2, Point3, Ray, RayLanes};
 use crate::sampling::warp::Cone;
 #[cfg(target_arch = "x86_64")]
 use crate::simd::Avx2;
@@ -347,23 +347,23 @@ pub fn nearest(lights: &[SphereLight], ray: &Ray, t_max: f32) -> Option<(f32, us
 /// the rays at once where the CPU has AVX2.
 ///
 /// # Panics
-/// If `rays` is empty, longer than [`LANES`], or of another length than `t_max`.
+/// If `t_max` is not as long as `rays` is.
 pub fn nearest_packet(
     lights: &[SphereLight],
-    rays: &[Ray],
+    rays: &RayLanes,
     t_max: &[f32],
 ) -> [Option<(f32, usize)>; LANES] {
     assert!(
-        (1..=LANES).contains(&rays.len()) && rays.len() == t_max.len(),
-        "a packet holds 1 to {LANES} rays, each with its range"
+        rays.count() == t_max.len(),
+        "a packet's rays each have their range"
     );
     #[cfg(target_arch = "x86_64")]
     if let Some(avx) = Avx2::detect() {
         return avx2::nearest(avx, lights, rays, t_max);
     }
     let mut seen = [None; LANES];
-    for ((seen, ray), &t) in seen.iter_mut().zip(rays).zip(t_max) {
-        *seen = nearest(lights, ray, t);
+    for (l, (seen, &t)) in seen.iter_mut().zip(t_max).enumerate() {
+        *seen = nearest(lights, &rays.ray(l), t);
     }
     seen
 }
@@ -468,7 +468,7 @@ mod tests {
                 packet.push(Ray::new(target - distance * dir, dir));
                 ends.push(if t_max > 35.0 { f32::INFINITY } else { t_max });
             }
-            let seen = nearest_packet(&lights, &packet, &ends);
+            let seen = nearest_packet(&lights, &RayLanes::of(&packet), &ends);
             for (l, got) in seen.iter().enumerate() {
                 let want = packet.get(l).and_then(|ray| nearest(&lights, ray, ends[l]));
                 let bits = |s: Option<(f32, usize)>| s.map(|(t, i)| (t.to_bits(), i));

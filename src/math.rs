@@ -1,6 +1,9 @@
-//! Small value types of the geometry: glam aliases with meaning, rays, t-intervals, boxes
-//! and orthonormal frames. Everything is `f32`; robustness at large coordinates comes from
-//! careful intersection code and ray offsetting ([`offset_ray_origin`]), not from `f64`.
+//! Small value types of the geometry: glam aliases with meaning, rays (one at a time and
+//! in lanes), t-intervals, boxes and orthonormal frames. Everything is `f32`; robustness at
+//! large coordinates comes from careful intersection code and ray offsetting
+//! ([`offset_ray_origin`]), not from `f64`.
+
+use crate::simd::LANES;
 
 /// A position in world space (scene units).
 pub type Point3 = glam::Vec3;
@@ -36,6 +39,73 @@ impl Ray {
     /// The point at parameter `t`.
     pub fn at(&self, t: f32) -> Point3 {
         self.origin + t * self.dir
+    }
+}
+
+/// Up to [`LANES`] rays field by field, each component in lanes (lane `i`: ray `i`): the
+/// layout in which the packet kernels make rays (camera and shadow rays) and read them (the
+/// packet walk, the lights seen), so that no kernel gathers eight rays' fields one by one
+/// into its registers, nor scatters them back. Lanes past [`RayLanes::count`] (and any a
+/// caller leaves without a ray) hold values no one reads.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RayLanes {
+    /// Origins' x, y and z.
+    pub origin: [[f32; LANES]; 3],
+    /// Unit directions' x, y and z.
+    pub dir: [[f32; LANES]; 3],
+    /// Instants.
+    pub time: [f32; LANES],
+    /// The rays: lanes `0..len`, 1 to [`LANES`] of them.
+    len: usize,
+}
+
+impl RayLanes {
+    /// `len` rays with every lane zero, to be filled in.
+    ///
+    /// # Panics
+    /// If `len` is 0 or over [`LANES`].
+    pub fn new(len: usize) -> Self {
+        assert!(
+            (1..=LANES).contains(&len),
+            "a packet holds 1 to {LANES} rays"
+        );
+        Self {
+            origin: [[0.0; LANES]; 3],
+            dir: [[0.0; LANES]; 3],
+            time: [0.0; LANES],
+            len,
+        }
+    }
+
+    /// The rays of `rays`, 1 to [`LANES`] of them, in lanes.
+    pub fn of(rays: &[Ray]) -> Self {
+        let mut lanes = Self::new(rays.len());
+        for (l, ray) in rays.iter().enumerate() {
+            lanes.set(l, ray);
+        }
+        lanes
+    }
+
+    /// How many rays there are.
+    pub fn count(&self) -> usize {
+        self.len
+    }
+
+    /// Ray `l`.
+    #[inline(always)]
+    pub fn ray(&self, l: usize) -> Ray {
+        let at = |v: &[[f32; LANES]; 3]| Point3::new(v[0][l], v[1][l], v[2][l]);
+        Ray::at_time(at(&self.origin), at(&self.dir), self.time[l])
+    }
+
+    /// Lane `l` set to `ray`.
+    #[inline(always)]
+    pub fn set(&mut self, l: usize, ray: &Ray) {
+        for c in 0..3 {
+            self.origin[c][l] = ray.origin[c];
+            self.dir[c][l] = ray.dir[c];
+        }
+        self.time[l] = ray.time;
     }
 }
 
@@ -161,6 +231,38 @@ pub fn offset_ray_origin(p: Point3, n: Dir3) -> Point3 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rays_in_lanes_are_the_rays_put_there() {
+        let ray = |i: usize| {
+            let f = i as f32;
+            Ray::at_time(
+                Point3::new(f, -f, 0.5 * f),
+                Dir3::new(0.0, -0.0, 1.0 + f),
+                f,
+            )
+        };
+        let rays: Vec<Ray> = (0..5).map(ray).collect();
+        let lanes = RayLanes::of(&rays);
+        assert_eq!(lanes.count(), 5);
+        for (l, r) in rays.iter().enumerate() {
+            // Bit for bit, the signed zero included.
+            let bits = |r: Ray| [r.origin, r.dir].map(|v| v.to_array().map(f32::to_bits));
+            assert_eq!(bits(lanes.ray(l)), bits(*r), "lane {l}");
+            assert_eq!(lanes.ray(l).time, r.time);
+        }
+        // One lane set, the others kept.
+        let mut changed = lanes;
+        changed.set(2, &ray(7));
+        assert_eq!(changed.ray(2), ray(7));
+        assert_eq!(changed.ray(3), ray(3));
+        for len in [0, LANES + 1] {
+            assert!(
+                std::panic::catch_unwind(|| RayLanes::new(len)).is_err(),
+                "{len}"
+            );
+        }
+    }
 
     #[test]
     fn frame_is_orthonormal_for_all_octants() {

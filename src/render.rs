@@ -431,9 +431,9 @@ fn render_row(
         let attributes = &integrator.scene.attributes;
         let hits = integrator
             .bvh
-            .intersect_packet(&rays, &far[..rays.len()], attributes);
-        counts.camera += rays.len() as u64;
-        let hits = &hits[..rays.len()];
+            .intersect_packet(&rays, &far[..rays.count()], attributes);
+        counts.camera += rays.count() as u64;
+        let hits = &hits[..rays.count()];
         let radiance = integrator.radiance_of_camera_packet(&rays, hits, &packet, &mut counts);
         for (i, &l) in traced.iter().zip(&radiance) {
             outs[*i] = if l.is_finite() {

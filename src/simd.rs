@@ -284,6 +284,12 @@ mod lanes {
             I8(unsafe { std::mem::transmute::<[i32; 8], __m256i>(a) })
         }
 
+        /// The lanes of each of three components (see [`crate::math::RayLanes`]).
+        #[inline(always)]
+        pub fn f8s(self, a: &[[f32; 8]; 3]) -> [F8; 3] {
+            [self.f8(a[0]), self.f8(a[1]), self.f8(a[2])]
+        }
+
         /// Eight vectors' components, each axis in lanes.
         #[inline(always)]
         pub fn vec3s(self, v: &[Vec3; LANES]) -> [F8; 3] {

@@ -15,7 +15,8 @@
 
 use super::Bvh;
 use crate::geometry::{Hit, TriangleAttributes};
-use crate::math::Ray;
+use crate::math::RayLanes;
+use crate::simd::set_lanes;
 #[cfg(target_arch = "x86_64")]
 use crate::simd::Avx2;
 
@@ -33,12 +34,12 @@ impl Bvh {
     /// (neighbouring camera rays) gain most.
     ///
     /// # Panics
-    /// If `rays` is empty, longer than [`PACKET`], or of another length than `t_max`.
+    /// If `t_max` is not as long as `rays` is.
     // A plain array filled in place: collected into an `ArrayVec`, the hits (most of a
     // kilobyte) were copied once more on the way out.
     pub fn intersect_packet(
         &self,
-        rays: &[Ray],
+        rays: &RayLanes,
         t_max: &[f32],
         attributes: &[TriangleAttributes],
     ) -> [Option<Hit>; PACKET] {
@@ -47,13 +48,13 @@ impl Bvh {
         #[cfg(target_arch = "x86_64")]
         if let Some(avx) = Avx2::detect() {
             let mut best = [const { None }; PACKET];
-            let all = (1 << rays.len()) - 1;
+            let all = (1 << rays.count()) - 1;
             avx2::trace::<true>(avx, self, (rays, t_max, all), Some(&mut best));
             avx2::resolve(avx, rays, &best, attributes, &mut hits);
             return hits;
         }
-        for ((hit, ray), &t) in hits.iter_mut().zip(rays).zip(t_max) {
-            *hit = self.intersect(ray, t, attributes);
+        for (l, (hit, &t)) in hits.iter_mut().zip(t_max).enumerate() {
+            *hit = self.intersect(&rays.ray(l), t, attributes);
         }
         hits
     }
@@ -64,9 +65,9 @@ impl Bvh {
     ///
     /// # Panics
     /// As [`Bvh::intersect_packet`].
-    pub fn occluded_packet(&self, rays: &[Ray], t_max: &[f32]) -> u32 {
+    pub fn occluded_packet(&self, rays: &RayLanes, t_max: &[f32]) -> u32 {
         check(rays, t_max);
-        self.occluded_lanes(rays, t_max, (1 << rays.len()) - 1)
+        self.occluded_lanes(rays, t_max, (1 << rays.count()) - 1)
     }
 
     /// [`Bvh::occluded_packet`] of the rays in the lanes of `lanes` (bit `i`: ray `i`),
@@ -75,9 +76,9 @@ impl Bvh {
     ///
     /// # Panics
     /// As [`Bvh::intersect_packet`], or if `lanes` names a lane past `rays`.
-    pub fn occluded_lanes(&self, rays: &[Ray], t_max: &[f32], lanes: u32) -> u32 {
+    pub fn occluded_lanes(&self, rays: &RayLanes, t_max: &[f32], lanes: u32) -> u32 {
         check(rays, t_max);
-        assert!(lanes >> rays.len() == 0, "every lane traced holds a ray");
+        assert!(lanes >> rays.count() == 0, "every lane traced holds a ray");
         if lanes == 0 {
             return 0;
         }
@@ -85,17 +86,16 @@ impl Bvh {
         if let Some(avx) = Avx2::detect() {
             return avx2::trace::<false>(avx, self, (rays, t_max, lanes), None);
         }
-        let each = rays.iter().zip(t_max).enumerate();
-        each.filter(|&(i, _)| lanes >> i & 1 != 0)
-            .map(|(i, (r, &t))| u32::from(self.occluded(r, t)) << i)
+        set_lanes(lanes)
+            .map(|l| u32::from(self.occluded(&rays.ray(l), t_max[l])) << l)
             .sum()
     }
 }
 
-fn check(rays: &[Ray], t_max: &[f32]) {
+fn check(rays: &RayLanes, t_max: &[f32]) {
     assert!(
-        (1..=PACKET).contains(&rays.len()) && rays.len() == t_max.len(),
-        "a packet holds 1 to {PACKET} rays, each with its range"
+        rays.count() == t_max.len(),
+        "a packet's rays each have their range"
     );
 }
 
@@ -105,7 +105,7 @@ mod tests {
     use crate::bvh::tests::mixed;
     use crate::bvh::Nearest;
     use crate::geometry::{Primitive, Shape, TexCoords, Triangle};
-    use crate::math::{Dir3, Point2, Point3};
+    use crate::math::{Dir3, Point2, Point3, Ray};
     use crate::sampling::rng::{hash_with, unit_pair};
     use crate::sampling::warp::Cone;
 
@@ -198,7 +198,8 @@ mod tests {
                 .iter()
                 .map(|r| bvh.intersect(r, f32::INFINITY, &[]))
                 .collect();
-            let hits = bvh.intersect_packet(&rays, &inf, &[]);
+            let in_lanes = RayLanes::of(&rays);
+            let hits = bvh.intersect_packet(&in_lanes, &inf, &[]);
             for (i, (got, want)) in hits.iter().zip(&single).enumerate() {
                 // The same distance bit for bit; the same surface unless two tie there.
                 assert_eq!(got.map(|h| h.t), want.map(|h| h.t), "ray {i} of {rays:?}");
@@ -222,7 +223,7 @@ mod tests {
                     .iter()
                     .map(|h| h.map_or(f32::INFINITY, |h| h.t * f))
                     .collect();
-                let bits = bvh.occluded_packet(&rays, &ends);
+                let bits = bvh.occluded_packet(&in_lanes, &ends);
                 for (i, r) in rays.iter().enumerate() {
                     assert_eq!(
                         bits >> i & 1 != 0,
@@ -236,7 +237,7 @@ mod tests {
                 for every in [2, 3] {
                     let some = (0..rays.len()).filter(|i| i % every == 1).map(|i| 1 << i);
                     let lanes: u32 = some.sum();
-                    let masked = bvh.occluded_lanes(&rays, &ends, lanes);
+                    let masked = bvh.occluded_lanes(&in_lanes, &ends, lanes);
                     assert_eq!(masked, bits & lanes, "lanes {lanes:#b}, x{f}");
                 }
             }
@@ -308,9 +309,10 @@ mod tests {
             let inf = vec![f32::INFINITY; rays.len()];
             let mut best = [const { None }; PACKET];
             let all = (1 << rays.len()) - 1;
-            avx2::trace::<true>(avx, &bvh, (&rays, &inf, all), Some(&mut best));
+            let lanes = RayLanes::of(&rays);
+            avx2::trace::<true>(avx, &bvh, (&lanes, &inf, all), Some(&mut best));
             let mut hits = [const { None }; PACKET];
-            avx2::resolve(avx, &rays, &best, &attributes, &mut hits);
+            avx2::resolve(avx, &lanes, &best, &attributes, &mut hits);
             for (l, (got, best)) in hits.iter().zip(&best).enumerate() {
                 let want = best
                     .as_ref()
@@ -336,7 +338,7 @@ mod tests {
     #[test]
     fn an_empty_hierarchy_is_missed_by_every_lane() {
         let bvh = Bvh::build(&[], [0.0; 2]);
-        let rays = [Ray::new(Point3::ZERO, Dir3::X); 3];
+        let rays = RayLanes::of(&[Ray::new(Point3::ZERO, Dir3::X); 3]);
         let hits = bvh.intersect_packet(&rays, &[f32::INFINITY; 3], &[]);
         assert!(hits.iter().all(Option::is_none));
         assert_eq!(bvh.occluded_packet(&rays, &[1.0; 3]), 0);

@@ -8,30 +8,25 @@
 //! and the intrinsics in them stay calls.
 
 use super::Camera;
-use crate::math::Point2;
+use crate::math::{Point2, RayLanes};
 use crate::sampling::warp::avx2::concentric_disk;
-use crate::simd::{normalize3, padded, Avx2, Kernel, F8, LANES};
+use crate::simd::{normalize3, padded, Avx2, Kernel, F8};
 
-/// The rays' origins and unit directions, component by component.
-pub(super) struct Rays {
-    pub origin: [[f32; LANES]; 3],
-    pub dir: [[f32; LANES]; 3],
-}
-
-/// The rays through film positions `film` and lens samples `lens` (as many of each, up to
-/// [`LANES`]), compiled with AVX2.
+/// The origins and unit directions of the rays through film positions `film` and lens
+/// samples `lens` (as many of each, up to [`crate::simd::LANES`]) into `rays` (lanes past
+/// them repeat the first), compiled with AVX2.
 pub(super) fn rays(
     avx: Avx2,
     camera: &Camera,
-    film: &[Point2],
-    aspect: f32,
-    lens: &[Point2],
-) -> Rays {
+    (film, aspect, lens): (&[Point2], f32, &[Point2]),
+    rays: &mut RayLanes,
+) {
     avx.run(Packet {
         camera,
         film,
         aspect,
         lens,
+        rays,
     })
 }
 
@@ -40,18 +35,20 @@ struct Packet<'a> {
     film: &'a [Point2],
     aspect: f32,
     lens: &'a [Point2],
+    rays: &'a mut RayLanes,
 }
 
 impl Kernel for Packet<'_> {
-    type Output = Rays;
+    type Output = ();
 
     #[inline(always)]
-    fn run(self, avx: Avx2) -> Rays {
+    fn run(self, avx: Avx2) {
         let Packet {
             camera: c,
             film,
             aspect,
             lens,
+            rays,
         } = self;
         let film = avx.vec2s(&padded(film));
         let (one, two) = (avx.splat(1.0), avx.splat(2.0));
@@ -66,10 +63,9 @@ impl Kernel for Packet<'_> {
         ];
         let eye = [avx.splat(c.eye.x), avx.splat(c.eye.y), avx.splat(c.eye.z)];
         if !c.has_lens() {
-            return Rays {
-                origin: [eye[0].to_array(), eye[1].to_array(), eye[2].to_array()],
-                dir: normalize3(avx, through).map(F8::to_array),
-            };
+            rays.origin = eye.map(F8::to_array);
+            rays.dir = normalize3(avx, through).map(F8::to_array);
+            return;
         }
         let disk = concentric_disk(avx, avx.vec2s(&padded(lens)));
         let aperture = avx.splat(c.aperture);
@@ -81,14 +77,8 @@ impl Kernel for Packet<'_> {
             origin[k] = eye[k] + dx * avx.splat(c.right[k]) + dy * avx.splat(c.up[k]);
             to_focus[k] = (eye[k] + f * through[k]) - origin[k];
         }
-        Rays {
-            origin: [
-                origin[0].to_array(),
-                origin[1].to_array(),
-                origin[2].to_array(),
-            ],
-            dir: normalize3(avx, to_focus).map(F8::to_array),
-        }
+        rays.origin = origin.map(F8::to_array);
+        rays.dir = normalize3(avx, to_focus).map(F8::to_array);
     }
 }
 

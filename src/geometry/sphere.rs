@@ -5,6 +5,9 @@ use crate::math::{Aabb, Dir3, Interval, Point3, Ray};
 use glam::{BVec4A, Vec4};
 use std::array;
 
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod avx2;
+
 /// A sphere by centre and radius (scene units, radius > 0).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Sphere {

@@ -6,8 +6,8 @@
 //!   [`Frame::from_z`] and the near-side distance). One sample is a chain of three square
 //!   roots and two divisions, each waiting on the one before: one at a time, a packet's
 //!   eight chains ran mostly one after another;
-//! - the light a packet of rays meets first: each light tested against all the rays at
-//!   once, with [`Sphere::intersect`]'s arithmetic.
+//! - the light a packet of rays meets first: each light's sphere tested against all the
+//!   rays at once ([`sphere::avx2::intersect`], [`Sphere::intersect`]'s arithmetic).
 //!
 //! [`nearest_packet`]: super::nearest_packet
 //! [`Cone::subtended_by_sphere`]: crate::sampling::warp::Cone::subtended_by_sphere
@@ -16,9 +16,10 @@
 //! [`Sphere::intersect`]: crate::geometry::Sphere::intersect
 
 use super::SphereLight;
-use crate::math::{Point2, Point3, Ray};
+use crate::geometry::{sphere, Sphere};
+use crate::math::{Point2, Point3, RayLanes};
 use crate::sampling::warp::avx2::cone_sample;
-use crate::simd::{lanes8, padded, Avx2, Kernel, F8, LANES, M8};
+use crate::simd::{lanes8, Avx2, Kernel, F8, LANES, M8};
 
 /// A packet's samples, lane by lane: what [`SphereLight::sample`] returns, for the lanes
 /// in `cone`.
@@ -117,7 +118,7 @@ fn to_world(avx: Avx2, z: [F8; 3], v: [F8; 3]) -> [F8; 3] {
 pub(super) fn nearest(
     avx: Avx2,
     lights: &[SphereLight],
-    rays: &[Ray],
+    rays: &RayLanes,
     t_max: &[f32],
 ) -> [Option<(f32, usize)>; LANES] {
     avx.run(Nearest {
@@ -129,7 +130,7 @@ pub(super) fn nearest(
 
 struct Nearest<'a> {
     lights: &'a [SphereLight],
-    rays: &'a [Ray],
+    rays: &'a RayLanes,
     t_max: &'a [f32],
 }
 
@@ -145,16 +146,19 @@ impl Kernel for Nearest<'_> {
             t_max,
         } = self;
         // Lanes past the packet have an empty range.
-        let ray = padded(rays);
-        let origin = avx.vec3s(&lanes8(|l| ray[l].origin));
-        let dir = avx.vec3s(&lanes8(|l| ray[l].dir));
+        let origin = avx.f8s(&rays.origin);
+        let dir = avx.f8s(&rays.dir);
         let mut limit = avx.f8(lanes8(|l| t_max.get(l).copied().unwrap_or(0.0)));
         let mut seen = [None; LANES];
         for (i, light) in lights.iter().enumerate() {
             if light.radius <= 0.0 {
                 continue;
             }
-            let (t, hit) = sphere_intersect(avx, light, origin, dir, limit);
+            let sphere = Sphere {
+                center: light.center,
+                radius: light.radius,
+            };
+            let (t, hit) = sphere::avx2::intersect(avx, &sphere, &origin, &dir, limit);
             let hit = hit.bits();
             if hit == 0 {
                 continue;
@@ -169,38 +173,4 @@ impl Kernel for Nearest<'_> {
         }
         seen
     }
-}
-
-/// [`Sphere::intersect`](crate::geometry::Sphere::intersect) of the light's sphere lane
-/// for lane, over the range `(0, max)`: each lane's ray parameter, where the mask is set.
-#[inline(always)]
-fn sphere_intersect(
-    avx: Avx2,
-    light: &SphereLight,
-    origin: [F8; 3],
-    dir: [F8; 3],
-    max: F8,
-) -> (F8, M8) {
-    let c = light.center;
-    let zero = avx.splat(0.0);
-    let f = [
-        origin[0] - avx.splat(c.x),
-        origin[1] - avx.splat(c.y),
-        origin[2] - avx.splat(c.z),
-    ];
-    let b = -(f[0] * dir[0] + f[1] * dir[1] + f[2] * dir[2]);
-    let closest = [f[0] + b * dir[0], f[1] + b * dir[1], f[2] + b * dir[2]];
-    let r2 = avx.splat(light.radius * light.radius);
-    let disc = r2 - (closest[0] * closest[0] + closest[1] * closest[1] + closest[2] * closest[2]);
-    let c = (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]) - r2;
-    // NaN where the discriminant is negative: those lanes are masked off below.
-    let q = b + disc.sqrt().copysign(b);
-    let (t0, t1) = (c / q, q);
-    let ordered = t0.le(t1);
-    let near = F8::select(ordered, t0, t1);
-    let far = F8::select(ordered, t1, t0);
-    let near_in = zero.lt(near).and(near.lt(max));
-    let far_in = zero.lt(far).and(far.lt(max));
-    let t = F8::select(near_in, near, far);
-    (t, zero.lt(disc).and(near_in.or(far_in)))
 }

@@ -4,9 +4,10 @@
 
 use super::PACKET;
 use crate::bvh::{Bvh, Child, Leaf, Nearest, SpherePacket, Wide, LEAF, PAIR, STACK, WIDEN};
-use crate::geometry::{Hit, RawHit, RayQuery, Shear, Sphere, TexCoords, TriangleAttributes};
-use crate::math::{Dir3, Interval, Point2, Point3, Ray};
-use crate::simd::{dot3, lanes8, normalize3, padded, set_lanes, Avx2, Kernel, F8, M8};
+use crate::geometry::TriangleAttributes;
+use crate::geometry::{sphere, Hit, RawHit, RayQuery, Shear, Sphere, TexCoords};
+use crate::math::{Dir3, Interval, Point2, Point3, Ray, RayLanes};
+use crate::simd::{dot3, lanes8, normalize3, set_lanes, Avx2, Kernel, F8, M8};
 use arrayvec::ArrayVec;
 
 /// Each lane's nearest hit, where it has one.
@@ -18,7 +19,7 @@ pub(super) type Best<'a> = [Option<(RawHit, Nearest<'a>)>; PACKET];
 pub(super) fn trace<'a, const CLOSEST: bool>(
     avx: Avx2,
     bvh: &'a Bvh,
-    (rays, t_max, valid): (&'a [Ray], &'a [f32], u32),
+    (rays, t_max, valid): (&'a RayLanes, &'a [f32], u32),
     best: Option<&mut Best<'a>>,
 ) -> u32 {
     avx.run(Trace::<CLOSEST> {
@@ -37,7 +38,7 @@ pub(super) fn trace<'a, const CLOSEST: bool>(
 /// square root and division; the other lanes' one by one.
 pub(super) fn resolve(
     avx: Avx2,
-    rays: &[Ray],
+    rays: &RayLanes,
     best: &Best,
     attributes: &[TriangleAttributes],
     hits: &mut [Option<Hit>; PACKET],
@@ -51,7 +52,7 @@ pub(super) fn resolve(
 }
 
 struct Resolve<'a, 'b> {
-    rays: &'a [Ray],
+    rays: &'a RayLanes,
     best: &'a Best<'b>,
     attributes: &'a [TriangleAttributes],
     hits: &'a mut [Option<Hit>; PACKET],
@@ -78,7 +79,7 @@ impl Kernel for Resolve<'_, '_> {
         let (mut radius, mut t) = ([0.0; PACKET], [0.0; PACKET]);
         let (mut triangles, mut spheres) = (0u32, 0u32);
         let mut in_lanes = [None; PACKET];
-        for (l, best) in best.iter().enumerate().take(rays.len()) {
+        for (l, best) in best.iter().enumerate().take(rays.count()) {
             let Some((raw, nearest)) = best else { continue };
             t[l] = raw.t;
             match *nearest {
@@ -107,8 +108,7 @@ impl Kernel for Resolve<'_, '_> {
                 Nearest::Packed(..) | Nearest::Prim(_) => {}
             }
         }
-        let ray: [Ray; PACKET] = padded(rays);
-        let dir = avx.vec3s(&lanes8(|l| ray[l].dir));
+        let dir = avx.f8s(&rays.dir);
         // Only the kinds the packet holds: most packets meet one kind.
         let mut point = [avx.splat(0.0); 3];
         let mut outward = [avx.splat(0.0); 3];
@@ -122,7 +122,7 @@ impl Kernel for Resolve<'_, '_> {
         }
         if spheres != 0 {
             let center = [avx.f8(center[0]), avx.f8(center[1]), avx.f8(center[2])];
-            let origin = avx.vec3s(&lanes8(|l| ray[l].origin));
+            let origin = avx.f8s(&rays.origin);
             let at = ray_at(origin, dir, avx.f8(t));
             let (p, n) = sphere_surface(avx, center, avx.f8(radius), at);
             let is_sphere = M8::from_bits(avx, spheres);
@@ -139,10 +139,10 @@ impl Kernel for Resolve<'_, '_> {
         let (point, normal) = (point.map(F8::to_array), normal.map(F8::to_array));
         let front = front.bits();
         let each = hits.iter_mut().zip(best).zip(&in_lanes).enumerate();
-        for (l, ((hit, best), in_lanes)) in each.take(rays.len()) {
+        for (l, ((hit, best), in_lanes)) in each.take(rays.count()) {
             let Some((raw, nearest)) = best else { continue };
             let Some((uv, material)) = *in_lanes else {
-                *hit = Some(nearest.hit(&rays[l], *raw, attributes));
+                *hit = Some(nearest.hit(&rays.ray(l), *raw, attributes));
                 continue;
             };
             let n = Dir3::new(normal[0][l], normal[1][l], normal[2][l]);
@@ -154,7 +154,7 @@ impl Kernel for Resolve<'_, '_> {
                 uv,
                 front_face: front >> l & 1 != 0,
                 material,
-                time: rays[l].time,
+                time: rays.time[l],
             });
         }
     }
@@ -199,12 +199,12 @@ fn ray_at(origin: [F8; 3], dir: [F8; 3], t: F8) -> [F8; 3] {
 
 /// The per-ray constants of a packet, in lanes: the box test's ([`BoxQuery`]'s) and the
 /// watertight triangle test's ([`Shear`](crate::geometry::Shear)'s).
-struct Rays {
+struct Rays<'r> {
     avx: Avx2,
-    /// Each lane's ray (lanes without a ray repeat the first), for the primitives tested
-    /// one lane at a time and the exact triangle test. Rays, not [`RayQuery`]s: a packet's
-    /// queries were a 0.6 KiB copy, and a sphere needs no shear.
-    rays: [Ray; PACKET],
+    /// The rays, for the primitives tested one lane at a time and the exact triangle test.
+    /// Rays, not [`RayQuery`]s: a packet's queries were a 0.6 KiB copy, and a sphere needs
+    /// no shear.
+    rays: &'r RayLanes,
     origin: [F8; 3],
     dir: [F8; 3],
     inv: [F8; 3],
@@ -218,7 +218,7 @@ struct Rays {
     valid: u32,
 }
 
-impl Rays {
+impl<'r> Rays<'r> {
     /// The packet's constants, worked out in lanes: [`BoxQuery::new`]'s and
     /// [`Shear::new`]'s arithmetic, lane for lane. (Per lane into arrays, then loaded as
     /// vectors, they were stored four bytes at a time and read 32: each such load stalls
@@ -227,12 +227,10 @@ impl Rays {
     ///
     /// [`BoxQuery::new`]: crate::bvh::BoxQuery
     #[inline(always)]
-    fn new(avx: Avx2, rays: &[Ray], valid: u32) -> Self {
-        // Lanes without a ray repeat the first; they and the lanes of `rays` not traced are
-        // masked off by `valid`.
-        let rays: [Ray; PACKET] = padded(rays);
-        let origin = avx.vec3s(&lanes8(|l| rays[l].origin));
-        let d = avx.vec3s(&lanes8(|l| rays[l].dir));
+    fn new(avx: Avx2, rays: &'r RayLanes, valid: u32) -> Self {
+        // The lanes without a ray to trace, whatever they hold, are masked off by `valid`.
+        let origin = avx.f8s(&rays.origin);
+        let d = avx.f8s(&rays.dir);
         let (zero, one) = (avx.splat(0.0), avx.splat(1.0));
         let (mut inv, mut inv_far, mut positive, mut abs) =
             ([zero; 3], [zero; 3], [zero.lt(zero); 3], [zero; 3]);
@@ -349,38 +347,11 @@ impl Rays {
         ([u, v, w, det, t], inside.bits() & live & !exact, exact)
     }
 
-    /// A sphere against every ray: [`Sphere4`]'s arithmetic (which is
-    /// [`Sphere::intersect`]'s) with the rays in lanes in place of the spheres, so each
-    /// lane's answer is its ray's alone, bit for bit. Returns the ray parameters and the
-    /// lanes of `live` that hit in `(0, t_max)`.
-    ///
-    /// [`Sphere4`]: crate::geometry::Sphere4
+    /// A sphere against every ray ([`sphere::avx2::intersect`]): the ray parameters and
+    /// the lanes of `live` that hit in `(0, t_max)`.
     #[inline(always)]
-    fn sphere(&self, s: Sphere, t_max: F8, live: u32) -> (F8, u32) {
-        let avx = self.avx;
-        let [dx, dy, dz] = self.dir;
-        let f = [
-            self.origin[0] - avx.splat(s.center.x),
-            self.origin[1] - avx.splat(s.center.y),
-            self.origin[2] - avx.splat(s.center.z),
-        ];
-        let b = -(f[0] * dx + f[1] * dy + f[2] * dz);
-        let closest = [f[0] + b * dx, f[1] + b * dy, f[2] + b * dz];
-        let r2 = avx.splat(s.radius * s.radius);
-        let disc =
-            r2 - (closest[0] * closest[0] + closest[1] * closest[1] + closest[2] * closest[2]);
-        let c = (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]) - r2;
-        // NaN where the discriminant is negative: those lanes are masked off below.
-        let q = b + disc.sqrt().copysign(b);
-        let (t0, t1) = (c / q, q);
-        let ordered = t0.le(t1);
-        let near = F8::select(ordered, t0, t1);
-        let far = F8::select(ordered, t1, t0);
-        let zero = avx.splat(0.0);
-        let near_in = zero.lt(near).and(near.lt(t_max));
-        let far_in = zero.lt(far).and(far.lt(t_max));
-        let t = F8::select(near_in, near, far);
-        let hit = zero.lt(disc).and(near_in.or(far_in));
+    fn sphere(&self, s: &Sphere, t_max: F8, live: u32) -> (F8, u32) {
+        let (t, hit) = sphere::avx2::intersect(self.avx, s, &self.origin, &self.dir, t_max);
         (t, hit.bits() & live)
     }
 }
@@ -401,7 +372,7 @@ fn finite(avx: Avx2, v: F8) -> F8 {
 /// still wanting answers.
 struct Walk<'a, 'r> {
     /// Borrowed: moved in, the packet's 1 KiB of constants were copied.
-    rays: &'r Rays,
+    rays: &'r Rays<'r>,
     /// Kept in memory rather than a register: hits change single lanes.
     t_max: [f32; PACKET],
     /// The nearest hit so far per lane (closest-hit queries).
@@ -512,7 +483,7 @@ impl Bvh {
                         }
                         for l in set_lanes(exact) {
                             let range = Interval::new(0.0, walk.t_max[l]);
-                            let shear = Shear::new(&walk.rays.rays[l]);
+                            let shear = Shear::new(&walk.rays.rays.ray(l));
                             if let Some((t, bary)) = p.tris.lane(j).intersect(&shear, range) {
                                 walk.record::<CLOSEST>(
                                     l,
@@ -541,7 +512,7 @@ impl Bvh {
 /// A packet's walk as a [`Kernel`], so that it is compiled with AVX2.
 struct Trace<'a, 'b, const CLOSEST: bool> {
     bvh: &'a Bvh,
-    rays: &'a [Ray],
+    rays: &'a RayLanes,
     t_max: &'a [f32],
     /// The lanes traced: those of `rays` with a query; the others ride along, masked off.
     valid: u32,
@@ -588,7 +559,7 @@ impl<'a> Walk<'a, '_> {
                     break;
                 }
                 let range = Interval::new(0.0, self.t_max[l]);
-                if let Some((raw, nearest)) = test(item, &self.rays.rays[l], range) {
+                if let Some((raw, nearest)) = test(item, &self.rays.rays.ray(l), range) {
                     self.record::<CLOSEST>(l, raw, nearest);
                 }
             }
@@ -616,7 +587,7 @@ impl<'a> Walk<'a, '_> {
                 return;
             }
             let t_max = self.rays.avx.f8(self.t_max);
-            let (t, hit) = self.rays.sphere(p.spheres.lane(j), t_max, live);
+            let (t, hit) = self.rays.sphere(&p.spheres.lane(j), t_max, live);
             let t = if hit != 0 {
                 t.to_array()
             } else {
