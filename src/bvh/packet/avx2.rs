@@ -4,8 +4,9 @@
 
 use super::PACKET;
 use crate::bvh::{Bvh, Child, Leaf, Nearest, SpherePacket, Wide, LEAF, PAIR, STACK, WIDEN};
-use crate::geometry::TriangleAttributes;
-use crate::geometry::{sphere, Hit, RawHit, RayQuery, Shear, Sphere, TexCoords};
+use crate::geometry::{
+    sphere, Hit, RawHit, RayQuery, Shear, Sphere, TexCoords, TriangleAttributes,
+};
 use crate::math::{Dir3, Interval, Point2, Point3, Ray, RayLanes};
 use crate::simd::{dot3, lanes8, normalize3, set_lanes, Avx2, Kernel, F8, M8};
 use arrayvec::ArrayVec;
@@ -554,12 +555,14 @@ impl<'a> Walk<'a, '_> {
         test: impl Fn(&'a T, &Ray, Interval) -> Option<(RawHit, Nearest<'a>)>,
     ) {
         for l in set_lanes(live) {
+            // Put together once per lane, not once per item.
+            let ray = self.rays.rays.ray(l);
             for item in items {
                 if self.done >> l & 1 != 0 {
                     break;
                 }
                 let range = Interval::new(0.0, self.t_max[l]);
-                if let Some((raw, nearest)) = test(item, &self.rays.rays.ray(l), range) {
+                if let Some((raw, nearest)) = test(item, &ray, range) {
                     self.record::<CLOSEST>(l, raw, nearest);
                 }
             }
