@@ -2,7 +2,7 @@
 //! integrator draws them (per pixel and pass, a handful of dimensions).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use penumbra::math::Point2;
+use penumbra::math::Point2Lanes;
 use penumbra::sampling::{Effect, PixelSampler, SamplerKind, SamplerPacket, SamplerSetup};
 use penumbra::simd::LANES;
 
@@ -52,12 +52,12 @@ fn bench_samplers(c: &mut Criterion) {
             })
         });
     };
-    let sum = |points: &[Point2]| points.iter().map(|p| p.x + p.y).sum::<f32>();
+    let sum = |p: &Point2Lanes| p.x.iter().zip(&p.y).map(|(x, y)| x + y).sum::<f32>();
     packets("jittered_packets", &|packet| {
         dims.iter().map(|&dim| sum(&packet.get([dim])[0])).sum()
     });
     packets("jittered_packets_all_dimensions", &|packet| {
-        packet.get(dims).iter().map(|p| sum(p)).sum()
+        packet.get(dims).iter().map(sum).sum()
     });
     g.finish();
 }

@@ -16,7 +16,7 @@
 //! ```
 //! With `up` left out and the view straight down, the image's up is -z (+z straight up).
 
-use crate::math::{Dir3, Point2, Point3, Ray, RayLanes};
+use crate::math::{packet_len, Dir3, Point2, Point2Lanes, Point3, Ray, RayLanes};
 use crate::sampling::warp::concentric_disk;
 #[cfg(target_arch = "x86_64")]
 use crate::simd::Avx2;
@@ -112,36 +112,56 @@ impl Camera {
         Ray::at_time(origin, (focus - origin).normalize(), time)
     }
 
-    /// [`Self::ray`] for each of up to [`LANES`] film positions `film[i]`, with lens
-    /// samples `lens[i]` and times `time[i]`, in lane `i`: the same rays bit for bit,
+    /// [`Self::ray`] of each lane of `samples`, in that lane: the same rays bit for bit,
     /// worked out eight at a time where the CPU has AVX2.
-    ///
-    /// # Panics
-    /// If `film` is empty, longer than [`LANES`], or of another length than `lens` or
-    /// `time`.
-    pub fn ray_packet(
-        &self,
-        film: &[Point2],
-        aspect: f32,
-        lens: &[Point2],
-        time: &[f32],
-    ) -> RayLanes {
-        let n = film.len();
-        assert!(
-            (1..=LANES).contains(&n) && lens.len() == n && time.len() == n,
-            "a packet holds 1 to {LANES} rays, each with its film position, lens sample and time"
-        );
-        let mut rays = RayLanes::new(n);
+    pub fn ray_packet(&self, samples: &CameraSamples, aspect: f32) -> RayLanes {
+        let mut rays = RayLanes::new(samples.count());
         #[cfg(target_arch = "x86_64")]
         if let Some(avx) = Avx2::detect() {
-            avx2::rays(avx, self, (film, aspect, lens), &mut rays);
-            rays.time[..n].copy_from_slice(time);
+            avx2::rays(avx, self, (&samples.film, aspect, &samples.lens), &mut rays);
+            rays.time = samples.time;
             return rays;
         }
-        for l in 0..n {
-            rays.set(l, &self.ray(film[l], aspect, lens[l], time[l]));
+        for l in 0..samples.count() {
+            let (film, lens) = (samples.film.get(l), samples.lens.get(l));
+            rays.set(l, &self.ray(film, aspect, lens, samples.time[l]));
         }
         rays
+    }
+}
+
+/// A packet's camera samples, lane by lane (lane `i`: ray `i`): film positions, lens
+/// samples (in `[0, 1)^2`, read only by a lens) and instants, as [`Camera::ray`] takes
+/// them. Lanes past [`CameraSamples::count`] hold values no one reads.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraSamples {
+    /// Film positions (see the module's coordinates).
+    pub film: Point2Lanes,
+    /// Lens samples.
+    pub lens: Point2Lanes,
+    /// Instants, in the shutter interval.
+    pub time: [f32; LANES],
+    /// The rays: lanes `0..len`, 1 to [`LANES`] of them.
+    len: usize,
+}
+
+impl CameraSamples {
+    /// `len` rays' samples: pinhole rays at instant 0 until the lanes are filled in.
+    ///
+    /// # Panics
+    /// If `len` is 0 or over [`LANES`].
+    pub fn new(len: usize) -> Self {
+        Self {
+            film: Point2Lanes::default(),
+            lens: Point2Lanes::splat(Point2::splat(0.5)),
+            time: [0.0; LANES],
+            len: packet_len(len),
+        }
+    }
+
+    /// How many rays there are.
+    pub fn count(&self) -> usize {
+        self.len
     }
 }
 
@@ -157,7 +177,10 @@ mod tests {
             let (o, d) = (r.origin, r.dir);
             [o.x, o.y, o.z, d.x, d.y, d.z, r.time].map(f32::to_bits)
         };
-        let packet = cam.ray_packet(film, 1.5, lens, time);
+        let mut samples = CameraSamples::new(film.len());
+        (samples.film, samples.lens) = (Point2Lanes::of(film), Point2Lanes::of(lens));
+        samples.time[..time.len()].copy_from_slice(time);
+        let packet = cam.ray_packet(&samples, 1.5);
         assert_eq!(packet.count(), film.len());
         for l in 0..film.len() {
             let want = cam.ray(film[l], 1.5, lens[l], time[l]);

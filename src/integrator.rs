@@ -30,7 +30,7 @@ use crate::geometry::Hit;
 use crate::light;
 use crate::light::LightSample;
 use crate::material::{dielectric, mirror, Material};
-use crate::math::{Dir3, Frame, Point2, Point3, Ray, RayLanes};
+use crate::math::{Dir3, Frame, Point2, Point2Lanes, Point3, Ray, RayLanes};
 use crate::sampling::{Effect, PixelSampler, SamplerPacket};
 use crate::scene::Scene;
 use crate::simd::set_lanes;
@@ -746,7 +746,7 @@ impl Integrator<'_> {
                 Some(second) => packet.get([dim(first), dim(second)]),
                 None => {
                     let [u] = packet.get([dim(first)]);
-                    [u, [Point2::ZERO; PACKET]]
+                    [u, Point2Lanes::default()]
                 }
             };
             // One call of `shadow_packet`, which is then inlined, as its answers were
@@ -772,7 +772,7 @@ impl Integrator<'_> {
         &self,
         light: u32,
         lanes: &LitLanes,
-        u: &[Point2; PACKET],
+        u: &Point2Lanes,
         counts: &mut RayCounts,
         sums: &mut LaneSums,
     ) {

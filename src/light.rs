@@ -16,7 +16,7 @@
 
 use crate::color::Rgb;
 use crate::geometry::Sphere;
-use crate::math::{Dir3, Frame, Interval, Point2, Point3, Ray, RayLanes};
+use crate::math::{Dir3, Frame, Interval, Point2, Point2Lanes, Point3, Ray, RayLanes};
 use crate::sampling::warp::Cone;
 #[cfg(target_arch = "x86_64")]
 use crate::simd::Avx2;
@@ -214,7 +214,7 @@ impl SphereLight {
         &self,
         method: LightSampling,
         p: &[Point3; LANES],
-        u: &[Point2; LANES],
+        u: &Point2Lanes,
         lanes: u32,
     ) -> LightSamples {
         let mut out = LightSamples::default();
@@ -237,7 +237,7 @@ impl SphereLight {
             one_by_one &= !cone;
         }
         for l in (0..LANES).filter(|l| one_by_one >> l & 1 != 0) {
-            if let Some(s) = self.sample_by(method, p[l], u[l]) {
+            if let Some(s) = self.sample_by(method, p[l], u.get(l)) {
                 out.set(l, s);
             }
         }
@@ -392,7 +392,7 @@ mod tests {
     /// the lanes not asked for hold none.
     fn packet_agrees(l: &SphereLight, p: &[Point3; LANES], u: &[Point2; LANES], lanes: u32) {
         for (method, _) in LightSampling::ALL {
-            let packet = l.sample_packet(method, p, u, lanes);
+            let packet = l.sample_packet(method, p, &Point2Lanes::of(u), lanes);
             for k in 0..LANES {
                 let want = (lanes >> k & 1 != 0)
                     .then(|| l.sample_by(method, p[k], u[k]))

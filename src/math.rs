@@ -42,6 +42,18 @@ impl Ray {
     }
 }
 
+/// `len`, the count of a packet's rays, checked.
+///
+/// # Panics
+/// If `len` is 0 or over [`LANES`].
+pub fn packet_len(len: usize) -> usize {
+    assert!(
+        (1..=LANES).contains(&len),
+        "a packet holds 1 to {LANES} rays"
+    );
+    len
+}
+
 /// Up to [`LANES`] rays field by field, each component in lanes (lane `i`: ray `i`): the
 /// layout in which the packet kernels make rays (camera and shadow rays) and read them (the
 /// packet walk, the lights seen), so that no kernel gathers eight rays' fields one by one
@@ -65,15 +77,11 @@ impl RayLanes {
     /// # Panics
     /// If `len` is 0 or over [`LANES`].
     pub fn new(len: usize) -> Self {
-        assert!(
-            (1..=LANES).contains(&len),
-            "a packet holds 1 to {LANES} rays"
-        );
         Self {
             origin: [[0.0; LANES]; 3],
             dir: [[0.0; LANES]; 3],
             time: [0.0; LANES],
-            len,
+            len: packet_len(len),
         }
     }
 
@@ -106,6 +114,50 @@ impl RayLanes {
             self.dir[c][l] = ray.dir[c];
         }
         self.time[l] = ray.time;
+    }
+}
+
+/// Up to [`LANES`] 2D points by component (lane `i`: point `i`): the layout in which a
+/// packet's sample points are drawn ([`crate::sampling::SamplerPacket::get`]) and read by
+/// the kernels that warp them, so that none gathers eight points' coordinates one by one.
+/// How many lanes hold points is the caller's to know.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Point2Lanes {
+    /// The points' x.
+    pub x: [f32; LANES],
+    /// The points' y.
+    pub y: [f32; LANES],
+}
+
+impl Point2Lanes {
+    /// The points `points` (at most [`LANES`]) in lanes; lanes past them hold the origin.
+    pub fn of(points: &[Point2]) -> Self {
+        let mut lanes = Self::default();
+        for (l, &p) in points.iter().enumerate() {
+            lanes.set(l, p);
+        }
+        lanes
+    }
+
+    /// Every lane holding `p`.
+    pub fn splat(p: Point2) -> Self {
+        Self {
+            x: [p.x; LANES],
+            y: [p.y; LANES],
+        }
+    }
+
+    /// Point `l`.
+    #[inline(always)]
+    pub fn get(&self, l: usize) -> Point2 {
+        Point2::new(self.x[l], self.y[l])
+    }
+
+    /// Lane `l` set to `p`.
+    #[inline(always)]
+    pub fn set(&mut self, l: usize, p: Point2) {
+        self.x[l] = p.x;
+        self.y[l] = p.y;
     }
 }
 
@@ -262,6 +314,30 @@ mod tests {
                 "{len}"
             );
         }
+    }
+
+    #[test]
+    fn points_in_lanes_are_the_points_put_there() {
+        let points: Vec<Point2> = (0..3)
+            .map(|i| Point2::new(i as f32, -0.0 - i as f32))
+            .collect();
+        let lanes = Point2Lanes::of(&points);
+        for (l, p) in points.iter().enumerate() {
+            // Bit for bit, the signed zero included.
+            assert_eq!(
+                lanes.get(l).to_array().map(f32::to_bits),
+                p.to_array().map(f32::to_bits)
+            );
+        }
+        assert!((3..LANES).all(|l| lanes.get(l) == Point2::ZERO));
+        let mut changed = lanes;
+        changed.set(1, Point2::new(5.0, 6.0));
+        assert_eq!(
+            (changed.get(1), changed.get(2)),
+            (Point2::new(5.0, 6.0), points[2])
+        );
+        let half = Point2Lanes::splat(Point2::splat(0.5));
+        assert!((0..LANES).all(|l| half.get(l) == Point2::splat(0.5)));
     }
 
     #[test]

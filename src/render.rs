@@ -14,11 +14,10 @@
 
 use crate::adaptive::{self, Adaptive};
 use crate::bvh::{Bvh, PACKET};
-use crate::camera::Camera;
+use crate::camera::{Camera, CameraSamples};
 use crate::color::Rgb;
 use crate::film::Film;
 use crate::integrator::{Integrator, RayCounts, DIM_LENS, DIM_PIXEL, DIM_TIME};
-use crate::math::Point2;
 use crate::sampling::{Effect, PixelSampler, SamplerPacket, SamplerSetup};
 use crate::scene::{RenderSettings, Scene};
 use arrayvec::ArrayVec;
@@ -424,9 +423,12 @@ fn render_row(
             continue;
         }
         let packet = SamplerPacket::new(&samplers);
-        let columns = traced.iter().map(|&i| (chunk * PACKET + i) as u32);
-        let (film, lens, time) = camera_samples(camera, &packet, (columns, y), (w, h), sample_time);
-        let rays = camera.ray_packet(&film, aspect, &lens, &time);
+        let columns: ArrayVec<u32, PACKET> = traced
+            .iter()
+            .map(|&i| (chunk * PACKET + i) as u32)
+            .collect();
+        let samples = camera_samples(camera, &packet, (&columns, y), (w, h), sample_time);
+        let rays = camera.ray_packet(&samples, aspect);
         let far = [f32::INFINITY; PACKET];
         let attributes = &integrator.scene.attributes;
         let hits = integrator
@@ -452,7 +454,7 @@ fn render_row(
 fn camera_samples(
     camera: &Camera,
     packet: &SamplerPacket,
-    (columns, y): (impl Iterator<Item = u32>, u32),
+    (columns, y): (&[u32], u32),
     (w, h): (u32, u32),
     sample_time: bool,
 ) -> CameraSamples {
@@ -479,28 +481,20 @@ fn camera_samples(
             (u, Some(l), Some(t))
         }
     };
-    let n = packet.len();
-    let film = columns
-        .zip(pixel)
-        .map(|(x, u)| Point2::new((x as f32 + u.x) / w as f32, (y as f32 + u.y) / h as f32))
-        .collect();
-    let lens = match lens {
-        Some(l) => l[..n].iter().copied().collect(),
-        None => (0..n).map(|_| Point2::splat(0.5)).collect(),
+    let mut samples = CameraSamples::new(packet.len());
+    for (l, &x) in columns.iter().enumerate() {
+        samples.film.x[l] = (x as f32 + pixel.x[l]) / w as f32;
+        samples.film.y[l] = (y as f32 + pixel.y[l]) / h as f32;
+    }
+    if let Some(lens) = lens {
+        samples.lens = lens;
+    }
+    samples.time = match time {
+        Some(u) => u.x.map(|u| camera.time(u)),
+        None => [camera.shutter[0]; PACKET],
     };
-    let time = match time {
-        Some(u) => u[..n].iter().map(|u| camera.time(u.x)).collect(),
-        None => (0..n).map(|_| camera.shutter[0]).collect(),
-    };
-    (film, lens, time)
+    samples
 }
-
-/// A packet's film positions, lens samples and times.
-type CameraSamples = (
-    ArrayVec<Point2, PACKET>,
-    ArrayVec<Point2, PACKET>,
-    ArrayVec<f32, PACKET>,
-);
 
 #[cfg(test)]
 mod tests {

@@ -225,7 +225,8 @@ pub fn padded<T: Copy>(items: &[T]) -> [T; LANES] {
 #[cfg(target_arch = "x86_64")]
 mod lanes {
     use super::{lanes8, Avx2, LANES};
-    use glam::{Vec2, Vec3};
+    use crate::math::Point2Lanes;
+    use glam::Vec3;
     use std::arch::x86_64::*;
 
     /// Eight `f32` lanes in an AVX register. Made only with an [`Avx2`] proof, so its
@@ -300,10 +301,10 @@ mod lanes {
             ]
         }
 
-        /// Eight 2D points' components, each axis in lanes.
+        /// Eight 2D points' components, already in lanes.
         #[inline(always)]
-        pub fn vec2s(self, v: &[Vec2; LANES]) -> [F8; 2] {
-            [self.f8(lanes8(|l| v[l].x)), self.f8(lanes8(|l| v[l].y))]
+        pub fn points(self, p: &Point2Lanes) -> [F8; 2] {
+            [self.f8(p.x), self.f8(p.y)]
         }
 
         /// Lane `i` set (all ones) where `a[i]`.

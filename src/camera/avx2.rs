@@ -8,17 +8,16 @@
 //! and the intrinsics in them stay calls.
 
 use super::Camera;
-use crate::math::{Point2, RayLanes};
+use crate::math::{Point2Lanes, RayLanes};
 use crate::sampling::warp::avx2::concentric_disk;
-use crate::simd::{normalize3, padded, Avx2, Kernel, F8};
+use crate::simd::{normalize3, Avx2, Kernel, F8};
 
 /// The origins and unit directions of the rays through film positions `film` and lens
-/// samples `lens` (as many of each, up to [`crate::simd::LANES`]) into `rays` (lanes past
-/// them repeat the first), compiled with AVX2.
+/// samples `lens`, lane by lane, into `rays`, compiled with AVX2.
 pub(super) fn rays(
     avx: Avx2,
     camera: &Camera,
-    (film, aspect, lens): (&[Point2], f32, &[Point2]),
+    (film, aspect, lens): (&Point2Lanes, f32, &Point2Lanes),
     rays: &mut RayLanes,
 ) {
     avx.run(Packet {
@@ -32,9 +31,9 @@ pub(super) fn rays(
 
 struct Packet<'a> {
     camera: &'a Camera,
-    film: &'a [Point2],
+    film: &'a Point2Lanes,
     aspect: f32,
-    lens: &'a [Point2],
+    lens: &'a Point2Lanes,
     rays: &'a mut RayLanes,
 }
 
@@ -50,7 +49,7 @@ impl Kernel for Packet<'_> {
             lens,
             rays,
         } = self;
-        let film = avx.vec2s(&padded(film));
+        let film = avx.points(film);
         let (one, two) = (avx.splat(1.0), avx.splat(2.0));
         let tan = avx.splat(c.tan_half_fov);
         let x = (two * film[0] - one) * tan * avx.splat(aspect);
@@ -67,7 +66,7 @@ impl Kernel for Packet<'_> {
             rays.dir = normalize3(avx, through).map(F8::to_array);
             return;
         }
-        let disk = concentric_disk(avx, avx.vec2s(&padded(lens)));
+        let disk = concentric_disk(avx, avx.points(lens));
         let aperture = avx.splat(c.aperture);
         let (dx, dy) = (aperture * disk[0], aperture * disk[1]);
         let f = avx.splat(c.focus_distance);

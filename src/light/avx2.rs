@@ -17,7 +17,7 @@
 
 use super::SphereLight;
 use crate::geometry::{sphere, Sphere};
-use crate::math::{Point2, Point3, RayLanes};
+use crate::math::{Point2Lanes, Point3, RayLanes};
 use crate::sampling::warp::avx2::cone_sample;
 use crate::simd::{lanes8, Avx2, Kernel, F8, LANES, M8};
 
@@ -41,7 +41,7 @@ pub(super) fn sample(
     avx: Avx2,
     light: &SphereLight,
     p: &[Point3; LANES],
-    u: &[Point2; LANES],
+    u: &Point2Lanes,
 ) -> Samples {
     avx.run(Sample { light, p, u })
 }
@@ -49,7 +49,7 @@ pub(super) fn sample(
 struct Sample<'a> {
     light: &'a SphereLight,
     p: &'a [Point3; LANES],
-    u: &'a [Point2; LANES],
+    u: &'a Point2Lanes,
 }
 
 impl Kernel for Sample<'_> {
@@ -58,7 +58,7 @@ impl Kernel for Sample<'_> {
     #[inline(always)]
     fn run(self, avx: Avx2) -> Samples {
         let Sample { light, p, u } = self;
-        let (p, u) = (avx.vec3s(p), avx.vec2s(u));
+        let (p, u) = (avx.vec3s(p), avx.points(u));
         let (zero, one, two) = (avx.splat(0.0), avx.splat(1.0), avx.splat(2.0));
         let r = avx.splat(light.radius);
         let c = light.center;

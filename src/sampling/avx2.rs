@@ -11,6 +11,7 @@
 
 use super::rng::{weyl, WY_MIX};
 use super::{Layout, TABLE_ROWS};
+use crate::math::Point2Lanes;
 use crate::simd::{lanes8, Avx2, Kernel, F8, I8, L4, LANES};
 
 /// The points of dimensions `dims` of up to [`LANES`] pixels of one pass of a tabled set:
@@ -28,12 +29,12 @@ pub(super) struct Jittered<'a, const N: usize> {
 }
 
 impl<const N: usize> Kernel for Jittered<'_, N> {
-    /// Each dimension's points' x, then y.
-    type Output = [[[f32; LANES]; 2]; N];
+    /// Each dimension's points.
+    type Output = [Point2Lanes; N];
 
     #[inline(always)]
     fn run(self, avx: Avx2) -> Self::Output {
-        let mut points = [[[0.0; LANES]; 2]; N];
+        let mut points = [Point2Lanes::default(); N];
         for (p, &dim) in points.iter_mut().zip(&self.dims) {
             *p = self.points(avx, dim as u64);
         }
@@ -44,7 +45,7 @@ impl<const N: usize> Kernel for Jittered<'_, N> {
 impl<const N: usize> Jittered<'_, N> {
     /// The points of dimension `dim`.
     #[inline(always)]
-    fn points(&self, avx: Avx2, dim: u64) -> [[f32; LANES]; 2] {
+    fn points(&self, avx: Avx2, dim: u64) -> Point2Lanes {
         let key = hash_dim(avx, self.set_keys, dim);
         // The permutation: its row of the table by the key's low bits, the grid's lie by
         // its top bit.
@@ -72,10 +73,10 @@ impl<const N: usize> Jittered<'_, N> {
         let jy = I8::low_halves(bits[0].shr::<8>(), bits[1].shr::<8>());
         let jy = jy & avx.splat_i32(0xff_ffff);
         let unit = avx.splat(1.0 / 16_777_216.0);
-        [
-            inside(avx, col, jx.to_f32() * unit, inv_x).to_array(),
-            inside(avx, row, jy.to_f32() * unit, inv_y).to_array(),
-        ]
+        Point2Lanes {
+            x: inside(avx, col, jx.to_f32() * unit, inv_x).to_array(),
+            y: inside(avx, row, jy.to_f32() * unit, inv_y).to_array(),
+        }
     }
 }
 
@@ -144,7 +145,7 @@ mod tests {
                     dims: [dim],
                     grid: &layouts,
                 };
-                let [[x, y]] = avx.run(lanes);
+                let [Point2Lanes { x, y }] = avx.run(lanes);
                 for l in 0..LANES {
                     let perm_key = rng::hash_dim(keys[0][l], dim as u64);
                     let layout = &layouts[(perm_key >> 63) as usize];

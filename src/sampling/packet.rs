@@ -8,12 +8,10 @@
 #[cfg(target_arch = "x86_64")]
 use super::{avx2, Layout, SamplerKind, Shuffle, TABLE_ROWS};
 use super::{Effect, PixelSampler};
-use crate::math::Point2;
+use crate::math::Point2Lanes;
+#[cfg(target_arch = "x86_64")]
+use crate::simd::Avx2;
 use crate::simd::LANES;
-#[cfg(target_arch = "x86_64")]
-use crate::simd::{lanes8, padded, Avx2};
-#[cfg(target_arch = "x86_64")]
-use arrayvec::ArrayVec;
 
 /// The samplers of a packet's pixels, which hand out each dimension's points for all of
 /// them at once: each sampler's own ([`PixelSampler::get`]'s), bit for bit.
@@ -73,15 +71,15 @@ impl<'p, 'a> SamplerPacket<'p, 'a> {
     /// lanes, one dimension's chain of steps overlaps the next's. Out of line, so that a
     /// profile shows sample generation's whole share.
     #[inline(never)]
-    pub fn get<const N: usize>(&self, dims: [(Effect, u32); N]) -> [[Point2; LANES]; N] {
+    pub fn get<const N: usize>(&self, dims: [(Effect, u32); N]) -> [Point2Lanes; N] {
         #[cfg(target_arch = "x86_64")]
         if let Some(points) = self.lanes.as_ref().and_then(|l| l.get(dims, self.len())) {
             return points;
         }
         dims.map(|(effect, dim)| {
-            let mut points = [Point2::ZERO; LANES];
-            for (p, s) in points.iter_mut().zip(self.samplers) {
-                *p = s.get(effect, dim);
+            let mut points = Point2Lanes::default();
+            for (l, s) in self.samplers.iter().enumerate() {
+                points.set(l, s.get(effect, dim));
             }
             points
         })
@@ -103,14 +101,16 @@ impl<'a> Lanes<'a> {
         if !(alike && first.kind == SamplerKind::Jittered) {
             return None;
         }
-        let keys = |key: fn(&PixelSampler) -> u64| {
-            let keys: ArrayVec<u64, LANES> = samplers.iter().map(key).collect();
-            padded(&keys)
-        };
+        // Lanes past the samplers repeat the first's keys. Written in place: collected and
+        // padded, the keys cost more than the kernel's hashes of them.
+        let (mut set_keys, mut sample_keys) = ([first.set_key; LANES], [first.sample_key; LANES]);
+        for ((set, sample), s) in set_keys.iter_mut().zip(&mut sample_keys).zip(samplers) {
+            (*set, *sample) = (s.set_key, s.sample_key);
+        }
         Some(Self {
             avx: Avx2::detect()?,
-            set_keys: keys(|s| s.set_key),
-            sample_keys: keys(|s| s.sample_key),
+            set_keys,
+            sample_keys,
             row: Shuffle::pass_row(by_pass, first.in_set),
             grid: &first.share.layouts,
             isolate: first.isolate,
@@ -120,32 +120,25 @@ impl<'a> Lanes<'a> {
     /// The points of `dims` for the packet's `n` lanes, where every one is drawn (not
     /// frozen by an isolated effect).
     #[inline(always)]
-    fn get<const N: usize>(
-        &self,
-        dims: [(Effect, u32); N],
-        n: usize,
-    ) -> Option<[[Point2; LANES]; N]> {
+    fn get<const N: usize>(&self, dims: [(Effect, u32); N], n: usize) -> Option<[Point2Lanes; N]> {
         let drawn = |&(effect, _): &(Effect, u32)| self.isolate.is_none_or(|only| only == effect);
         if !dims.iter().all(drawn) {
             return None;
         }
-        let points = self.avx.run(avx2::Jittered {
+        let mut points = self.avx.run(avx2::Jittered {
             set_keys: self.set_keys,
             sample_keys: self.sample_keys,
             row: self.row,
             dims: dims.map(|(_, dim)| dim),
             grid: self.grid,
         });
-        let lanes = |[x, y]: [[f32; LANES]; 2]| {
-            lanes8(|l| {
-                if l < n {
-                    Point2::new(x[l], y[l])
-                } else {
-                    Point2::ZERO
-                }
-            })
-        };
-        Some(points.map(lanes))
+        if n < LANES {
+            for p in &mut points {
+                p.x[n..].fill(0.0);
+                p.y[n..].fill(0.0);
+            }
+        }
+        Some(points)
     }
 }
 
@@ -153,17 +146,19 @@ impl<'a> Lanes<'a> {
 mod tests {
     use super::super::{SamplerKind, SamplerSetup};
     use super::*;
+    use crate::math::Point2;
 
     /// Each of the packet's lanes must hold its own sampler's point, bit for bit, whether
     /// the lanes ran in AVX2 or one by one, and the lanes past its end the origin.
     fn assert_each_lane_is_its_own(
         packet: &SamplerPacket,
         dims: &[(Effect, u32)],
-        got: &[[Point2; LANES]],
+        got: &[Point2Lanes],
         what: &str,
     ) {
         for (&(effect, dim), points) in dims.iter().zip(got) {
-            for (lane, p) in points.iter().enumerate() {
+            for lane in 0..LANES {
+                let p = points.get(lane);
                 let want = packet
                     .samplers()
                     .get(lane)
@@ -245,7 +240,7 @@ mod tests {
         let setup = SamplerSetup::new(SamplerKind::Jittered, 16, 4);
         let none = SamplerPacket::new(&[]);
         assert!(none.is_empty());
-        assert_eq!(none.get([(Effect::Pixel, 0)]), [[Point2::ZERO; LANES]]);
+        assert_eq!(none.get([(Effect::Pixel, 0)]), [Point2Lanes::default()]);
         // Pixels of two passes in one packet are drawn one by one, each its own.
         let mixed = [setup.pixel(1, 0), setup.pixel(2, 2)];
         let packet = SamplerPacket::new(&mixed);

@@ -72,12 +72,12 @@ fn sign_of_bit_1(avx: Avx2, q: I8) -> I8 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::math::Point2;
+    use crate::math::{Point2, Point2Lanes};
     use crate::sampling::warp::{self, Cone};
     use crate::simd::{padded, Kernel};
 
     /// Each warp of eight points in lanes, as arrays.
-    struct Warps([Point2; 8], f32);
+    struct Warps(Point2Lanes, f32);
 
     type Lanes = [[f32; 8]; 7];
 
@@ -85,7 +85,7 @@ mod tests {
         type Output = Lanes;
         #[inline(always)]
         fn run(self, avx: Avx2) -> Lanes {
-            let u = avx.vec2s(&self.0);
+            let u = avx.points(&self.0);
             let (s, c) = sin_cos_turns(avx, u[1]);
             let d = concentric_disk(avx, u);
             let k = cone_sample(avx, avx.splat(self.1), u);
@@ -111,7 +111,7 @@ mod tests {
             let cone = Cone { one_minus_cos };
             for chunk in points.chunks(8) {
                 let p = padded(chunk);
-                let got = avx.run(Warps(p, one_minus_cos));
+                let got = avx.run(Warps(Point2Lanes::of(&p), one_minus_cos));
                 for (l, &u) in p.iter().enumerate() {
                     let (s, c) = warp::sin_cos_turns(u.y);
                     let d = warp::concentric_disk(u);
