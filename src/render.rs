@@ -406,18 +406,19 @@ fn render_row(
     // together, their first shadow rays too: they share node loads, and their arithmetic
     // runs in lanes. What each finds is what it would alone (see `Camera::ray_packet`,
     // `bvh::packet` and `Integrator::radiance_of_camera_packet`).
+    let pass = sampler.pass(pass);
     for (chunk, outs) in row.chunks_mut(PACKET).enumerate() {
         let mut traced: ArrayVec<usize, PACKET> = ArrayVec::new();
         let mut samplers: ArrayVec<PixelSampler, PACKET> = ArrayVec::new();
-        let run = sampler.run(y as u64 * w as u64 + (chunk * PACKET) as u64, pass);
         for (i, out) in outs.iter_mut().enumerate() {
             let x = chunk * PACKET + i;
-            if rates.is_some_and(|r| r[x] < 1.0 && run.roulette(i) >= r[x]) {
+            let pixel = y as u64 * w as u64 + x as u64;
+            if rates.is_some_and(|r| r[x] < 1.0 && pass.roulette(pixel) >= r[x]) {
                 *out = adaptive::SKIPPED;
                 continue;
             }
             traced.push(i);
-            samplers.push(run.pixel(i));
+            samplers.push(pass.pixel(pixel));
         }
         if traced.is_empty() {
             continue;

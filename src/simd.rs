@@ -1,6 +1,6 @@
-//! The one module where `unsafe` is allowed: detecting AVX2 (and AVX-512) at run time,
-//! running a kernel compiled with it, and the eight-lane operations such kernels are
-//! written in: `f32` lanes in AVX registers, `u64` lanes in AVX-512 ones.
+//! The one module where `unsafe` is allowed: detecting AVX2 at run time, running a kernel
+//! compiled with it, and the eight-lane operations such kernels are written in: `f32`
+//! lanes in AVX registers (and `i32`, `u64` and `f64` lanes where a kernel needs them).
 //!
 //! One binary must run on any x86-64, so the crate is compiled for the baseline (SSE2).
 //! A kernel that gains from eight-wide registers is written over [`F8`] and [`M8`], whose
@@ -56,129 +56,6 @@ fn with_avx2<K: Kernel>(avx2: Avx2, kernel: K) -> K::Output {
 
 #[cfg(target_arch = "x86_64")]
 pub use lanes::{D4, F8, I8, L4, M8};
-
-/// Proof that this CPU runs AVX-512F and AVX-512DQ: made only by [`Avx512::detect`], so
-/// every [`L8`] (which needs one to be made) may use those instructions. AVX-512DQ's
-/// 64-bit multiply is what the kernels need it for: AVX2 has none, and three 32-bit
-/// products in its place cost more than scalar multiplies.
-#[derive(Clone, Copy, Debug)]
-pub struct Avx512(());
-
-impl Avx512 {
-    /// The proof, where this CPU has AVX-512F and AVX-512DQ.
-    pub fn detect() -> Option<Self> {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512dq")
-        {
-            return Some(Avx512(()));
-        }
-        None
-    }
-
-    /// Runs `kernel` compiled with AVX-512F and AVX-512DQ enabled.
-    #[cfg(target_arch = "x86_64")]
-    #[inline(always)]
-    pub fn run<K: Kernel512>(self, kernel: K) -> K::Output {
-        // SAFETY: `with_avx512` only enables AVX-512F and DQ for the code compiled inside
-        // it, and `self` exists only where `detect` found that this CPU executes both.
-        unsafe { with_avx512(self, kernel) }
-    }
-}
-
-/// A computation [`Avx512::run`] compiles with AVX-512 enabled, as [`Kernel`] is for AVX2.
-pub trait Kernel512 {
-    /// What the computation returns.
-    type Output;
-    /// Does it, with the proof that AVX-512 may be used.
-    fn run(self, avx512: Avx512) -> Self::Output;
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512dq")]
-fn with_avx512<K: Kernel512>(avx512: Avx512, kernel: K) -> K::Output {
-    kernel.run(avx512)
-}
-
-#[cfg(target_arch = "x86_64")]
-pub use wide::L8;
-
-/// Eight `u64` lanes in an AVX-512 register.
-#[cfg(target_arch = "x86_64")]
-mod wide {
-    use super::Avx512;
-    use std::arch::x86_64::*;
-
-    /// Eight `u64` lanes in an AVX-512 register, made only with an [`Avx512`] proof, so its
-    /// operations may use AVX-512F and DQ. Wrapping arithmetic, as `wrapping_add` and
-    /// `wrapping_mul` on `u64`.
-    #[derive(Clone, Copy, Debug)]
-    pub struct L8(__m512i);
-
-    /// One AVX-512 operation, in an `unsafe` block whose soundness rests on the type.
-    macro_rules! avx512 {
-        ($e:expr) => {
-            // SAFETY: AVX-512F and DQ, which every `L8` proves were detected (see
-            // `Avx512`).
-            unsafe { $e }
-        };
-    }
-
-    impl Avx512 {
-        /// Eight copies of `x`.
-        #[inline(always)]
-        pub fn splat_u64(self, x: u64) -> L8 {
-            L8(avx512!(_mm512_set1_epi64(x as i64)))
-        }
-
-        /// The lanes of `a`.
-        #[inline(always)]
-        pub fn l8(self, a: [u64; 8]) -> L8 {
-            // SAFETY: `[u64; 8]` and `__m512i` are 64 bytes of plain bits each.
-            L8(unsafe { std::mem::transmute::<[u64; 8], __m512i>(a) })
-        }
-    }
-
-    impl L8 {
-        /// The lanes, as an array.
-        #[inline(always)]
-        pub fn to_array(self) -> [u64; 8] {
-            // SAFETY: as in `Avx512::l8`, the other way.
-            unsafe { std::mem::transmute::<__m512i, [u64; 8]>(self.0) }
-        }
-
-        /// Each lane shifted right by `N` bits, as `x >> N`.
-        #[inline(always)]
-        pub fn shr<const N: u32>(self) -> Self {
-            Self(avx512!(_mm512_srli_epi64::<N>(self.0)))
-        }
-    }
-
-    impl std::ops::BitXor for L8 {
-        type Output = L8;
-        #[inline(always)]
-        fn bitxor(self, o: L8) -> L8 {
-            L8(avx512!(_mm512_xor_si512(self.0, o.0)))
-        }
-    }
-
-    impl std::ops::Add for L8 {
-        type Output = L8;
-        #[inline(always)]
-        fn add(self, o: L8) -> L8 {
-            L8(avx512!(_mm512_add_epi64(self.0, o.0)))
-        }
-    }
-
-    impl std::ops::Mul for L8 {
-        type Output = L8;
-        /// `vpmullq`: the low 64 bits of each lane's product, as `wrapping_mul`.
-        #[inline(always)]
-        fn mul(self, o: L8) -> L8 {
-            L8(avx512!(_mm512_mullo_epi64(self.0, o.0)))
-        }
-    }
-}
 
 /// `a.dot(b)` of three-vectors in lanes, summed as glam sums it: `(x x' + y y') + z z'`.
 #[cfg(target_arch = "x86_64")]
@@ -733,42 +610,6 @@ mod tests {
     impl MapBits for [f64] {
         fn map_bits(&self) -> Vec<u64> {
             self.iter().map(|x| x.to_bits()).collect()
-        }
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[test]
-    fn wide_u64_lanes_compute_what_scalar_code_computes() {
-        let Some(avx) = Avx512::detect() else {
-            return;
-        };
-        let mut x = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut next = || {
-            x = crate::sampling::rng::mix64(x);
-            x
-        };
-        for k in 0..200 {
-            // Edge values in the first rounds, then random ones.
-            let edges = [
-                u64::MAX,
-                0,
-                1,
-                1 << 63,
-                0xffff_ffff,
-                1 << 32,
-                u64::MAX - 1,
-                3,
-            ];
-            let a: [u64; 8] =
-                std::array::from_fn(|i| if k < 8 { edges[(i + k) % 8] } else { next() });
-            let b: [u64; 8] = std::array::from_fn(|i| if k < 8 { edges[i] } else { next() });
-            let (p, q) = (avx.l8(a), avx.l8(b));
-            let each = |f: fn(u64, u64) -> u64| std::array::from_fn::<u64, 8, _>(|i| f(a[i], b[i]));
-            assert_eq!((p * q).to_array(), each(u64::wrapping_mul));
-            assert_eq!((p + q).to_array(), each(u64::wrapping_add));
-            assert_eq!((p ^ q).to_array(), each(|a, b| a ^ b));
-            assert_eq!(p.shr::<33>().to_array(), a.map(|a| a >> 33));
-            assert_eq!(avx.splat_u64(a[0]).to_array(), [a[0]; 8]);
         }
     }
 

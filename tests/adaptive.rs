@@ -99,11 +99,14 @@ fn the_mean_of_adaptive_renders_converges_on_the_reference() {
 
 #[test]
 fn the_estimate_of_an_adaptive_render_is_within_one_and_a_half_of_the_true_error() {
+    // Pooled over 8 seeds: the spot scene's error at 32 passes is a few pixels' (the
+    // shadow's and the outline's), and one seed's estimate over its error ranged from 0.64
+    // to 1.9; pooled over 3 seeds it reached 1.51 by chance, while over 60 it is 1.00.
     for (name, src) in [("edges", EDGE_SCENE), ("spot", SPOT_SCENE)] {
         let truth = reference(src);
         for passes in [32, 64, 256] {
             let (mut est, mut err) = (0.0, 0.0);
-            for seed in 1..=3 {
+            for seed in 1..=8 {
                 let (img, e, _) = render(scene(src, true, passes, seed));
                 est += e * e;
                 err += luminance_rmse(&img, &truth).powi(2);

@@ -27,13 +27,11 @@ pub mod warp;
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
-#[cfg(target_arch = "x86_64")]
-mod avx512;
 mod packet;
-mod run;
+mod pass;
 
 pub use packet::SamplerPacket;
-pub use run::PixelRun;
+pub use pass::PassSampler;
 
 use crate::math::Point2;
 use poisson::Pattern;
@@ -171,12 +169,6 @@ impl Share {
             pattern,
             seed,
         }
-    }
-
-    /// The keys of pixel `pixel` (row-major) and of its pass `index` of this share.
-    fn keys(&self, pixel: u64, index: u32) -> [u64; 2] {
-        let pixel_key = hash_with(self.seed, pixel);
-        [pixel_key, hash_dim(pixel_key, index as u64)]
     }
 }
 
@@ -398,57 +390,6 @@ impl SamplerSetup {
     pub fn isolating(mut self, effect: Option<Effect>) -> Self {
         self.isolate = effect;
         self
-    }
-
-    /// The sampler of one pixel (row-major index) in one pass.
-    pub fn pixel(&self, pixel: u64, pass: u32) -> PixelSampler<'_> {
-        let (share, index) = self.share_of(pass);
-        let [pixel_key, sample_key] = share.keys(pixel, index);
-        let set_key = hash_with(pixel_key, self.set_tag(share, index));
-        self.sampler(share, index, pixel, [pixel_key, sample_key, set_key])
-    }
-
-    /// What the key of the set of passes that pass `index` of `share` belongs to hashes
-    /// into the pixel's key: the set, and whether it is jittered or Poisson, which are keyed
-    /// apart. A murmur hash (see [`Self::pixel`]), unrelated to the pass's key: with
-    /// [`hash_dim`] of the same pixel key, set 0 would share the pass's hashes, and of a key
-    /// with flipped bits, correlate with them.
-    fn set_tag(&self, share: &Share, index: u32) -> u64 {
-        // Which set of passes this one belongs to, once per pixel rather than per
-        // dimension; the set's permutations (and Poisson shifts) are keyed by it.
-        let set = share.set.quotient(index) as u64;
-        let tag = match self.kind {
-            SamplerKind::Poisson => 1 << 62,
-            _ => 1 << 63,
-        };
-        (set << 32) | tag
-    }
-
-    /// The sampler of `pixel` in pass `index` of `share`, with its keys: its own, its
-    /// pass's and its set's.
-    #[inline(always)]
-    fn sampler<'a>(
-        &'a self,
-        share: &'a Share,
-        index: u32,
-        pixel: u64,
-        [pixel_key, sample_key, set_key]: [u64; 3],
-    ) -> PixelSampler<'a> {
-        PixelSampler {
-            kind: self.kind,
-            isolate: self.isolate,
-            frozen_key: match self.isolate {
-                Some(_) => hash_with(self.seed ^ 0xF0F0_F0F0, pixel),
-                None => 0,
-            },
-            share,
-            pixel_key,
-            sample_key,
-            set_key,
-            index,
-            // The pass's place in its set, once per pixel rather than per dimension.
-            in_set: share.set.remainder(index),
-        }
     }
 }
 

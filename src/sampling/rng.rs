@@ -25,7 +25,7 @@ pub fn hash_with(key: u64, value: u64) -> u64 {
 /// folded through wyrand's 128-bit multiply (Wang Yi's generator, which passes BigCrush and
 /// PractRand): one multiply where [`hash_with`] chains four. The samplers take one or two
 /// of these per dimension of every pixel in every pass, and hashing was most of a point's
-/// cost. `key` must itself be a hash output, unrelated to any other key: a key with a few
+/// cost; a pixel's keys are three of these of its index (`sampling::pass`). `key` must itself be a hash output, unrelated to any other key: a key with a few
 /// bits flipped gives correlated outputs (the multiply does not avalanche the key's low
 /// bits as a murmur finaliser does), and two keys a few Weyl steps apart share terms, which
 /// for unrelated 64-bit keys has a chance of about `2^-58` per pair.
@@ -228,13 +228,15 @@ mod tests {
     fn dimension_hashes_are_jointly_uniform() {
         // With 99 degrees of freedom chi-square has mean 99 and sd 14: 170 is 5 sd. The
         // pairs are what the samplers combine: one dimension's two floats, two successive
-        // dimensions of one key, one dimension of successive passes' keys (one pixel key's
-        // hashes of the pass index, which a Weyl step apart would repeat terms), and the low
-        // bits the permutation rows are picked by.
-        let key = |k: u64| hash_dim(hash_with(1, 0), k);
+        // dimensions of one key, one dimension of neighbouring pixels' keys (a pass's key's
+        // hashes of the pixel index, which a Weyl step apart would repeat terms), one
+        // dimension of one pixel's pass and set keys (two pass keys' hashes of its index),
+        // and the low bits the permutation rows are picked by.
+        let (pass, set) = (hash_with(1, 0), hash_with(1, 1 << 63));
+        let key = |k: u64| hash_dim(pass, k);
         let low = |h: u64| (h & 0x3ff) as f32 / 1024.0;
         type Pair<'a> = Box<dyn Fn(u64) -> [f32; 2] + 'a>;
-        let cases: [(&str, Pair); 4] = [
+        let cases: [(&str, Pair); 5] = [
             (
                 "one dimension's pair",
                 Box::new(|k| unit_pair(hash_dim(key(k), 3))),
@@ -244,11 +246,20 @@ mod tests {
                 Box::new(|k| [unit_f32(hash_dim(key(k), 3)), unit_f32(hash_dim(key(k), 4))]),
             ),
             (
-                "successive passes",
+                "neighbouring pixels",
                 Box::new(|k| {
                     [
                         unit_f32(hash_dim(key(k), 0)),
                         unit_f32(hash_dim(key(k + 1), 0)),
+                    ]
+                }),
+            ),
+            (
+                "a pixel's pass and set keys",
+                Box::new(|k| {
+                    [
+                        unit_f32(hash_dim(key(k), 2)),
+                        unit_f32(hash_dim(hash_dim(set, k), 2)),
                     ]
                 }),
             ),
