@@ -424,11 +424,8 @@ fn render_row(
             continue;
         }
         let packet = SamplerPacket::new(&samplers);
-        let columns: ArrayVec<u32, PACKET> = traced
-            .iter()
-            .map(|&i| (chunk * PACKET + i) as u32)
-            .collect();
-        let samples = camera_samples(camera, &packet, (&columns, y), (w, h), sample_time);
+        let at = ((chunk * PACKET) as u32, &traced[..], y);
+        let samples = camera_samples(camera, &packet, at, (w, h), sample_time);
         let rays = camera.ray_packet(&samples, aspect);
         let far = [f32::INFINITY; PACKET];
         let attributes = &integrator.scene.attributes;
@@ -450,12 +447,12 @@ fn render_row(
     counts
 }
 
-/// The camera samples of the pixels of `packet`, at `columns` of row `y` of an image of
-/// `(w, h)`: their film positions, lens samples and times.
+/// The camera samples of the pixels of `packet`, at columns `first + traced[i]` of row `y`
+/// of an image of `(w, h)`: their film positions, lens samples and times.
 fn camera_samples(
     camera: &Camera,
     packet: &SamplerPacket,
-    (columns, y): (&[u32], u32),
+    (first, traced, y): (u32, &[usize], u32),
     (w, h): (u32, u32),
     sample_time: bool,
 ) -> CameraSamples {
@@ -483,7 +480,8 @@ fn camera_samples(
         }
     };
     let mut samples = CameraSamples::new(packet.len());
-    for (l, &x) in columns.iter().enumerate() {
+    for (l, &i) in traced.iter().enumerate() {
+        let x = first + i as u32;
         samples.film.x[l] = (x as f32 + pixel.x[l]) / w as f32;
         samples.film.y[l] = (y as f32 + pixel.y[l]) / h as f32;
     }

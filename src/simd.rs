@@ -92,13 +92,6 @@ pub fn lanes8<T>(f: impl Fn(usize) -> T) -> [T; LANES] {
     [f(0), f(1), f(2), f(3), f(4), f(5), f(6), f(7)]
 }
 
-/// `items` (1 to [`LANES`] of them) as a packet's lanes: lanes past the end repeat the
-/// first, for the kernel to mask off or ignore.
-#[inline(always)]
-pub fn padded<T: Copy>(items: &[T]) -> [T; LANES] {
-    lanes8(|l| *items.get(l).unwrap_or(&items[0]))
-}
-
 #[cfg(target_arch = "x86_64")]
 mod lanes {
     use super::{lanes8, Avx2, LANES};

@@ -74,7 +74,7 @@ mod tests {
     use super::*;
     use crate::math::{Point2, Point2Lanes};
     use crate::sampling::warp::{self, Cone};
-    use crate::simd::{padded, Kernel};
+    use crate::simd::{lanes8, Kernel};
 
     /// Each warp of eight points in lanes, as arrays.
     struct Warps(Point2Lanes, f32);
@@ -110,7 +110,8 @@ mod tests {
         for one_minus_cos in [0.0, 1e-9, 0.02, 1.0, 2.0] {
             let cone = Cone { one_minus_cos };
             for chunk in points.chunks(8) {
-                let p = padded(chunk);
+                // Lanes past the chunk repeat its first point.
+                let p = lanes8(|l| *chunk.get(l).unwrap_or(&chunk[0]));
                 let got = avx.run(Warps(Point2Lanes::of(&p), one_minus_cos));
                 for (l, &u) in p.iter().enumerate() {
                     let (s, c) = warp::sin_cos_turns(u.y);
