@@ -318,11 +318,22 @@ fn an_edit_wakes_an_idle_window_without_any_input() {
     let path = scene_file("idle", SCENE);
     let mut h = harness(&path);
     step_until(&mut h, |a| a.frame().is_some_and(|f| f.stats.passes == 6));
-    for _ in 0..3 {
+    // Idle: nothing left to draw. On a loaded machine a late message (the worker's last, or
+    // the watcher's of the file's creation) can ask for more frames after the last pass's:
+    // three frames were once not enough (a CI run beside two builds). So wait for the quiet.
+    let quiet = Instant::now();
+    loop {
         h.step();
+        if !h.ctx.has_requested_repaint() {
+            break;
+        }
+        assert!(
+            quiet.elapsed() < Duration::from_secs(10),
+            "the window never went idle"
+        );
+        std::thread::sleep(Duration::from_millis(10));
     }
     let generation = h.state().generation();
-    assert!(!h.ctx.has_requested_repaint(), "idle: no repaint pending");
     std::fs::write(&path, SCENE.replace("radius = 0.5", "radius = 0.6")).unwrap();
     let written = Instant::now();
     while !h.ctx.has_requested_repaint() {
