@@ -36,25 +36,36 @@ def render(binary, scene, flags, folder):
         return json.load(f)["seconds"]
 
 
+def rounds_arg(text):
+    """ROUNDS as a count of at least 1, or the script exits saying why."""
+    if not text.isdigit() or int(text) < 1:
+        sys.exit(f"ROUNDS must be a whole number of at least 1, not {text!r}")
+    return int(text)
+
+
+def pairs(a, b, rounds, scene, folder):
+    """Renders `a` and `b` (each a binary and its flags) in turn, `rounds` times, the first
+    of each pair alternating; returns each one's seconds and the pairs' ratios b / a."""
+    times = ([], [])
+    ratios = []
+    for r in range(rounds):
+        pair = [0.0, 0.0]
+        for i in ((0, 1) if r % 2 == 0 else (1, 0)):
+            binary, flags = (a, b)[i]
+            pair[i] = render(binary, scene, flags, folder)
+            times[i].append(pair[i])
+        ratios.append(pair[1] / pair[0])
+    return times, ratios
+
+
 def main():
     if len(sys.argv) < 5:
         sys.exit(__doc__)
-    old, new, rounds, scene = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4]
-    if not rounds.isdigit() or int(rounds) < 1:
-        sys.exit(f"ROUNDS must be a whole number of at least 1, not {rounds!r}")
-    rounds = int(rounds)
+    old, new, rounds, scene = sys.argv[1], sys.argv[2], rounds_arg(sys.argv[3]), sys.argv[4]
     flags = sys.argv[5:]
-    times = {old: [], new: []}
-    ratios = []
     with tempfile.TemporaryDirectory() as folder:
-        for r in range(rounds):
-            pair = {}
-            for binary in ([old, new] if r % 2 == 0 else [new, old]):
-                pair[binary] = render(binary, scene, flags, folder)
-                times[binary].append(pair[binary])
-            ratios.append(pair[new] / pair[old])
-    for name, binary in (("old", old), ("new", new)):
-        t = times[binary]
+        times, ratios = pairs((old, flags), (new, flags), rounds, scene, folder)
+    for name, binary, t in (("old", old, times[0]), ("new", new, times[1])):
         print(f"{name}: minimum {min(t):.3f} s, median {statistics.median(t):.3f} s ({binary})")
     print(f"new / old, median of {rounds} pairs: {statistics.median(ratios):.3f}"
           f" (pairs: {' '.join(f'{x:.3f}' for x in ratios)})")

@@ -18,30 +18,23 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from builds import render  # noqa: E402
+from builds import pairs, rounds_arg  # noqa: E402
 
 
 def main():
     if len(sys.argv) < 4:
         sys.exit(__doc__)
-    binary, rounds, scene = sys.argv[1], sys.argv[2], sys.argv[3]
-    if not rounds.isdigit() or int(rounds) < 1:
-        sys.exit(f"ROUNDS must be a whole number of at least 1, not {rounds!r}")
+    binary, rounds, scene = sys.argv[1], rounds_arg(sys.argv[2]), sys.argv[3]
     flags = sys.argv[4:]
     if "--threads" in flags:
         sys.exit("the thread counts are this script's to set: leave out --threads")
-    times = {1: [], 2: []}
-    ratios = []
+    one, two = (binary, flags + ["--threads", "1"]), (binary, flags + ["--threads", "2"])
     with tempfile.TemporaryDirectory() as folder:
-        for r in range(int(rounds)):
-            pair = {}
-            for threads in ([1, 2] if r % 2 == 0 else [2, 1]):
-                pair[threads] = render(binary, scene, flags + ["--threads", str(threads)], folder)
-                times[threads].append(pair[threads])
-            ratios.append(pair[1] / pair[2])
-    for threads, t in times.items():
+        # Ratios of the second over the first: one thread's time over two's.
+        (t2, t1), ratios = pairs(two, one, rounds, scene, folder)
+    for threads, t in ((1, t1), (2, t2)):
         print(f"{threads} thread(s): minimum {min(t):.3f} s, median {statistics.median(t):.3f} s")
-    print(f"speed-up of the minimums {min(times[1]) / min(times[2]):.3f}; median of "
+    print(f"speed-up of the minimums {min(t1) / min(t2):.3f}; median of "
           f"{rounds} pairs {statistics.median(ratios):.3f}"
           f" (pairs: {' '.join(f'{x:.3f}' for x in ratios)})")
 
