@@ -25,7 +25,7 @@ use crate::geometry::{
     sphere_hit, triangle_hit, Hit, Primitive, RawHit, RayQuery, Shape, Sphere, Sphere4, Triangle,
     Triangle4, TriangleAttributes,
 };
-use crate::math::{Aabb, Interval, Point3, Ray};
+use crate::math::{at_lane, Aabb, Interval, Point3, Ray};
 use crate::scene::MaterialId;
 use arrayvec::ArrayVec;
 use glam::{Vec3A, Vec4};
@@ -616,7 +616,10 @@ impl Bvh {
                         meta: node[lane / 4].meta[lane % 4],
                     };
                     // Any-hit queries never narrow `range`, so they need no entry distances.
-                    let entry = |lane: usize| if ORDERED { t[lane / 4][lane % 4] } else { 0.0 };
+                    let entry = |lane: usize| match ORDERED {
+                        true => at_lane(&t[lane / 4], lane % 4),
+                        false => 0.0,
+                    };
                     let first = mask.trailing_zeros() as usize;
                     mask &= mask - 1;
                     if mask == 0 {

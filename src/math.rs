@@ -4,6 +4,7 @@
 //! ([`offset_ray_origin`]), not from `f64`.
 
 use crate::simd::LANES;
+use glam::Vec4;
 
 /// A position in world space (scene units).
 pub type Point3 = glam::Vec3;
@@ -40,6 +41,16 @@ impl Ray {
     pub fn at(&self, t: f32) -> Point3 {
         self.origin + t * self.dir
     }
+}
+
+/// Lane `i` (0 to 3) of `v`. glam indexes its SIMD vectors through a `match`, which
+/// compiles to a jump table: where the lane changes from one call to the next (the child a
+/// ray enters, the triangle it hits), an indirect branch that callgrind's branch model
+/// mispredicted two times in three on camera rays. As an array it is one indexed load.
+#[inline(always)]
+pub fn at_lane(v: &Vec4, i: usize) -> f32 {
+    let lanes: &[f32; 4] = v.as_ref();
+    lanes[i]
 }
 
 /// `len`, the count of a packet's rays, checked.
@@ -283,6 +294,19 @@ pub fn offset_ray_origin(p: Point3, n: Dir3) -> Point3 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_lane_is_read_by_its_index() {
+        // Distinct bit patterns, a signed zero among them, so that no lane can stand in for
+        // another.
+        let v = Vec4::new(-0.0, 1.5, f32::MIN_POSITIVE, -7.25);
+        for (i, want) in [-0.0f32, 1.5, f32::MIN_POSITIVE, -7.25]
+            .into_iter()
+            .enumerate()
+        {
+            assert_eq!(at_lane(&v, i).to_bits(), want.to_bits(), "lane {i}");
+        }
+    }
 
     #[test]
     fn rays_in_lanes_are_the_rays_put_there() {

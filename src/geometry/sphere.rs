@@ -1,7 +1,7 @@
 //! Ray/sphere intersection that stays accurate for tiny and for distant spheres, one
 //! sphere at a time or four at once.
 
-use crate::math::{Aabb, Dir3, Interval, Point3, Ray};
+use crate::math::{at_lane, Aabb, Dir3, Interval, Point3, Ray};
 use glam::{BVec4A, Vec4};
 use std::array;
 
@@ -88,12 +88,8 @@ impl Sphere4 {
     /// The sphere in `lane` (radius 0 in a padding lane).
     pub fn lane(&self, lane: usize) -> Sphere {
         Sphere {
-            center: Point3::new(
-                self.center[0][lane],
-                self.center[1][lane],
-                self.center[2][lane],
-            ),
-            radius: self.radius[lane],
+            center: Point3::from_array(self.center.each_ref().map(|axis| at_lane(axis, lane))),
+            radius: at_lane(&self.radius, lane),
         }
     }
 

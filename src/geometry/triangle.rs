@@ -6,7 +6,7 @@
 //! edge evaluate that edge from bit-identical inputs with opposite sign, so a ray through
 //! the edge hits at least one of them: no cracks.
 
-use crate::math::{Aabb, Dir3, Interval, Point3, Ray};
+use crate::math::{at_lane, Aabb, Dir3, Interval, Point3, Ray};
 use glam::{BVec4A, Vec4};
 use std::array;
 
@@ -158,16 +158,17 @@ impl Triangle4 {
         Triangle {
             v: self
                 .v
-                .map(|p| Point3::new(p[0][lane], p[1][lane], p[2][lane])),
+                .each_ref()
+                .map(|p| Point3::from_array(p.each_ref().map(|axis| at_lane(axis, lane)))),
         }
     }
 
     /// The vertices of the triangle in `lane`, as arrays.
     #[inline(always)]
     pub fn vertices(&self, lane: usize) -> [[f32; 3]; 3] {
-        let v = &self.v;
-        let p = |i: usize| [v[i][0][lane], v[i][1][lane], v[i][2][lane]];
-        [p(0), p(1), p(2)]
+        self.v
+            .each_ref()
+            .map(|p| p.each_ref().map(|axis| at_lane(axis, lane)))
     }
 
     /// The nearest hit in `range`: its lane, ray parameter and barycentrics.
@@ -182,11 +183,11 @@ impl Triangle4 {
         let t = Vec4::select(l.hit, l.t, Vec4::INFINITY);
         let nearest = t.min_element();
         let lane = t.cmpeq(Vec4::splat(nearest)).bitmask().trailing_zeros() as usize;
-        let inv = 1.0 / l.det[lane];
+        let inv = 1.0 / at_lane(&l.det, lane);
         Some((
             lane,
             nearest,
-            [l.u[lane] * inv, l.v[lane] * inv, l.w[lane] * inv],
+            [l.u, l.v, l.w].map(|e| at_lane(&e, lane) * inv),
         ))
     }
 
