@@ -21,7 +21,10 @@ pub struct Triangle {
 /// triangle the ray is tested against.
 #[derive(Clone, Copy, Debug)]
 pub struct Shear {
-    origin: Point3,
+    /// The ray's origin on the axes `k`, in their order. Kept as an array: glam's indexing
+    /// of a vector by a run-time axis is a chain of branches, which rays of every direction
+    /// mispredict.
+    origin: [f32; 3],
     /// The axes that become the sheared frame's x, y and z (the dominant one).
     pub(crate) k: [usize; 3],
     /// The shear factors: `d[kx] / d[kz]`, `d[ky] / d[kz]`, `1 / d[kz]`.
@@ -31,8 +34,8 @@ pub struct Shear {
 impl Shear {
     /// Precomputes the shear for `ray`.
     pub fn new(ray: &Ray) -> Self {
-        let d = ray.dir;
-        let kz = d.abs().max_position();
+        let kz = ray.dir.abs().max_position();
+        let (d, o) = (ray.dir.to_array(), ray.origin.to_array());
         let mut kx = (kz + 1) % 3;
         let mut ky = (kx + 1) % 3;
         // Swapping keeps the triangle's winding when the dominant axis points backwards.
@@ -40,7 +43,7 @@ impl Shear {
             std::mem::swap(&mut kx, &mut ky);
         }
         Self {
-            origin: ray.origin,
+            origin: [o[kx], o[ky], o[kz]],
             k: [kx, ky, kz],
             s: [d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz]],
         }
@@ -51,8 +54,9 @@ impl Shear {
     /// The same shear for a ray whose origin is moved by `delta` (the direction, and so
     /// the axes and shear factors, are unchanged).
     pub fn moved(&self, delta: Dir3) -> Self {
+        let delta = delta.to_array();
         Self {
-            origin: self.origin + delta,
+            origin: array::from_fn(|j| self.origin[j] + delta[self.k[j]]),
             ..*self
         }
     }
@@ -76,8 +80,12 @@ impl Triangle {
     pub fn intersect(&self, shear: &Shear, range: Interval) -> Option<(f32, Barycentric)> {
         let [kx, ky, kz] = shear.k;
         let [sx, sy, sz] = shear.s;
-        let rel = self.v.map(|v| v - shear.origin);
-        let xy = rel.map(|p| (p[kx] - sx * p[kz], p[ky] - sy * p[kz]));
+        let [ox, oy, oz] = shear.origin;
+        let rel = self.v.map(|v| {
+            let v = v.to_array();
+            [v[kx] - ox, v[ky] - oy, v[kz] - oz]
+        });
+        let xy = rel.map(|[x, y, z]| (x - sx * z, y - sy * z));
         let [(ax, ay), (bx, by), (cx, cy)] = xy;
         let mut u = cx * by - cy * bx;
         let mut v = ax * cy - ay * cx;
@@ -99,7 +107,7 @@ impl Triangle {
         if det == 0.0 {
             return None;
         }
-        let z = rel.map(|p| sz * p[kz]);
+        let z = rel.map(|p| sz * p[2]);
         let t_scaled = u * z[0] + v * z[1] + w * z[2];
         let t = t_scaled / det;
         if !range.contains(t) {
@@ -220,13 +228,12 @@ impl Triangle4 {
     /// exactly 0 and the exact scalar path must decide.
     #[inline(always)]
     fn lanes(&self, shear: &Shear, range: Interval) -> Option<Lanes> {
-        let [kx, ky, kz] = shear.k;
         let [sx, sy, sz] = shear.s;
         let (sx, sy, sz) = (Vec4::splat(sx), Vec4::splat(sy), Vec4::splat(sz));
         let vertex = |i: usize| {
-            let rel = |k: usize| self.v[i][k] - Vec4::splat(shear.origin[k]);
-            let z = rel(kz);
-            (rel(kx) - sx * z, rel(ky) - sy * z, sz * z)
+            let rel = |j: usize| self.v[i][shear.k[j]] - Vec4::splat(shear.origin[j]);
+            let z = rel(2);
+            (rel(0) - sx * z, rel(1) - sy * z, sz * z)
         };
         let (ax, ay, az) = vertex(0);
         let (bx, by, bz) = vertex(1);
@@ -308,6 +315,26 @@ mod tests {
 
         // A packet answers exactly as the scalar test run lane by lane with a narrowing
         // range: same lane, same t, same barycentrics, bit for bit, for 1 to 4 triangles.
+        // A moving triangle is tested in the frame of the ray at its instant, through
+        // `moved`: that must be the shear of the ray from the moved origin, bit for bit,
+        // with the origin on the sheared axes in their order.
+        #[test]
+        fn a_moved_shear_is_the_shear_of_the_moved_ray(
+            o in proptest::array::uniform3(-1e3f32..1e3),
+            d in proptest::array::uniform3(-1.0f32..1.0),
+            delta in proptest::array::uniform3(-10.0f32..10.0),
+        ) {
+            let dir = Dir3::from(d);
+            prop_assume!(dir.length() > 1e-3);
+            let ray = Ray::new(Point3::from(o), dir.normalize());
+            let delta = Dir3::from(delta);
+            let moved = Shear::new(&ray).moved(delta);
+            let want = Shear::new(&Ray::new(ray.origin + delta, ray.dir));
+            prop_assert_eq!(moved.origin.map(f32::to_bits), want.origin.map(f32::to_bits));
+            prop_assert_eq!(moved.k, want.k);
+            prop_assert_eq!(moved.s.map(f32::to_bits), want.s.map(f32::to_bits));
+        }
+
         // Rays aim at a point of one triangle, often exactly at a vertex (an edge function
         // of 0, which takes the exact path), from near and from far.
         #[test]
