@@ -46,7 +46,7 @@ impl Ray {
 /// Lane `i` (0 to 3) of `v`. glam indexes its SIMD vectors through a `match`, which
 /// compiles to a jump table: where the lane changes from one call to the next (the child a
 /// ray enters, the triangle it hits), an indirect branch that callgrind's branch model
-/// mispredicted two times in three on camera rays. As an array it is one indexed load.
+/// mispredicted 60 to 70% of the time on single rays. As an array it is one indexed load.
 #[inline(always)]
 pub fn at_lane(v: &Vec4, i: usize) -> f32 {
     let lanes: &[f32; 4] = v.as_ref();
