@@ -313,8 +313,6 @@ mod tests {
             prop_assert!(t1.intersect(&shear, ALL).is_some() || t2.intersect(&shear, ALL).is_some());
         }
 
-        // A packet answers exactly as the scalar test run lane by lane with a narrowing
-        // range: same lane, same t, same barycentrics, bit for bit, for 1 to 4 triangles.
         // A moving triangle is tested in the frame of the ray at its instant, through
         // `moved`: that must be the shear of the ray from the moved origin, bit for bit,
         // with the origin on the sheared axes in their order.
@@ -335,6 +333,8 @@ mod tests {
             prop_assert_eq!(moved.s.map(f32::to_bits), want.s.map(f32::to_bits));
         }
 
+        // A packet answers exactly as the scalar test run lane by lane with a narrowing
+        // range: same lane, same t, same barycentrics, bit for bit, for 1 to 4 triangles.
         // Rays aim at a point of one triangle, often exactly at a vertex (an edge function
         // of 0, which takes the exact path), from near and from far.
         #[test]
