@@ -164,10 +164,7 @@ impl Triangle4 {
     /// The triangle in `lane`.
     pub fn lane(&self, lane: usize) -> Triangle {
         Triangle {
-            v: self
-                .v
-                .each_ref()
-                .map(|p| Point3::from_array(p.each_ref().map(|axis| at_lane(axis, lane)))),
+            v: self.vertices(lane).map(Point3::from_array),
         }
     }
 
