@@ -627,9 +627,24 @@ impl Bvh {
                         current = child(first);
                         continue;
                     }
+                    let second = mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
+                    // The nearer of the first two; on a tie the later lane, as an insertion
+                    // sort would have it. A select, not a branch: which is nearer is a coin
+                    // toss, and most nodes a ray enters more than one child of it enters two.
+                    let (near, far) = match ORDERED && entry(first) < entry(second) {
+                        true => (first, second),
+                        false => (second, first),
+                    };
+                    if mask == 0 {
+                        stack.push((child(far), entry(far)));
+                        current = child(near);
+                        continue;
+                    }
                     // Push the entered children farthest first, so the nearest is on top.
                     let base = stack.len();
-                    stack.push((child(first), entry(first)));
+                    stack.push((child(far), entry(far)));
+                    stack.push((child(near), entry(near)));
                     while mask != 0 {
                         let lane = mask.trailing_zeros() as usize;
                         mask &= mask - 1;
