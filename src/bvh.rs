@@ -68,7 +68,7 @@ const PAIR: u32 = 1 << 29;
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(64))]
 struct Wide {
-    bounds: [Vec4; 6],
+    bounds: [[f32; 4]; 6],
     /// Interior child: index of its node's first group. Leaf child: its first packet or
     /// primitive.
     child: [u32; 4],
@@ -209,8 +209,10 @@ struct BoxQuery {
     /// arithmetic's rounding by `1 + 2 gamma(3)`, and one more rounding step is folded in
     /// here so that the widening costs the traversal nothing. Grazing rays are not culled.
     inv_far: [Vec4; 3],
-    /// Index into [`Wide::bounds`] of the near plane per axis, chosen by direction sign;
-    /// the far plane's index is 3 away.
+    /// Where in [`Wide::bounds`], flattened, the near plane of each axis starts (chosen by
+    /// direction sign), then the far plane: an index into `f32`s, which x86's addressing
+    /// scales for free, where an index of planes of 16 bytes took two more instructions a
+    /// plane to scale.
     near: [usize; 3],
     far: [usize; 3],
 }
@@ -228,10 +230,11 @@ impl BoxQuery {
         let inv_far = finite(inv * WIDEN);
         let inv = finite(inv);
         let planes = |a: usize| {
+            let (min, max) = (4 * a, 4 * (a + 3));
             if inv[a] >= 0.0 {
-                (a, a + 3)
+                (min, max)
             } else {
-                (a + 3, a)
+                (max, min)
             }
         };
         let (p0, p1, p2) = (planes(0), planes(1), planes(2));
@@ -264,11 +267,12 @@ impl BoxQuery {
     /// [`BoxQuery::test`] for one group of four boxes. Planes are picked by direction sign
     /// (not by min/max), so inverted boxes of unused slots are never entered.
     #[inline(always)]
-    fn test4(&self, bounds: &[Vec4; 6], range: Interval) -> (Vec4, u32) {
+    fn test4(&self, bounds: &[[f32; 4]; 6], range: Interval) -> (Vec4, u32) {
+        let planes = bounds.as_flattened();
         // (plane - origin) * inv, not plane * inv - origin * inv: the latter cancels
         // catastrophically far from the world origin, which the error bound does not cover.
-        let slab = |axis: usize, plane: usize, inv: &[Vec4; 3]| {
-            (bounds[plane] - self.origin[axis]) * inv[axis]
+        let slab = |axis: usize, at: usize, inv: &[Vec4; 3]| {
+            (Vec4::from_slice(&planes[at..at + 4]) - self.origin[axis]) * inv[axis]
         };
         let near = slab(0, self.near[0], &self.inv)
             .max(slab(1, self.near[1], &self.inv))
@@ -731,7 +735,7 @@ impl Bvh {
         let slots = slots(children);
         let index = self.nodes.len();
         let groups = slots.len().div_ceil(4);
-        let (inf, neg) = (Vec4::INFINITY, Vec4::NEG_INFINITY);
+        let (inf, neg) = ([f32::INFINITY; 4], [f32::NEG_INFINITY; 4]);
         let empty = Wide {
             bounds: [inf, inf, inf, neg, neg, neg],
             child: [0; 4],

@@ -7,7 +7,7 @@ use crate::bvh::{Bvh, Child, Leaf, Nearest, SpherePacket, Wide, LEAF, PAIR, STAC
 use crate::geometry::{
     sphere, Hit, RawHit, RayQuery, Shear, Sphere, TexCoords, TriangleAttributes,
 };
-use crate::math::{at_lane, Dir3, Interval, Point2, Point3, Ray, RayLanes};
+use crate::math::{Dir3, Interval, Point2, Point3, Ray, RayLanes};
 use crate::simd::{dot3, lanes8, normalize3, set_lanes, Avx2, Kernel, F8, M8};
 use arrayvec::ArrayVec;
 
@@ -292,8 +292,8 @@ impl<'r> Rays<'r> {
     /// The distances to child `c`'s near and far planes along `axis`.
     #[inline(always)]
     fn slab(&self, group: &Wide, c: usize, axis: usize) -> (F8, F8) {
-        let lo = self.avx.splat(at_lane(&group.bounds[axis], c)) - self.origin[axis];
-        let hi = self.avx.splat(at_lane(&group.bounds[axis + 3], c)) - self.origin[axis];
+        let lo = self.avx.splat(group.bounds[axis][c]) - self.origin[axis];
+        let hi = self.avx.splat(group.bounds[axis + 3][c]) - self.origin[axis];
         let p = self.positive[axis];
         (
             F8::select(p, lo, hi) * self.inv[axis],
