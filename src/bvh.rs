@@ -209,9 +209,9 @@ struct BoxQuery {
     /// arithmetic's rounding by `1 + 2 gamma(3)`, and one more rounding step is folded in
     /// here so that the widening costs the traversal nothing. Grazing rays are not culled.
     inv_far: [Vec4; 3],
-    /// Where in [`Wide::bounds`], flattened, the near plane of each axis starts (chosen by
-    /// direction sign), then the far plane: an index into `f32`s, which x86's addressing
-    /// scales for free, where an index of planes of 16 bytes took two more instructions a
+    /// Per axis, where in [`Wide::bounds`], flattened, the near plane starts (chosen by
+    /// direction sign); `far` likewise for the far plane. An index of `f32`s, which x86's
+    /// addressing scales for free: an index of 16-byte planes took two more instructions a
     /// plane to scale.
     near: [usize; 3],
     far: [usize; 3],
@@ -635,7 +635,8 @@ impl Bvh {
                     mask &= mask - 1;
                     // The nearer of the first two; on a tie the later lane, as an insertion
                     // sort would have it. A select, not a branch: which is nearer is a coin
-                    // toss, and most nodes a ray enters more than one child of it enters two.
+                    // toss. Of the nodes where a ray enters more than one child, most have
+                    // it enter two, and those need no sort at all.
                     let (near, far) = match ORDERED && entry(first) < entry(second) {
                         true => (first, second),
                         false => (second, first),
