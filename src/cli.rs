@@ -85,8 +85,9 @@ struct RenderArgs {
     /// Random seed (overrides [render] seed).
     #[arg(long)]
     seed: Option<u64>,
-    /// Sample adaptively (sets [render] adaptive = true): after the first passes, each
-    /// pixel renders in a share of the passes that follows its noise.
+    /// Sample adaptively (sets [render] adaptive = true): after a first pass of 8 samples
+    /// a pixel, each pixel takes as many samples a pass as its noise asks, from a share
+    /// of the passes up to 64 a pass.
     #[arg(long)]
     adaptive: bool,
     /// Make no error estimate (sets [render] error_estimate = false): every pass follows

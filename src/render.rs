@@ -12,13 +12,13 @@
 //! and the error estimate after it), which the CLI's report, `penumbra chart` and the
 //! previewer all read.
 
-use crate::adaptive::{self, Adaptive};
+use crate::adaptive::{self, Adaptive, Spread};
 use crate::bvh::{Bvh, PACKET};
 use crate::camera::{Camera, CameraSamples};
-use crate::color::Rgb;
+use crate::color::{luminance, Rgb};
 use crate::film::Film;
 use crate::integrator::{Integrator, RayCounts, DIM_LENS, DIM_PIXEL, DIM_TIME};
-use crate::sampling::{Effect, PixelSampler, SamplerPacket, SamplerSetup};
+use crate::sampling::{Effect, PassSampler, PixelSampler, SamplerPacket, SamplerSetup};
 use crate::scene::{RenderSettings, Scene};
 use arrayvec::ArrayVec;
 use rayon::prelude::*;
@@ -297,7 +297,7 @@ impl RenderSession {
             (size, pass),
             (
                 &mut self.pass_buffer,
-                self.adaptive.as_ref().map(Adaptive::rates),
+                self.adaptive.as_mut().map(Adaptive::plan_and_spreads),
             ),
             stop,
         );
@@ -358,31 +358,37 @@ impl RenderSession {
     }
 }
 
+/// A pass's adaptive plan over some pixels: their rates, and where the pass writes the
+/// spread of each one's samples ([`Adaptive::plan_and_spreads`]).
+type Plan<'a> = (&'a [f32], &'a mut [f32]);
+
 /// One sample for every pixel of an image of `size`, pass `pass`, into `pixels`, over the
-/// rayon pool, or for those that the adaptive `rates` pick ([`adaptive::SKIPPED`] in the
-/// others); `stop` is asked before every row.
+/// rayon pool, or as many as the adaptive `plan` says for each ([`adaptive::SKIPPED`]
+/// where it skips one); `stop` is asked before every row.
 fn render_rows(
     integrator: &Integrator,
     (sampler, sample_time): (&SamplerSetup, bool),
     (size, pass): ((u32, u32), u32),
-    (pixels, rates): (&mut [Rgb], Option<&[f32]>),
+    (pixels, plan): (&mut [Rgb], Option<Plan>),
     stop: &(dyn Fn() -> bool + Sync),
 ) -> RayCounts {
     let w = size.0 as usize;
+    let (rates, spreads) = plan.unzip();
+    let spreads: Vec<Option<&mut [f32]>> = match spreads {
+        Some(s) => s.chunks_mut(w).map(Some).collect(),
+        None => pixels.chunks(w).map(|_| None).collect(),
+    };
     pixels
         .par_chunks_mut(w)
+        .zip(spreads)
         .enumerate()
-        .map(|(y, row)| {
+        .map(|(y, (row, spreads))| {
             if stop() {
                 return RayCounts::default();
             }
-            render_row(
-                integrator,
-                sampler,
-                size,
-                (pass, y as u32, sample_time),
-                (row, rates.map(|r| &r[y * w..(y + 1) * w])),
-            )
+            let plan = rates.map(|r| &r[y * w..(y + 1) * w]).zip(spreads);
+            let at = (pass, y as u32, sample_time);
+            render_row(integrator, sampler, size, at, (row, plan))
         })
         .reduce(RayCounts::default, |mut a, b| {
             a += b;
@@ -390,61 +396,148 @@ fn render_rows(
         })
 }
 
-/// One sample for every pixel of row `y` of an image of `(w, h)` that the row's adaptive
-/// `rates` (where given) pick.
+/// The samples of row `y` of an image of `(w, h)` in one pass: one a pixel, or as many as
+/// the row's adaptive `plan` (where given) says, each pixel's mean into `row`.
 fn render_row(
     integrator: &Integrator,
     sampler: &SamplerSetup,
-    (w, h): (u32, u32),
+    size: (u32, u32),
     (pass, y, sample_time): (u32, u32, bool),
-    (row, rates): (&mut [Rgb], Option<&[f32]>),
+    (row, plan): (&mut [Rgb], Option<Plan>),
 ) -> RayCounts {
-    let mut counts = RayCounts::default();
-    let camera = &integrator.scene.camera;
-    let aspect = w as f32 / h as f32;
-    // Camera rays of up to `PACKET` neighbouring pixels are made, traced and shaded
-    // together, their first shadow rays too: they share node loads, and their arithmetic
-    // runs in lanes. What each finds is what it would alone (see `Camera::ray_packet`,
-    // `bvh::packet` and `Integrator::radiance_of_camera_packet`).
     let pass = sampler.pass(pass);
-    for (chunk, outs) in row.chunks_mut(PACKET).enumerate() {
-        let mut traced: ArrayVec<usize, PACKET> = ArrayVec::new();
-        let mut samplers: ArrayVec<PixelSampler, PACKET> = ArrayVec::new();
-        for (i, out) in outs.iter_mut().enumerate() {
-            let x = chunk * PACKET + i;
-            let pixel = y as u64 * w as u64 + x as u64;
-            if rates.is_some_and(|r| r[x] < 1.0 && pass.roulette(pixel) >= r[x]) {
-                *out = adaptive::SKIPPED;
-                continue;
-            }
-            traced.push(i);
-            samplers.push(pass.pixel(pixel));
+    let mut tracer = Tracer {
+        integrator,
+        pass: &pass,
+        size,
+        y,
+        sample_time,
+        columns: ArrayVec::new(),
+        samplers: ArrayVec::new(),
+        counts: RayCounts::default(),
+    };
+    let Some((rates, spreads)) = plan else {
+        for x in 0..row.len() {
+            tracer.push((x, 0), row, None);
         }
-        if traced.is_empty() {
+        tracer.flush(row, None);
+        return tracer.counts;
+    };
+    let mut stats = vec![Spread::default(); row.len()];
+    for (x, &rate) in rates.iter().enumerate() {
+        let pixel = tracer.pixel(x);
+        if rate < 1.0 && pass.roulette(pixel) >= rate {
+            row[x] = adaptive::SKIPPED;
             continue;
         }
-        let packet = SamplerPacket::new(&samplers);
-        let at = ((chunk * PACKET) as u32, &traced[..], y);
-        let samples = camera_samples(camera, &packet, at, (w, h), sample_time);
+        for extra in 0..adaptive::samples(rate) {
+            tracer.push((x, extra), row, Some(&mut stats));
+        }
+    }
+    tracer.flush(row, Some(&mut stats));
+    for ((out, spread), (stats, &rate)) in row.iter_mut().zip(spreads).zip(stats.iter().zip(rates))
+    {
+        if !out.x.is_nan() {
+            *out /= adaptive::samples(rate) as f32;
+        }
+        *spread = stats.m2();
+    }
+    tracer.counts
+}
+
+/// Traces the samples of one row of one pass in packets: camera rays of up to `PACKET`
+/// samples, neighbouring pixels' or one pixel's, are made, traced and shaded together,
+/// their first shadow rays too. They share node loads, and their arithmetic runs in lanes.
+/// What each finds is what it would alone (see `Camera::ray_packet`, `bvh::packet` and
+/// `Integrator::radiance_of_camera_packet`), so how samples are batched leaves the image
+/// as it is.
+struct Tracer<'a> {
+    integrator: &'a Integrator<'a>,
+    pass: &'a PassSampler<'a>,
+    size: (u32, u32),
+    y: u32,
+    sample_time: bool,
+    /// The samples waiting for a packet: each one's column, and its sampler (made as it
+    /// comes: collected at the flush, the samplers cost a copy of the whole batch).
+    columns: ArrayVec<usize, PACKET>,
+    samplers: ArrayVec<PixelSampler<'a>, PACKET>,
+    counts: RayCounts,
+}
+
+impl Tracer<'_> {
+    /// The row-major index of the row's pixel at column `x`.
+    fn pixel(&self, x: usize) -> u64 {
+        self.y as u64 * self.size.0 as u64 + x as u64
+    }
+
+    /// Takes sample `(x, extra)` (extra 0 the pixel's own, [`PassSampler::extra`] from 1)
+    /// into the batch, tracing the batch once it is full. A pixel's own sample comes before
+    /// its extra ones and clears its sum in `row`.
+    // Once a sample: called, its prologue and epilogue cost about 25 instructions a
+    // sample, 3% of a pinhole scene's pass; `inline` alone did not inline it.
+    #[inline(always)]
+    fn push(&mut self, (x, extra): (usize, u32), row: &mut [Rgb], stats: Option<&mut [Spread]>) {
+        let pixel = self.pixel(x);
+        self.samplers.push(match extra {
+            0 => {
+                row[x] = Rgb::ZERO;
+                self.pass.pixel(pixel)
+            }
+            _ => self.pass.extra(pixel, extra),
+        });
+        self.columns.push(x);
+        if self.columns.is_full() {
+            self.flush(row, stats);
+        }
+    }
+
+    /// Traces the batch, adding each sample's radiance to its pixel's in `row` and, where
+    /// given, its luminance to the pixel's `stats`. Out of line: it is once a packet, and
+    /// `push`, inlined into the row's loops, stays small.
+    #[inline(never)]
+    fn flush(&mut self, row: &mut [Rgb], stats: Option<&mut [Spread]>) {
+        if self.columns.is_empty() {
+            return;
+        }
+        let radiance = self.packet();
+        for (&x, &l) in self.columns.iter().zip(&radiance) {
+            row[x] += l;
+        }
+        if let Some(stats) = stats {
+            for (&x, &l) in self.columns.iter().zip(&radiance) {
+                stats[x].push(luminance(l));
+            }
+        }
+        self.columns.clear();
+        self.samplers.clear();
+    }
+
+    /// The radiance of the batch's samples; a sample that came out not finite counts as
+    /// invalid and as black.
+    fn packet(&mut self) -> [Rgb; PACKET] {
+        let (integrator, camera) = (self.integrator, &self.integrator.scene.camera);
+        let packet = SamplerPacket::new(&self.samplers);
+        let at = (0, &self.columns[..], self.y);
+        let samples = camera_samples(camera, &packet, at, self.size, self.sample_time);
+        let aspect = self.size.0 as f32 / self.size.1 as f32;
         let rays = camera.ray_packet(&samples, aspect);
         let far = [f32::INFINITY; PACKET];
         let attributes = &integrator.scene.attributes;
         let hits = integrator
             .bvh
             .intersect_packet(&rays, &far[..rays.count()], attributes);
-        counts.camera += rays.count() as u64;
+        self.counts.camera += rays.count() as u64;
         let hits = &hits[..rays.count()];
-        let radiance = integrator.radiance_of_camera_packet(&rays, hits, &packet, &mut counts);
-        for (i, &l) in traced.iter().zip(&radiance) {
-            outs[*i] = if l.is_finite() {
-                l
-            } else {
+        let counts = &mut self.counts;
+        let mut radiance = integrator.radiance_of_camera_packet(&rays, hits, &packet, counts);
+        for l in &mut radiance[..self.columns.len()] {
+            if !l.is_finite() {
                 counts.invalid += 1;
-                Rgb::ZERO
-            };
+                *l = Rgb::ZERO;
+            }
         }
+        radiance
     }
-    counts
 }
 
 /// The camera samples of the pixels of `packet`, at columns `first + traced[i]` of row `y`

@@ -41,6 +41,32 @@ vertices = [[-20, 0, -20], [20, 0, 20], [20, 0, -20]]
 material = "white"
 "#;
 
+/// A light in view above a floor and a sphere: the light's outline, some 50 times as bright
+/// as the lit floor, holds most of a uniform render's error in a few dozen pixels.
+const LIGHT_SCENE: &str = r#"
+[render]
+width = 48
+height = 36
+background = [0.1, 0.1, 0.1]
+[camera]
+eye = [0, 1.2, 5]
+look_at = [0, 0.8, 0]
+fov = 40
+[materials.grey]
+color = [0.6, 0.6, 0.6]
+[[lights]]
+center = [1.1, 1.9, -0.5]
+radius = 0.3
+intensity = 20
+[[spheres]]
+center = [-0.5, 0.5, 0]
+radius = 0.5
+material = "grey"
+[[triangles]]
+vertices = [[-30, 0, 10], [30, 0, 10], [0, 0, -50]]
+material = "grey"
+"#;
+
 fn scene(src: &str, adaptive: bool, passes: u32, seed: u64) -> Scene {
     let mut s = common::scene(src);
     (s.settings.adaptive, s.settings.samples, s.settings.seed) = (adaptive, passes, seed);
@@ -74,10 +100,15 @@ fn reference(src: &'static str) -> Vec<Rgb> {
 #[test]
 fn the_mean_of_adaptive_renders_converges_on_the_reference() {
     // Eight independent 64-pass adaptive renders: if each is unbiased, their mean's error
-    // is their own over sqrt(8) = 2.83, plus the reference's (a tenth of a 256-sample
-    // render's). A bias of a third of one render's error per pixel would hold the mean's
-    // error above 0.33 of it.
-    for (name, src) in [("edges", EDGE_SCENE), ("spot", SPOT_SCENE)] {
+    // is their own over sqrt(8) = 2.83 (0.354), plus the reference's (16384 uniform passes,
+    // many times the samples of any one render; measured 0.343, 0.328 and 0.356). A bias of
+    // a third of one render's error per pixel would raise the mean's to sqrt(1/8 + 1/9) =
+    // 0.49 of it, over the 0.45 asserted.
+    for (name, src) in [
+        ("edges", EDGE_SCENE),
+        ("spot", SPOT_SCENE),
+        ("light", LIGHT_SCENE),
+    ] {
         let truth = reference(src);
         let renders: Vec<Vec<Rgb>> = (1..=8)
             .map(|seed| render(scene(src, true, 64, seed)).0)
@@ -102,7 +133,11 @@ fn the_estimate_of_an_adaptive_render_is_within_one_and_a_half_of_the_true_error
     // Pooled over 8 seeds: the spot scene's error at 32 passes is a few pixels' (the
     // shadow's and the outline's), and one seed's estimate over its error ranged from 0.64
     // to 1.9; pooled over 3 seeds it reached 1.51 by chance, while over 60 it is 1.00.
-    for (name, src) in [("edges", EDGE_SCENE), ("spot", SPOT_SCENE)] {
+    for (name, src) in [
+        ("edges", EDGE_SCENE),
+        ("spot", SPOT_SCENE),
+        ("light", LIGHT_SCENE),
+    ] {
         let truth = reference(src);
         for passes in [32, 64, 256] {
             let (mut est, mut err) = (0.0, 0.0);
@@ -123,23 +158,34 @@ fn the_estimate_of_an_adaptive_render_is_within_one_and_a_half_of_the_true_error
 
 #[test]
 fn adaptive_sampling_has_less_error_for_the_same_camera_rays() {
-    // Uniform: 128 passes of every pixel. Adaptive: 256 passes, whose pixels outside the
-    // sphere's outline and shadow render in 1/16 to 1/2 of them, so that it traces no more
-    // camera rays (measured: 122 a pixel). Both pooled over 3 seeds; both targets are
-    // powers of two, which the jittered pattern stratifies alike. Measured ratio: 0.61.
-    let truth = reference(SPOT_SCENE);
-    let (mut uniform, mut adaptive) = (0.0, 0.0);
-    for seed in 1..=3 {
-        let (img, _, budget) = render(scene(SPOT_SCENE, false, 128, seed));
-        uniform += luminance_rmse(&img, &truth).powi(2);
-        let (img, _, rays) = render(scene(SPOT_SCENE, true, 256, seed));
-        assert!(
-            rays <= budget,
-            "adaptive traced {rays} camera rays, uniform {budget}"
-        );
-        adaptive += luminance_rmse(&img, &truth).powi(2);
+    // Uniform: every pixel in every pass. Adaptive: fewer passes, whose first takes 8
+    // samples of every pixel, and whose later ones take up to 64 of the noisy pixels (the
+    // sphere's outline and shadow, the light's outline) and render the flat ones in a share
+    // of them, so that it traces fewer camera rays. Both pooled over 6 seeds, as the
+    // light's outline makes the ratio vary (0.39 to 0.57 over groups of 3). Measured:
+    // - spot, 96 adaptive passes against 128: 103 camera rays a pixel, error ratio 0.49
+    //   (0.61 when no pass took more than one sample of a pixel, then at 256 passes);
+    // - light, 32 against 64: 40 camera rays a pixel, error ratio 0.51 (0.48 over 12
+    //   seeds; with one sample a pixel a pass at most, 32 passes held 1.51 of the error
+    //   of 64 passes of every pixel over those 12).
+    for (name, src, (passes, uniform_passes), most) in [
+        ("spot", SPOT_SCENE, (96, 128), 0.6),
+        ("light", LIGHT_SCENE, (32, 64), 0.7),
+    ] {
+        let truth = reference(src);
+        let (mut uniform, mut adaptive) = (0.0, 0.0);
+        for seed in 1..=6 {
+            let (img, _, budget) = render(scene(src, false, uniform_passes, seed));
+            uniform += luminance_rmse(&img, &truth).powi(2);
+            let (img, _, rays) = render(scene(src, true, passes, seed));
+            assert!(
+                rays <= budget,
+                "{name}: adaptive traced {rays} camera rays, uniform {budget}"
+            );
+            adaptive += luminance_rmse(&img, &truth).powi(2);
+        }
+        let ratio = (adaptive / uniform).sqrt();
+        eprintln!("{name}: adaptive / uniform error at no more camera rays {ratio:.3}");
+        assert!(ratio < most, "{name}: adaptive / uniform error {ratio:.3}");
     }
-    let ratio = (adaptive / uniform).sqrt();
-    eprintln!("adaptive / uniform error at no more camera rays {ratio:.3}");
-    assert!(ratio < 0.8, "adaptive / uniform error {ratio:.3}");
 }

@@ -284,13 +284,17 @@ fn compare_charts_one_curve_per_ray_budget() {
 
 #[test]
 fn compare_adaptive_charts_every_pixel_against_adaptive_sampling() {
-    // 32 passes: the 8 of the warm-up alike, then adaptive sampling traces fewer rays.
+    // 32 passes. The first pass of adaptive sampling takes 8 samples of every pixel, so it
+    // traces about 8 times the rays of a pass of every pixel (measured: 13776 against
+    // 1718; shadow rays vary with the hits). After it a pass renders the flat pixels in a
+    // share of the passes and the noisy ones in more samples, for fewer rays in all
+    // (measured from 16 to 32 passes: 0.87 of every pixel's).
     let csv = compare_csv("adaptive", "adaptive", (32, 1));
     let rows = csv_rows(&csv);
-    let rays = |setting: &str, samples: &str| -> u64 {
+    let rays = |setting: &str, samples: &str| -> f64 {
         rows.iter()
             .filter(|r| r[0] == setting && r[2] == samples)
-            .map(|r| r[5].parse::<u64>().unwrap())
+            .map(|r| r[5].parse::<f64>().unwrap())
             .sum()
     };
     assert_eq!(
@@ -298,11 +302,16 @@ fn compare_adaptive_charts_every_pixel_against_adaptive_sampling() {
         1 + 2 * 6,
         "2 curves, 1 to 32 passes, 1 seed"
     );
-    assert_eq!(rays("adaptive=true", "8"), rays("adaptive=false", "8"));
-    let (all, adaptive) = (rays("adaptive=false", "32"), rays("adaptive=true", "32"));
+    let first = rays("adaptive=true", "1") / rays("adaptive=false", "1");
     assert!(
-        adaptive < all * 9 / 10,
-        "{adaptive} rays adaptively, {all} for every pixel"
+        (7.6..8.4).contains(&first),
+        "first pass: {first} times the rays"
+    );
+    let later = |setting: &str| rays(setting, "32") - rays(setting, "16");
+    let (all, adaptive) = (later("adaptive=false"), later("adaptive=true"));
+    assert!(
+        adaptive < all * 0.95,
+        "{adaptive} rays adaptively from 16 to 32 passes, {all} for every pixel"
     );
 }
 

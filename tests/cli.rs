@@ -154,26 +154,28 @@ fn renders_png_with_reproduction_metadata_and_stats() {
 }
 
 #[test]
-fn adaptive_sampling_from_the_flag_skips_pixels_and_is_recorded() {
-    // 24 passes of 16 x 12 pixels: the first 8 render all 192 pixels, the rest only the
-    // pixels the plan picks, and the snapshot's settings say it was adaptive.
+fn adaptive_sampling_from_the_flag_plans_the_passes_and_is_recorded() {
+    // 24 passes of 16 x 12 pixels: the first takes 8 samples of all 192 pixels, the rest
+    // as many of each pixel as the plan says, about one a pixel in all (measured: 187 to
+    // 200 camera rays a pass), but not one of every pixel; and the snapshot's settings say
+    // it was adaptive.
     let src = SCENE.replace("samples = 4", "samples = 24");
     let (out, d, err) = run("adaptive", &src, &["--adaptive", "--stats-json", "s.json"]);
     assert!(out.status.success(), "{err}");
     let stats: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("s.json")).unwrap()).unwrap();
-    let history = stats["history"].as_array().unwrap();
-    assert_eq!(history.len(), 24);
-    assert!(history[..8].iter().all(|p| p["camera_rays"] == 192));
-    let later: u64 = history[8..]
+    let history: Vec<u64> = stats["history"]
+        .as_array()
+        .unwrap()
         .iter()
         .map(|p| p["camera_rays"].as_u64().unwrap())
-        .sum();
-    assert!(
-        later < 16 * 192,
-        "{later} camera rays in the 16 adaptive passes"
-    );
-    assert_eq!(stats["camera_rays"], 8 * 192 + later);
+        .collect();
+    assert_eq!(history.len(), 24);
+    assert_eq!(history[0], 8 * 192);
+    let later = &history[1..];
+    assert!(later.iter().all(|&r| (96..=384).contains(&r)), "{later:?}");
+    assert!(later.iter().any(|&r| r != 192), "{later:?}");
+    assert_eq!(stats["camera_rays"], history.iter().sum::<u64>());
     let settings = png_settings(&d.join("out.png"));
     assert!(settings.contains("\"adaptive\":true"), "{settings}");
 }

@@ -686,10 +686,14 @@ fn the_adaptive_checkbox_restarts_and_the_status_counts_samples_per_pixel() {
         a.frame()
             .is_some_and(|f| f.generation == generation + 1 && f.stats.passes == 24)
     });
-    // 8 passes of every pixel, then 16 of a share of them.
+    // A first pass of 8 samples a pixel, then 23 that take about one a pixel in all, some
+    // pixels more and some fewer.
     let frame = h.state().frame().unwrap();
     let per_pixel = frame.stats.rays.camera as f64 / (64.0 * 48.0);
-    assert!((8.0..24.0).contains(&per_pixel), "{per_pixel}");
+    assert!(
+        (16.0..48.0).contains(&per_pixel) && per_pixel != 24.0,
+        "{per_pixel}"
+    );
     h.get_by_label_contains(&format!("· {per_pixel:.1} samples/pixel (adaptive)"));
 }
 

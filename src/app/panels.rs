@@ -188,7 +188,7 @@ pub fn controls(
             }
         });
     ui.add_enabled(estimating, egui::Checkbox::new(&mut settings.adaptive, "Adaptive sampling"))
-        .on_hover_text("After the first 8 passes, each pixel renders in a share of the passes that follows its noise (at least 1 in 16), weighted so the image stays unbiased; the target then counts passes");
+        .on_hover_text("The first pass takes 8 samples of every pixel; after it each pixel takes what its noise asks: flat ones render in a share of the passes (at least 1 in 16), noisy ones up to 64 samples a pass, weighted so the image stays unbiased; the target then counts passes");
     ui.horizontal(|ui| {
         let label = ui.label("Seed");
         ui.add(
@@ -299,7 +299,7 @@ fn scale_label(s: f32) -> String {
 }
 
 /// The status line: pass k / N, elapsed time, rays/s, passes/s, time to the target, the
-/// samples per pixel when adaptive sampling skipped some, and the count of dropped (NaN or
+/// samples per pixel when adaptive sampling took other than one a pass, and the count of dropped (NaN or
 /// infinite) samples when there are any.
 pub fn status_text(frame: &Frame, paused: bool) -> String {
     let s = &frame.stats;
@@ -325,10 +325,11 @@ pub fn status_text(frame: &Frame, paused: bool) -> String {
         0 => String::new(),
         n => format!(" · {n} NaN/infinite samples dropped"),
     };
-    // Adaptive sampling renders fewer samples than passes; the count is then worth seeing.
+    // Adaptive sampling takes other counts than one a pixel a pass; the count is then worth
+    // seeing.
     let pixels = frame.width as u64 * frame.height as u64;
     let samples = match s.rays.camera {
-        n if n < s.passes as u64 * pixels => format!(
+        n if n != s.passes as u64 * pixels => format!(
             " · {:.1} samples/pixel (adaptive)",
             n as f64 / pixels as f64
         ),

@@ -20,6 +20,11 @@ const ROULETTE_DIM: u64 = u64::MAX;
 /// set's tag (bit 63 or 62 set; [`PassSampler::set_tag`]).
 const PIXEL_TAG: u64 = 1 << 61;
 
+/// Where an extra sample's number goes in the index its keys hash ([`PassSampler::extra`]):
+/// above every pixel of the largest image a scene may have.
+const EXTRA_SHIFT: u32 = 40;
+const _: () = assert!(crate::scene::MAX_PIXELS <= 1 << EXTRA_SHIFT);
+
 /// The samplers of one pass: what its pixels' keys are hashed from.
 #[derive(Clone, Copy, Debug)]
 pub struct PassSampler<'a> {
@@ -88,6 +93,19 @@ impl<'a> PassSampler<'a> {
             index: self.index,
             in_set: self.in_set,
         }
+    }
+
+    /// The sampler of extra sample `extra` (from 1) of pixel `pixel` in this pass, for a
+    /// pixel that adaptive sampling has take more than one a pass ([`crate::adaptive`]):
+    /// the pixel's pattern as an unrelated pixel follows it, so each extra sample is
+    /// stratified over the passes as the pixel's own sample is, and independent of it. An
+    /// isolated effect's frozen points stay the pixel's own.
+    #[inline]
+    pub fn extra(&self, pixel: u64, extra: u32) -> PixelSampler<'a> {
+        debug_assert!(extra >= 1 && pixel < 1 << EXTRA_SHIFT);
+        let mut s = self.pixel(pixel | (extra as u64) << EXTRA_SHIFT);
+        s.frozen_key = self.frozen.map_or(0, |k| hash_dim(k, pixel));
+        s
     }
 
     /// A uniform number in `[0, 1)` for adaptive sampling's choice of whether this pass
@@ -189,6 +207,36 @@ mod tests {
                         assert_eq!(p.roulette(pixel).to_bits(), roulette.to_bits());
                     }
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn an_extra_sample_follows_the_pattern_as_an_unrelated_pixel_would() {
+        // Extra sample e of pixel p has the keys of pixel p + e * 2^40, which no image
+        // has (so each extra is stratified over the passes as any pixel is), points of its
+        // own in every dimension, and, with an effect isolated, the pixel's own frozen
+        // points.
+        let setup = SamplerSetup::new(SamplerKind::Jittered, 16, 5).isolating(Some(Effect::Light));
+        for pass in [0, 1, 9] {
+            let p = setup.pass(pass);
+            for pixel in [0u64, 613, (1 << 26) - 1] {
+                let own = p.pixel(pixel);
+                let extras = [1u32, 2, 63].map(|e| p.extra(pixel, e));
+                for (e, x) in [1u64, 2, 63].iter().zip(&extras) {
+                    let alike = p.pixel(pixel + (e << EXTRA_SHIFT));
+                    assert_eq!((x.sample_key, x.set_key), (alike.sample_key, alike.set_key));
+                    assert_eq!(x.frozen_key, own.frozen_key);
+                    assert_eq!(x.get(Effect::Pixel, 0), own.get(Effect::Pixel, 0));
+                }
+                let mut lights: Vec<_> = std::iter::once(&own)
+                    .chain(&extras)
+                    .map(|s| s.get(Effect::Light, 3))
+                    .map(|q| (q.x.to_bits(), q.y.to_bits()))
+                    .collect();
+                lights.sort();
+                lights.dedup();
+                assert_eq!(lights.len(), 4, "pass {pass}, pixel {pixel}");
             }
         }
     }
