@@ -16,7 +16,7 @@ the same reflectance, `sphere` shapes with `area` emitters of radiance intensity
 measured against its own 4096-sample reference (penumbra's in one whole pattern, as
 Mitsuba's is), penumbra three times: rendering every pixel
 in every pass, with `--adaptive`, where the counts are passes, and with `--no-estimate`,
-one pattern over all passes, at a series of sample counts, three seeds
+one pattern over all passes, at sample counts from 4 to 576, three seeds
 each, 256 x 192, both cores; the time to reach the target relative RMSE (RMSE over the
 reference's RMS luminance) is read off the fitted error-against-time line. The difference
 of the two references shows that the scenes agree. Mitsuba's times are of renders after a
@@ -145,7 +145,7 @@ def main(work):
     ref_p, _ = run_penumbra(work, args.dof, 4096, 1000, "whole")
     curves = {name: [] for name in list(PENUMBRA_FLAGS) + ["mitsuba"]}
     # Squares: Mitsuba's stratified sampler rounds a count up to one.
-    for samples in (16, 36, 64, 144, 256, 576):
+    for samples in (4, 9, 16, 36, 64, 144, 256, 576):
         for seed in (1, 2, 3):
             for name in PENUMBRA_FLAGS:
                 img, secs = run_penumbra(work, args.dof, samples, seed, name)
