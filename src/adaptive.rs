@@ -7,7 +7,8 @@
 //! neighbourhood, so that an edge's noisy side lends its rate to the side that has not
 //! shown its noise yet. The rate is 1 at the image's mean spread, so a pass costs about
 //! what a pass of every pixel does. Below 1 it is the probability that the pass renders
-//! the pixel, and no pixel renders in less than [`MIN_RATE`] of the passes. Above 1 it is a
+//! the pixel, and no pixel that has shown noise renders in less than [`MIN_RATE`] of the
+//! passes ([`QUIET_RATE`] one that has shown none). Above 1 it is a
 //! whole number of samples the pass takes of the pixel, up to [`MAX_RATE`]: a few pixels
 //! whose noise is far above the rest's (the outline of a light in view, a caustic) would
 //! otherwise hold most of the image's error long after the rest has converged. For a
@@ -47,9 +48,14 @@ use rayon::prelude::*;
 /// taken many samples a pass (the film weighs every pass alike, which keeps each pass
 /// unbiased given the ones before and the error estimate honest).
 pub const WARMUP: u32 = 8;
-/// The smallest share of passes a pixel renders, so that a pixel whose noise was
-/// underestimated keeps getting samples that show it.
-pub const MIN_RATE: f32 = 1.0 / 16.0;
+/// The smallest share of passes a pixel that has shown noise renders, so that a pixel whose
+/// noise was underestimated keeps getting samples that show it. A rendered pixel's
+/// deviation from its mean weighs `1 / rate` in the film: at 1/16 a flat wall beside the
+/// demo's highlights showed single dark and bright pixels, each a deviation 16 times over.
+pub const MIN_RATE: f32 = 1.0 / 4.0;
+/// The share of passes a pixel renders whose neighbourhood has shown no noise at all (the
+/// background, a surface every sample of which agreed so far).
+pub const QUIET_RATE: f32 = 1.0 / 16.0;
 /// The most samples a pass takes of one pixel, at 64 times the mean spread or more: a
 /// bright outline's spread can be hundreds of times the rest's, and a pass of a small
 /// image whose noise is all in a few pixels would otherwise take all its time there.
@@ -115,8 +121,8 @@ impl Spread {
 pub struct Adaptive {
     width: usize,
     spreads: Vec<Spread>,
-    /// Each pixel's rate in the next pass (see the module's notes): in `[MIN_RATE, 1]`, or
-    /// a whole number up to `MAX_RATE`.
+    /// Each pixel's rate in the next pass (see the module's notes): `QUIET_RATE`, in
+    /// `[MIN_RATE, 1]`, or a whole number up to `MAX_RATE`.
     rates: Vec<f32>,
     /// The spread of each pixel's samples in the pass being rendered: the sum of squared
     /// deviations of their luminance from their mean ([`Spread::m2`]).
@@ -251,10 +257,12 @@ fn contribution(sample: Rgb, rate: f32, mean: impl FnOnce() -> Rgb) -> Rgb {
     m + (sample - m) / rate
 }
 
-/// The rate of a pixel of neighbourhood spread `spread` where the image's mean is `mean`
-/// (0 only where no pixel has shown any noise).
+/// The rate of a pixel of neighbourhood spread `spread` where the image's mean is `mean`.
 fn rate_of(spread: f32, mean: f32) -> f32 {
-    let rate = if mean > 0.0 { spread / mean } else { 0.0 };
+    if spread <= 0.0 || mean <= 0.0 {
+        return QUIET_RATE;
+    }
+    let rate = spread / mean;
     match rate < 1.0 {
         true => rate.max(MIN_RATE),
         false => rate.floor().min(MAX_RATE),
@@ -309,7 +317,7 @@ mod tests {
         // A 20 x 20 image, flat but for a noisy 4 x 4 square at (8..12, 8..12): the 16 noisy
         // pixels and their 20 neighbours are the only ones of spread above 0, all of one
         // spread, 400 / 36 = 11.1 times the image's mean. They take 11 samples a pass, the
-        // flat ones the least rate.
+        // flat ones, which have shown no noise, the quiet rate.
         let noisy = |x: usize, y: usize| (8..12).contains(&x) && (8..12).contains(&y);
         let a = seen(20, 20, WARMUP, |x, y, k| {
             if noisy(x, y) {
@@ -322,7 +330,7 @@ mod tests {
         assert_eq!((rate(8, 8), rate(7, 7), rate(12, 11)), (11.0, 11.0, 11.0));
         assert_eq!(
             (rate(0, 0), rate(6, 8), rate(13, 13)),
-            (MIN_RATE, MIN_RATE, MIN_RATE)
+            (QUIET_RATE, QUIET_RATE, QUIET_RATE)
         );
     }
 
@@ -338,7 +346,12 @@ mod tests {
             WARMUP,
             |x, _, k| if k % 2 == 0 { 0.0 } else { x as f32 },
         );
-        let want = [(0, MIN_RATE), (10, 11.0 / 50.49), (40, 41.0 / 50.49)];
+        let want = [
+            (0, MIN_RATE),
+            (10, MIN_RATE),
+            (20, 21.0 / 50.49),
+            (40, 41.0 / 50.49),
+        ];
         for (x, want) in want.into_iter().chain([(50, 1.0), (88, 1.0), (99, 1.0)]) {
             assert!(
                 (a.rates()[x] - want).abs() < 1e-5,
@@ -351,10 +364,16 @@ mod tests {
     #[test]
     fn rates_are_shares_below_the_mean_and_whole_samples_above_it() {
         assert_eq!(rate_of(0.5, 1.0), 0.5);
-        assert_eq!(rate_of(0.01, 1.0), MIN_RATE);
+        assert_eq!(
+            (rate_of(0.01, 1.0), rate_of(0.2, 1.0)),
+            (MIN_RATE, MIN_RATE)
+        );
         assert_eq!((rate_of(1.0, 1.0), rate_of(10.9, 1.0)), (1.0, 10.0));
         assert_eq!(rate_of(1000.0, 1.0), MAX_RATE);
-        assert_eq!((rate_of(0.0, 0.0), rate_of(0.0, 1.0)), (MIN_RATE, MIN_RATE));
+        assert_eq!(
+            (rate_of(0.0, 0.0), rate_of(0.0, 1.0)),
+            (QUIET_RATE, QUIET_RATE)
+        );
     }
 
     #[test]
@@ -410,8 +429,8 @@ mod tests {
     }
 
     #[test]
-    fn an_image_without_noise_renders_every_pixel_at_the_least_rate() {
+    fn an_image_without_noise_renders_every_pixel_at_the_quiet_rate() {
         let a = seen(4, 4, WARMUP, |_, _, _| 0.25);
-        assert!(a.rates().iter().all(|&r| r == MIN_RATE));
+        assert!(a.rates().iter().all(|&r| r == QUIET_RATE));
     }
 }

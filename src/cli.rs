@@ -86,8 +86,8 @@ struct RenderArgs {
     #[arg(long)]
     seed: Option<u64>,
     /// Sample adaptively (sets [render] adaptive = true): after a first pass of 8 samples
-    /// a pixel, each pixel takes as many samples a pass as its noise asks, from a share
-    /// of the passes up to 64 a pass.
+    /// a pixel, each pixel takes as many samples a pass as its noise asks, from 1 in 4
+    /// passes (1 in 16 where it has shown none) up to 64 a pass.
     #[arg(long)]
     adaptive: bool,
     /// Make no error estimate (sets [render] error_estimate = false): every pass follows

@@ -101,7 +101,7 @@ fn reference(src: &'static str) -> Vec<Rgb> {
 fn the_mean_of_adaptive_renders_converges_on_the_reference() {
     // Eight independent 64-pass adaptive renders: if each is unbiased, their mean's error
     // is their own over sqrt(8) = 2.83 (0.354), plus the reference's (16384 uniform passes,
-    // many times the samples of any one render; measured 0.343, 0.328 and 0.356). A bias of
+    // many times the samples of any one render; measured 0.344, 0.290 and 0.359). A bias of
     // a third of one render's error per pixel would raise the mean's to sqrt(1/8 + 1/9) =
     // 0.49 of it, over the 0.45 asserted.
     for (name, src) in [
@@ -162,15 +162,15 @@ fn adaptive_sampling_has_less_error_for_the_same_camera_rays() {
     // samples of every pixel, and whose later ones take up to 64 of the noisy pixels (the
     // sphere's outline and shadow, the light's outline) and render the flat ones in a share
     // of them, so that it traces fewer camera rays. Both pooled over 6 seeds, as the
-    // light's outline makes the ratio vary (0.39 to 0.57 over groups of 3). Measured:
-    // - spot, 96 adaptive passes against 128: 103 camera rays a pixel, error ratio 0.49
+    // light's outline makes the ratio vary (0.30 to 0.39 over groups of 3). Measured:
+    // - spot, 96 adaptive passes against 128: 117 camera rays a pixel, error ratio 0.32
     //   (0.61 when no pass took more than one sample of a pixel, then at 256 passes);
-    // - light, 32 against 64: 40 camera rays a pixel, error ratio 0.51 (0.48 over 12
+    // - light, 32 against 64: 45 camera rays a pixel, error ratio 0.32 (0.34 over 12
     //   seeds; with one sample a pixel a pass at most, 32 passes held 1.51 of the error
     //   of 64 passes of every pixel over those 12).
     for (name, src, (passes, uniform_passes), most) in [
-        ("spot", SPOT_SCENE, (96, 128), 0.6),
-        ("light", LIGHT_SCENE, (32, 64), 0.7),
+        ("spot", SPOT_SCENE, (96, 128), 0.5),
+        ("light", LIGHT_SCENE, (32, 64), 0.5),
     ] {
         let truth = reference(src);
         let (mut uniform, mut adaptive) = (0.0, 0.0);

@@ -188,7 +188,7 @@ pub fn controls(
             }
         });
     ui.add_enabled(estimating, egui::Checkbox::new(&mut settings.adaptive, "Adaptive sampling"))
-        .on_hover_text("The first pass takes 8 samples of every pixel; after it each pixel takes what its noise asks: flat ones render in a share of the passes (at least 1 in 16), noisy ones up to 64 samples a pass, weighted so the image stays unbiased; the target then counts passes");
+        .on_hover_text("The first pass takes 8 samples of every pixel; after it each pixel takes what its noise asks: flat ones render in a share of the passes (at least 1 in 4, or 1 in 16 where they have shown no noise), noisy ones up to 64 samples a pass, weighted so the image stays unbiased; the target then counts passes");
     ui.horizontal(|ui| {
         let label = ui.label("Seed");
         ui.add(
