@@ -1,5 +1,5 @@
-//! Adaptive sampling: which pixels each pass renders, and how a pass that skips pixels
-//! stays an unbiased estimate of every pixel.
+//! Adaptive sampling: how many samples each pass takes of each pixel, none to many, and
+//! how a pass that skips pixels stays an unbiased estimate of every pixel.
 //!
 //! The first pass takes [`WARMUP`] samples of every pixel. After it, each pixel `p` has a
 //! rate `q_p` for pass `k`, planned from the passes before `k`: proportional to the spread
@@ -8,14 +8,15 @@
 //! shown its noise yet. The rate is 1 at the image's mean spread, so a pass costs about
 //! what a pass of every pixel does. Below 1 it is the probability that the pass renders
 //! the pixel, and no pixel that has shown noise renders in less than [`MIN_RATE`] of the
-//! passes ([`QUIET_RATE`] one that has shown none). Above 1 it is a
-//! whole number of samples the pass takes of the pixel, up to [`MAX_RATE`]: a few pixels
-//! whose noise is far above the rest's (the outline of a light in view, a caustic) would
-//! otherwise hold most of the image's error long after the rest has converged. For a
-//! fixed cost this spends samples as the image's squared error asks (`n_p ~ sigma_p`
-//! minimises the sum of `sigma_p^2 / n_p`), which flat, converged regions ask little of. A pass's samples of one pixel are averaged into one contribution, and
-//! their spread about their mean is merged into the pixel's ([`Spread::merge`]), so the
-//! plan reads a single sample's spread whatever the counts were.
+//! passes ([`QUIET_RATE`] one that has shown none). Above 1 it is a whole number of
+//! samples the pass takes of the pixel, up to [`MAX_RATE`]: a few pixels whose noise is
+//! far above the rest's (the outline of a light in view, a caustic) would otherwise hold
+//! most of the image's error long after the rest has converged. For a fixed cost this
+//! spends samples as the image's squared error asks (`n_p ~ sigma_p` minimises the sum of
+//! `sigma_p^2 / n_p`), which flat, converged regions ask little of. A pass's samples of
+//! one pixel are averaged into one contribution, and their spread about their mean is
+//! merged into the pixel's ([`Spread::merge`]), so the plan reads a single sample's
+//! spread whatever the counts were.
 //!
 //! Skipping alone would bias each pixel towards whatever its first samples said. Instead
 //! each pass contributes, for every pixel, `m + (L - m) / q` where it rendered `L` and `m`
@@ -64,8 +65,8 @@ pub const MAX_RATE: f32 = 64.0;
 pub const SKIPPED: Rgb = Rgb::splat(f32::NAN);
 /// What adaptive sampling holds per pixel at most: the spread's moments (12 bytes), the
 /// rate, the plan's neighbourhood spread and the pass's spread (4 each), and while
-/// planning the spreads and their sorted copy (4 each).
-pub const BYTES_PER_PIXEL: u64 = 32;
+/// planning the spreads (4).
+pub const BYTES_PER_PIXEL: u64 = 28;
 /// Pixels per chunk of the parallel sweeps.
 const CHUNK: usize = 4096;
 
@@ -134,8 +135,8 @@ pub struct Adaptive {
 }
 
 impl Adaptive {
-    /// Every pixel at [`WARMUP`] samples, with no samples seen. Fails, rather than aborting, when the
-    /// memory cannot be had.
+    /// Every pixel at [`WARMUP`] samples, with no samples seen. Fails, rather than
+    /// aborting, when the memory cannot be had.
     pub fn new(width: u32, height: u32) -> Result<Self, String> {
         let n = width as usize * height as usize;
         let fail = |_| format!("cannot allocate adaptive sampling for {width} x {height} pixels");
@@ -244,8 +245,9 @@ pub fn samples(rate: f32) -> u32 {
     rate.max(1.0) as u32
 }
 
-/// A pass's contribution at one pixel: the rendered `sample` (the mean of its samples) weighed against the pixel's
-/// mean before the pass (`mean`, asked only where needed) by the roulette's `rate`.
+/// A pass's contribution at one pixel: the rendered `sample` (the mean of its samples)
+/// weighed against the pixel's mean before the pass (`mean`, asked only where needed) by
+/// the roulette's `rate`.
 fn contribution(sample: Rgb, rate: f32, mean: impl FnOnce() -> Rgb) -> Rgb {
     if sample.x.is_nan() {
         return mean();

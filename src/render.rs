@@ -517,7 +517,7 @@ impl Tracer<'_> {
     fn packet(&mut self) -> [Rgb; PACKET] {
         let (integrator, camera) = (self.integrator, &self.integrator.scene.camera);
         let packet = SamplerPacket::new(&self.samplers);
-        let at = (0, &self.columns[..], self.y);
+        let at = (&self.columns[..], self.y);
         let samples = camera_samples(camera, &packet, at, self.size, self.sample_time);
         let aspect = self.size.0 as f32 / self.size.1 as f32;
         let rays = camera.ray_packet(&samples, aspect);
@@ -540,12 +540,12 @@ impl Tracer<'_> {
     }
 }
 
-/// The camera samples of the pixels of `packet`, at columns `first + traced[i]` of row `y`
-/// of an image of `(w, h)`: their film positions, lens samples and times.
+/// The camera samples of `packet`'s lanes, lane `i` at column `columns[i]` of row `y` of an
+/// image of `(w, h)`: their film positions, lens samples and times.
 fn camera_samples(
     camera: &Camera,
     packet: &SamplerPacket,
-    (first, traced, y): (u32, &[usize], u32),
+    (columns, y): (&[usize], u32),
     (w, h): (u32, u32),
     sample_time: bool,
 ) -> CameraSamples {
@@ -573,8 +573,7 @@ fn camera_samples(
         }
     };
     let mut samples = CameraSamples::new(packet.len());
-    for (l, &i) in traced.iter().enumerate() {
-        let x = first + i as u32;
+    for (l, &x) in columns.iter().enumerate() {
         samples.film.x[l] = (x as f32 + pixel.x[l]) / w as f32;
         samples.film.y[l] = (y as f32 + pixel.y[l]) / h as f32;
     }
