@@ -14,6 +14,7 @@
 //! `reflection_rays` reflection (and as many transmission) rays, and averages them, as the
 //! paper's 20 light and 20 reflection rays per hit; every deeper hit traces one of each,
 //! so a sample costs about `1 + L k_s + 2 k_r` rays more than with one each, not a power.
+//! A lobe of no spread (a perfect mirror, clear glass) is one ray, however many are asked.
 //!
 //! With `glossy_lights = "mis"`, a glossy reflector's highlights come from its reflection
 //! rays and from light sampling both, weighted by the power heuristic ([`GlossyLights`]).
@@ -569,7 +570,7 @@ impl Integrator<'_> {
         let on = s.glossy_lights == GlossyLights::Mis
             && m.transmit == 0.0
             && m.reflect > 0.0
-            && m.spread > 0.0
+            && m.spread.is_wide()
             && depth < s.max_depth
             && !self.scene.lights.is_empty();
         // Only then the cone: its sine is not worth working out at every hit.
@@ -585,7 +586,9 @@ impl Integrator<'_> {
 
     /// The mean radiance of the block's reflection rays (`above`) or transmission rays
     /// around `axis`; a ray on the wrong side of the surface counts as black (see
-    /// [`Self::lobe`]).
+    /// [`Self::lobe`]). A perfect mirror or clear glass (no spread) traces one ray along
+    /// the axis and draws no point: its block's rays would all be that ray, and every
+    /// dimension below it is shared by them too, so each would return the same radiance.
     fn lobes(
         &self,
         m: &Material,
@@ -596,13 +599,17 @@ impl Integrator<'_> {
         counts: &mut RayCounts,
     ) -> Rgb {
         let mut sum = Rgb::ZERO;
-        for j in 0..block.lobes {
+        let rays = if m.spread.is_wide() { block.lobes } else { 1 };
+        for j in 0..rays {
             let (effect, dim) = if above {
                 (Effect::Reflection, block.reflect(j))
             } else {
                 (Effect::Transmission, block.transmit(j))
             };
-            let u = sampler.get(effect, dim);
+            let u = match m.spread.is_wide() {
+                true => sampler.get(effect, dim),
+                false => Point2::ZERO,
+            };
             let ray = (axis, u, above, mis);
             if let Some(r) = self.lobe(m, hit, ray, depth, sampler, counts) {
                 if above {
@@ -613,7 +620,7 @@ impl Integrator<'_> {
                 sum += r;
             }
         }
-        sum / block.lobes as f32
+        sum / rays as f32
     }
 
     /// Below the first hit a dielectric follows one branch, reflection or transmission,
@@ -667,8 +674,12 @@ impl Integrator<'_> {
     ) -> Option<Rgb> {
         // The axis is unit (a mirrored or a normalised refracted direction) and the frame
         // orthonormal, so the direction is unit to a few ulp, and reflection keeps a length:
-        // normalising again put a square root and a division on every lobe ray's path.
-        let dir = Frame::from_z(axis).to_world(m.lobe().sample(u));
+        // normalising again put a square root and a division on every lobe ray's path. A
+        // cone of no spread is its axis: no frame, no warp.
+        let dir = match m.spread.is_wide() {
+            true => Frame::from_z(axis).to_world(m.lobe().sample(u)),
+            false => axis,
+        };
         if (dir.dot(hit.normal) > 0.0) != above {
             return None;
         }
@@ -1001,6 +1012,50 @@ mod tests {
         assert!(
             dims.iter().enumerate().all(|(i, &d)| d == i as u32),
             "{dims:?}"
+        );
+    }
+
+    #[test]
+    fn a_lobe_of_no_spread_traces_one_ray_whatever_the_rays_per_hit() {
+        // A sphere of `spread` before a lit wall: with 4 reflection rays per hit a perfect
+        // mirror traces one ray per mirror hit, as with 1; a glossy sphere traces four at
+        // its first hits. (The images differ: the deeper bounces' dimensions follow the
+        // first hit's block, which holds 4 lobe dimensions or 1.)
+        let scene = |spread: f32, rays: u32| {
+            let src = format!(
+                "[render]\nreflection_rays = {rays}\n[camera]\neye = [0, 0, 5]\n\
+                 look_at = [0, 0, 0]\nfov = 30\n[materials.ball]\nreflect = 0.9\n\
+                 diffuse = 0.0\nspread = {spread}\n[materials.wall]\n[[lights]]\n\
+                 center = [0, 3, 4]\nradius = 0.5\nintensity = 40\n[[spheres]]\n\
+                 center = [0, 0, 0]\nradius = 1\nmaterial = \"ball\"\n[[spheres]]\n\
+                 center = [0, 0, 106]\nradius = 100\nmaterial = \"wall\"\n"
+            );
+            crate::scene::parse(&src, std::path::Path::new("t.toml")).unwrap()
+        };
+        let shade_all = |scene: &Scene| {
+            let bvh = Bvh::build(&scene.primitives, scene.camera.shutter);
+            let it = Integrator { scene, bvh: &bvh };
+            let setup = SamplerSetup::new(scene.settings.sampler, 16, 3);
+            let mut counts = RayCounts::default();
+            for k in 0..400u32 {
+                let film = Point2::new((k % 20) as f32 / 20.0, (k / 20) as f32 / 20.0);
+                let ray = scene.camera.ray(film, 1.0, Point2::ZERO, 0.0);
+                let hit = bvh.intersect(&ray, f32::INFINITY, &scene.attributes);
+                let s = setup.pixel(k as u64, k % 16);
+                let l = it.shade(&ray, hit, 0, None, &s, &mut counts);
+                assert!(l.is_finite(), "{l:?}");
+            }
+            counts.reflection
+        };
+        let one = shade_all(&scene(0.0, 1));
+        let four = shade_all(&scene(0.0, 4));
+        // Radius 1 at 5 units in a 30-degree view: about 130 of the 400 pixels.
+        assert!(one > 100, "{one} reflection rays: the ball must be in view");
+        assert_eq!(four, one, "a perfect mirror traces one ray per hit");
+        let glossy = [1, 4].map(|rays| shade_all(&scene(0.1, rays)));
+        assert!(
+            glossy[1] >= 3 * glossy[0],
+            "{glossy:?}: four rays per first hit"
         );
     }
 }

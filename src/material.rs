@@ -36,15 +36,43 @@ pub struct Material {
     pub transmit: f32,
     /// Index of refraction of the material's inside relative to the outside.
     pub ior: f32,
-    /// Half-angle of the reflection and transmission cones around the mirror and refracted
-    /// directions, radians in `[0, pi/2]`; 0 is a perfect mirror or clear glass.
-    pub spread: f32,
+    /// The reflection and transmission cones around the mirror and refracted directions.
+    pub spread: Spread,
+}
+
+/// The half-angle of a material's reflection and transmission cones, radians in
+/// `[0, pi/2]` (0: a perfect mirror or clear glass), with its cone worked out once: every
+/// lobe ray needs the cone, and its sine was worked out again for each.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Spread {
+    angle: f32,
+    cone: Cone,
+}
+
+impl Spread {
+    /// The spread of half-angle `angle` radians.
+    pub fn new(angle: f32) -> Self {
+        Self {
+            angle,
+            cone: Cone::from_half_angle(angle),
+        }
+    }
+
+    /// The half-angle, radians.
+    pub fn angle(self) -> f32 {
+        self.angle
+    }
+
+    /// Whether the cones are wider than their axes: else each is one direction.
+    pub fn is_wide(self) -> bool {
+        self.angle > 0.0
+    }
 }
 
 impl Material {
     /// The cone reflection and transmission rays are spread over.
     pub fn lobe(&self) -> Cone {
-        Cone::from_half_angle(self.spread)
+        self.spread.cone
     }
 
     /// Reflectance of the glossy lobe: `color * reflect`.

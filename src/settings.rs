@@ -5,6 +5,7 @@
 //! render. Which changes invalidate the accumulated image is decided here, in one place
 //! ([`Settings::restart_needed`]), so the previewer and any other driver agree.
 
+use crate::material::Spread;
 use crate::ranges::Count;
 use crate::sampling::{Effect, SamplerKind};
 use crate::scene::{RenderSettings, Scene};
@@ -85,7 +86,7 @@ impl Settings {
             max_depth: s.max_depth,
             resolution_scale: 1.0,
             exposure_stops: 0.0,
-            spreads: scene.materials.iter().map(|m| m.spread).collect(),
+            spreads: scene.materials.iter().map(|m| m.spread.angle()).collect(),
             spread_scale: 1.0,
             light_radii: scene.lights.iter().map(|l| l.radius).collect(),
             radius_scale: 1.0,
@@ -263,7 +264,7 @@ impl Settings {
             ..base.settings
         };
         for (m, spread) in scene.materials.iter_mut().zip(&s.spreads) {
-            m.spread = (spread * s.spread_scale).min(Bound::SPREAD.max);
+            m.spread = Spread::new((spread * s.spread_scale).min(Bound::SPREAD.max));
         }
         for (l, r) in scene.lights.iter_mut().zip(&s.light_radii) {
             l.radius = r * s.radius_scale;
@@ -410,7 +411,7 @@ material = "chrome"
         s.radius_scale = 4.0;
         s.resolution_scale = 0.25;
         let out = s.apply(&base);
-        assert!((out.materials[0].spread - 0.2).abs() < 1e-6);
+        assert!((out.materials[0].spread.angle() - 0.2).abs() < 1e-6);
         assert_eq!(out.lights[0].radius, 1.0);
         assert_eq!((out.settings.width, out.settings.height), (16, 12));
     }

@@ -165,8 +165,9 @@ fn choosing_one_glass_branch_keeps_the_expected_radiance() {
 
 #[test]
 fn more_reflection_rays_at_the_first_hit_keep_the_expected_radiance() {
-    // 4 reflection and 4 transmission rays at the camera ray's hit, one branch below it:
-    // still R + c^2 (1 - R), and the first hit's 8 rays are all the branching there is.
+    // 4 reflection and 4 transmission rays asked at the camera ray's hit, one branch below
+    // it: still R + c^2 (1 - R). Clear glass traces one ray of each at the hit, as its 4
+    // would be one ray 4 times; those 2 are all the branching there is.
     let r = 0.04f64;
     for (c, samples, tolerance) in [(1.0f32, 16, 1e-5), (0.5, 256, 0.01)] {
         let src = glass_furnace(c).replace("[render]\n", "[render]\nreflection_rays = 4\n");
@@ -186,8 +187,8 @@ fn more_reflection_rays_at_the_first_hit_keep_the_expected_radiance() {
         let rays = session.stats().rays;
         let per_camera = (rays.reflection + rays.transmission) as f64 / rays.camera as f64;
         assert!(
-            (8.0..8.0 + 64.0).contains(&per_camera),
-            "8 at the first hit, at most one a bounce below: {per_camera}"
+            (2.0..2.0 + 64.0).contains(&per_camera),
+            "2 at the first hit, at most one a bounce below: {per_camera}"
         );
     }
 }

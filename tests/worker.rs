@@ -4,6 +4,7 @@
 mod common;
 use penumbra::bvh::Bvh;
 use penumbra::driver::{Frame, Job, Lane, Worker};
+use penumbra::material::Spread;
 use penumbra::render::RenderSession;
 use penumbra::scene::Scene;
 use std::sync::{mpsc, Arc, Mutex};
@@ -110,7 +111,7 @@ fn a_thousand_rapid_changes_neither_deadlock_nor_leak() {
     for generation in 1..=1000u64 {
         let mut s = scene.clone();
         s.lights[0].radius = (generation % 17) as f32 * 0.05;
-        s.materials[0].spread = (generation % 5) as f32 * 0.1;
+        s.materials[0].spread = Spread::new((generation % 5) as f32 * 0.1);
         worker.start(job(generation, s, &bvh));
         if generation % 100 == 0 {
             worker.set_paused(generation % 200 == 0);

@@ -42,7 +42,7 @@ use crate::color::Rgb;
 use crate::geometry::{mesh, Primitive, Shape, Sphere, Triangle, TriangleAttributes};
 use crate::integrator::GlossyLights;
 use crate::light::{LightSampling, SphereLight};
-use crate::material::{Material, TextureId};
+use crate::material::{Material, Spread, TextureId};
 use crate::math::{Dir3, Point2, Point3};
 use crate::ranges::{Bound, Count};
 use crate::sampling::SamplerKind;
@@ -805,7 +805,7 @@ impl Ctx<'_> {
             reflect,
             transmit,
             ior,
-            spread,
+            spread: Spread::new(spread),
         })
     }
 
