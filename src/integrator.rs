@@ -50,6 +50,13 @@ pub const DIM_LENS: u32 = 1;
 /// The dimension of the shutter-time sample.
 pub const DIM_TIME: u32 = 2;
 
+/// How many dimensions the camera ray and its first hit take in `scene`: those a jittered
+/// render stratifies ([`crate::sampling::SamplerSetup::stratifying`]); the deeper bounces'
+/// follow.
+pub fn first_hit_dimensions(scene: &Scene) -> u32 {
+    Block::of(scene, 0).end()
+}
+
 /// Rays traced, by kind.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct RayCounts {

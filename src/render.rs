@@ -17,7 +17,7 @@ use crate::bvh::{Bvh, PACKET};
 use crate::camera::{Camera, CameraSamples};
 use crate::color::{luminance, Rgb};
 use crate::film::Film;
-use crate::integrator::{Integrator, RayCounts, DIM_LENS, DIM_PIXEL, DIM_TIME};
+use crate::integrator::{self, Integrator, RayCounts, DIM_LENS, DIM_PIXEL, DIM_TIME};
 use crate::sampling::{Effect, PassSampler, PixelSampler, SamplerPacket, SamplerSetup};
 use crate::scene::{RenderSettings, Scene};
 use arrayvec::ArrayVec;
@@ -182,7 +182,8 @@ impl RenderSession {
                 true => SamplerSetup::new(s.sampler, s.samples, s.seed),
                 false => SamplerSetup::whole(s.sampler, s.samples, s.seed),
             }
-            .isolating(s.isolate),
+            .isolating(s.isolate)
+            .stratifying(integrator::first_hit_dimensions(&scene)),
             sample_time: scene.camera.has_motion() && scene.has_motion(),
             scene,
             bvh,

@@ -45,7 +45,9 @@ const ONE_MINUS_ULP: f32 = 1.0 - f32::EPSILON / 2.0;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 pub enum SamplerKind {
     /// Cook's jittered n x n stratification in every dimension, with an independent
-    /// per-pixel shuffle of strata per dimension (so dimensions are uncorrelated).
+    /// per-pixel shuffle of strata per dimension (so dimensions are uncorrelated). A
+    /// renderer stratifies the camera's and the first hit's dimensions and draws the deeper
+    /// bounces' as independent uniform points ([`SamplerSetup::stratifying`]).
     #[default]
     Jittered,
     /// Independent uniform points.
@@ -125,6 +127,8 @@ pub struct SamplerSetup {
     shares: Box<[Share]>,
     /// Where set, every other effect's dimensions are frozen (see [`Self::isolating`]).
     isolate: Option<Effect>,
+    /// Jittered points stratify the dimensions below this; see [`Self::stratifying`].
+    stratified: u32,
     seed: u64,
 }
 
@@ -365,6 +369,7 @@ impl SamplerSetup {
             kind,
             shares,
             isolate: None,
+            stratified: u32::MAX,
             seed,
         }
     }
@@ -391,6 +396,20 @@ impl SamplerSetup {
         self.isolate = effect;
         self
     }
+
+    /// This setup with jittered points stratified in dimensions `0..dims` only, and
+    /// independent uniform points in the others (every dimension is stratified unless
+    /// set). A renderer stratifies the camera's and the first hit's dimensions: below the
+    /// first bounce a dimension's stratification over the passes no longer shows in the
+    /// image (the demo's and the glossy scene's RMSE at 16 and 64 samples, 8 seeds: -1.3%
+    /// to +0.4% against fully stratified, inside the seeds' spread), and a uniform point
+    /// costs half a jittered one. This is
+    /// pbrt-v3's stratified sampler's choice for the dimensions past its arrays. The other
+    /// kinds keep their patterns in every dimension, which is what they are chosen for.
+    pub fn stratifying(mut self, dims: u32) -> Self {
+        self.stratified = dims;
+        self
+    }
 }
 
 /// The 2D sample points of one pixel in one pass, one point per numbered dimension.
@@ -398,6 +417,8 @@ impl SamplerSetup {
 pub struct PixelSampler<'a> {
     kind: SamplerKind,
     isolate: Option<Effect>,
+    /// See [`SamplerSetup::stratifying`].
+    stratified: u32,
     /// Keys the frozen points: the pixel's, the same in every pass and share.
     frozen_key: u64,
     share: &'a Share,
@@ -425,10 +446,10 @@ impl PixelSampler<'_> {
     /// The point of dimension `dim`, in `[0, 1)^2`.
     pub fn get_2d(&self, dim: u32) -> Point2 {
         match (self.kind, &self.share.pattern) {
-            (SamplerKind::Jittered, _) => self.jittered(dim),
+            (SamplerKind::Jittered, _) if dim < self.stratified => self.jittered(dim),
             (SamplerKind::Poisson, Some(pattern)) => self.poisson(dim, pattern),
             (SamplerKind::Sobol, _) => self.sobol(dim),
-            (SamplerKind::Random | SamplerKind::Poisson, _) => {
+            (SamplerKind::Random | SamplerKind::Poisson | SamplerKind::Jittered, _) => {
                 Point2::from(unit_pair(hash_dim(self.sample_key, dim as u64)))
             }
         }
@@ -603,6 +624,51 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    #[test]
+    fn jittered_points_past_the_stratified_dimensions_are_uniform() {
+        // Stratified in dimensions 0..3 only: those are the full pattern's points, and each
+        // half puts one point in each of its 8 cells; dimension 3 and on are the pixel's
+        // own uniform points, which fill all 8 cells of a half with probability 8!/8^8 (1 in
+        // 400), and the stratified dimensions do for every pixel.
+        let full = SamplerSetup::new(SamplerKind::Jittered, 16, 11);
+        let some = full.clone().stratifying(3);
+        let stratified = |setup: &SamplerSetup, dim: u32| {
+            (0..200u64)
+                .filter(|&pixel| {
+                    let pts: Vec<Point2> = (0..16)
+                        .map(|pass| setup.pixel(pixel, pass).get_2d(dim))
+                        .collect();
+                    (0..2).all(|h| {
+                        let pts = half(&pts, h);
+                        one_per_cell(&pts, 4, 2) || one_per_cell(&pts, 2, 4)
+                    })
+                })
+                .count()
+        };
+        for dim in 0..3 {
+            assert_eq!(stratified(&some, dim), 200, "dimension {dim}");
+            assert!((0..16)
+                .all(|pass| some.pixel(9, pass).get_2d(dim) == full.pixel(9, pass).get_2d(dim)));
+        }
+        for dim in 3..6 {
+            assert_eq!(
+                stratified(&full, dim),
+                200,
+                "dimension {dim}, fully stratified"
+            );
+            let uniform = stratified(&some, dim);
+            assert!(
+                uniform <= 4,
+                "dimension {dim}: {uniform} of 200 pixels stratified"
+            );
+            let p = some.pixel(9, 5).get_2d(dim);
+            assert!(
+                (0.0..1.0).contains(&p.x) && (0.0..1.0).contains(&p.y),
+                "{p:?}"
+            );
         }
     }
 

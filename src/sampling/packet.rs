@@ -35,6 +35,8 @@ struct Lanes<'a> {
     grid: &'a [Layout; 2],
     /// The effect every other one is frozen for, if any ([`PixelSampler::get`]).
     isolate: Option<Effect>,
+    /// The dimensions the points are stratified in ([`super::SamplerSetup::stratifying`]).
+    stratified: u32,
 }
 
 impl<'p, 'a> SamplerPacket<'p, 'a> {
@@ -114,14 +116,18 @@ impl<'a> Lanes<'a> {
             row: Shuffle::pass_row(by_pass, first.in_set),
             grid: &first.share.layouts,
             isolate: first.isolate,
+            stratified: first.stratified,
         })
     }
 
     /// The points of `dims` for the packet's `n` lanes, where every one is drawn (not
-    /// frozen by an isolated effect).
+    /// frozen by an isolated effect) and stratified (the camera's and the first hit's
+    /// dimensions, which are all a packet draws).
     #[inline(always)]
     fn get<const N: usize>(&self, dims: [(Effect, u32); N], n: usize) -> Option<[Point2Lanes; N]> {
-        let drawn = |&(effect, _): &(Effect, u32)| self.isolate.is_none_or(|only| only == effect);
+        let drawn = |&(effect, dim): &(Effect, u32)| {
+            self.isolate.is_none_or(|only| only == effect) && dim < self.stratified
+        };
         if !dims.iter().all(drawn) {
             return None;
         }
@@ -175,7 +181,8 @@ mod tests {
     #[test]
     fn a_packet_draws_each_pixels_own_points() {
         // Every kind; tabled (16, 9, 600 samples: 8, 5 and 300 cells a half) and computed
-        // (2100) permutations; split and whole setups; each effect isolated or none; packets
+        // (2100) permutations; split and whole setups; each effect isolated or none (and
+        // with an effect isolated, the light's dimension past the stratified ones); packets
         // of one to eight pixels, neighbours and scattered; one, two and three dimensions a
         // call.
         let pixels = [
@@ -205,7 +212,9 @@ mod tests {
                             true => SamplerSetup::whole(kind, samples, 4),
                             false => SamplerSetup::new(kind, samples, 4),
                         };
-                        let setup = setup.isolating(isolate);
+                        // Dimension 5 uniform, or stratified as 0 and 1 are.
+                        let stratified = if isolate.is_some() { 4 } else { u32::MAX };
+                        let setup = setup.isolating(isolate).stratifying(stratified);
                         for (pass, n) in [(0u32, 8usize), (1, 3), (7, 1), (600, 8), (2099, 5)] {
                             let at = (pass as usize) % 8;
                             let lanes: Vec<PixelSampler> = pixels[at..at + n]

@@ -85,6 +85,7 @@ impl<'a> PassSampler<'a> {
         PixelSampler {
             kind: self.setup.kind,
             isolate: self.setup.isolate,
+            stratified: self.setup.stratified,
             frozen_key: self.frozen.map_or(0, |k| hash_dim(k, pixel)),
             share: self.share,
             pixel_key,
