@@ -324,7 +324,8 @@ mod lanes {
         }
     }
 
-    operators!(I8: BitAnd bitand _mm256_and_si256, Add add _mm256_add_epi32);
+    // Wrapping, as `i32::wrapping_add` and `wrapping_mul`.
+    operators!(I8: BitAnd bitand _mm256_and_si256, Add add _mm256_add_epi32, Mul mul _mm256_mullo_epi32);
 
     impl I8 {
         /// Each lane's low 32 bits (`x as u32`): `a`'s four lanes, then `b`'s.
@@ -651,6 +652,21 @@ mod tests {
             let halves: [i32; 8] =
                 std::array::from_fn(|i| if i < 4 { a[i] } else { b[i - 4] } as u32 as i32);
             assert_eq!(I8::low_halves(p, q).to_array(), halves);
+            // 32-bit lanes: the halves of `a` and `b`, wrapping.
+            let (i, j) = (
+                a.map(|v| v as u32 as i32),
+                b.map(|v| (v >> 32) as u32 as i32),
+            );
+            let (i, j): ([i32; 8], [i32; 8]) = (
+                [i, j].concat().try_into().unwrap(),
+                [j, i].concat().try_into().unwrap(),
+            );
+            let (li, lj) = (avx.i8(i), avx.i8(j));
+            let each8 =
+                |f: fn(i32, i32) -> i32| std::array::from_fn::<i32, 8, _>(|k| f(i[k], j[k]));
+            assert_eq!((li * lj).to_array(), each8(i32::wrapping_mul));
+            assert_eq!((li + lj).to_array(), each8(i32::wrapping_add));
+            assert_eq!((li & lj).to_array(), each8(|x, y| x & y));
         }
         assert_eq!(avx.splat_u64(u64::MAX - 2).to_array(), [u64::MAX - 2; 4]);
     }

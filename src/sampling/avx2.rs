@@ -1,13 +1,14 @@
 //! The AVX2 kernel behind [`SamplerPacket::get`]: a packet's jittered points,
 //! [`PixelSampler::jittered`]'s arithmetic lane for lane, so that its points are the scalar
 //! path's bit for bit. AVX2 has no 64-bit multiply: [`hash_dim`]'s 128-bit product is four
-//! 32-bit ones ([`L4::mul_wide`]). A cell is a load per lane from the pass's row of the
-//! table; its corner, which the scalar path loads from a table of its own, a rounded
-//! quotient in lanes.
+//! 32-bit ones ([`L4::mul_wide`]). A cell is a load per lane from the pass's entries of the
+//! table, in the row [`table_row`] picks; its corner, which the scalar path loads from a
+//! table of its own, a rounded quotient in lanes.
 //!
 //! [`SamplerPacket::get`]: super::SamplerPacket::get
 //! [`PixelSampler::jittered`]: super::PixelSampler::jittered
 //! [`hash_dim`]: super::rng::hash_dim
+//! [`table_row`]: super::table_row
 
 use super::rng::{weyl, WY_MIX};
 use super::{Layout, TABLE_ROWS};
@@ -16,10 +17,11 @@ use crate::simd::{lanes8, Avx2, Kernel, F8, I8, L4, LANES};
 
 /// The points of dimensions `dims` of up to [`LANES`] pixels of one pass of a tabled set:
 /// several dimensions a call, as one dimension's points are a chain of dependent steps
-/// (a hash, a load, the corner's quotient), which the next dimension's overlap.
+/// (the row, a load, the corner's quotient), which the next dimension's overlap.
 pub(super) struct Jittered<'a, const N: usize> {
-    /// Each lane's set key and sample key (lanes past the packet's end repeat the first).
-    pub set_keys: [u64; LANES],
+    /// Each lane's first row and stride of rows ([`super::table_row`]), and its sample key
+    /// (lanes past the packet's end repeat the first's).
+    pub rows: Rows,
     pub sample_keys: [u64; LANES],
     /// The pass's cells in each permutation.
     pub row: &'a [u16; TABLE_ROWS],
@@ -42,19 +44,38 @@ impl<const N: usize> Kernel for Jittered<'_, N> {
     }
 }
 
+/// Each lane's first row and stride of rows, as [`super::table_row`] takes them from its
+/// set key.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Rows {
+    pub first: [i32; LANES],
+    pub stride: [i32; LANES],
+}
+
+impl Rows {
+    /// The rows of the lanes of set keys `keys`.
+    pub fn of(keys: [u64; LANES]) -> Self {
+        Self {
+            first: keys.map(|k| k as u32 as i32),
+            stride: keys.map(|k| ((k >> 32) as u32 | 1) as i32),
+        }
+    }
+}
+
 impl<const N: usize> Jittered<'_, N> {
     /// The points of dimension `dim`.
     #[inline(always)]
     fn points(&self, avx: Avx2, dim: u64) -> Point2Lanes {
-        let key = hash_dim(avx, self.set_keys, dim);
-        // The permutation: its row of the table by the key's low bits, the grid's lie by
-        // its top bit.
-        let at = I8::low_halves(key[0], key[1]) & avx.splat_i32(TABLE_ROWS as i32 - 1);
-        let at = at.to_array();
+        // The permutation's row, in wrapping 32-bit arithmetic as `table_row`'s; the
+        // grid's lie by the row's half of the table.
+        let (first, stride) = (avx.i8(self.rows.first), avx.i8(self.rows.stride));
+        let rows =
+            (first + stride * avx.splat_i32(dim as i32)) & avx.splat_i32(TABLE_ROWS as i32 - 1);
+        let at = rows.to_array();
         let cells = lanes8(|l| self.row[at[l] as usize % TABLE_ROWS] as i32);
         let cell = avx.i8(cells).to_f32();
-        let across = I8::low_halves(key[0].shr::<63>(), key[1].shr::<63>());
-        let across = across.eq(avx.splat_i32(1));
+        let half = avx.splat_i32(TABLE_ROWS as i32 / 2);
+        let across = (rows & half).eq(half);
         let [along, down] = self.grid;
         let cols = F8::select(
             across,
@@ -112,7 +133,7 @@ fn inside(avx: Avx2, c: F8, j: F8, inv: F8) -> F8 {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{grid, rng, Shuffle, TABLED_CELLS};
+    use super::super::{grid, lie_of_row, rng, table_row, Shuffle, TABLED_CELLS};
     use super::*;
 
     #[test]
@@ -137,9 +158,10 @@ mod tests {
                     key = rng::hash_with(key, i as u64);
                     *k = key;
                 }
-                let dim = cell % 7;
+                // Dimensions up to past 2^31 / stride, where the rows' products wrap.
+                let dim = [cell % 7, 1023 + cell, u32::MAX - cell][cell as usize % 3];
                 let lanes = Jittered {
-                    set_keys: keys[0],
+                    rows: Rows::of(keys[0]),
                     sample_keys: keys[1],
                     row: &row,
                     dims: [dim],
@@ -147,9 +169,9 @@ mod tests {
                 };
                 let [Point2Lanes { x, y }] = avx.run(lanes);
                 for l in 0..LANES {
-                    let perm_key = rng::hash_dim(keys[0][l], dim as u64);
-                    let layout = &layouts[(perm_key >> 63) as usize];
-                    lies[(perm_key >> 63) as usize] += 1;
+                    let lie = lie_of_row(table_row(keys[0][l], dim));
+                    let layout = &layouts[lie];
+                    lies[lie] += 1;
                     let jitter = rng::unit_pair(rng::hash_dim(keys[1][l], dim as u64));
                     let want = layout.point(layout.corners[cell as usize], jitter);
                     assert_eq!(

@@ -180,16 +180,35 @@ impl Share {
 /// permutations: sample targets up to 2048. A table holds `TABLE_ROWS` entries of 2 bytes
 /// per stratum, 2 MiB at the most, and a pass reads 2 KiB of it.
 const TABLED_CELLS: u32 = 1024;
-/// Permutations in such a table: two dimensions of a pixel share one with probability
-/// 1/1024 (and are then correlated, though each stays stratified and unbiased).
+/// Permutations in such a table. A pixel's first 1024 dimensions in a set take distinct
+/// rows ([`table_row`]); dimensions of two pixels share one with probability 1/1024 (and
+/// are then correlated, though each stays stratified and unbiased).
 const TABLE_ROWS: usize = 1024;
+
+/// The row of a table of permutations that dimension `dim` of the pixel whose set key is
+/// `set_key` takes: `first + dim * stride` (mod [`TABLE_ROWS`]), both from the key, the
+/// stride odd, so that a pixel's dimensions take distinct rows. The rows are independent
+/// random permutations, so distinct rows are all a pixel's dimensions need to be
+/// uncorrelated: a multiply and an add, where a hash per dimension was half of a jittered
+/// point's cost. Rows in the table's upper half lie their oblong grids along y.
+#[inline]
+fn table_row(set_key: u64, dim: u32) -> u32 {
+    let (first, stride) = (set_key as u32, (set_key >> 32) as u32 | 1);
+    first.wrapping_add(dim.wrapping_mul(stride)) % TABLE_ROWS as u32
+}
+
+/// Which way a grid lies for table row `row` (see [`table_row`]): 0 along x, 1 along y.
+#[inline]
+fn lie_of_row(row: u32) -> usize {
+    (row >= TABLE_ROWS as u32 / 2) as usize
+}
 
 /// How a set of passes is dealt to a grid's cells, one permutation per (pixel, set,
 /// dimension) picked by its key.
 #[derive(Clone, Debug, PartialEq)]
 enum Shuffle {
-    /// Grids of up to [`TABLED_CELLS`] cells: row `key mod TABLE_ROWS` of a table of
-    /// random permutations, a load where Kensler's permutation is a chain of a dozen
+    /// Grids of up to [`TABLED_CELLS`] cells: a row of a table of random permutations
+    /// ([`table_row`]), a load where Kensler's permutation is a chain of a dozen
     /// dependent multiplies (it was most of a jittered point's cost, and a fifth of a
     /// 576-sample render's).
     /// Entry `index * TABLE_ROWS + row` is row `row`'s cell for pass `index`: stored by
@@ -241,15 +260,15 @@ impl Shuffle {
     #[inline]
     fn cell(&self, index: u32, key: u32) -> u32 {
         match self {
-            Shuffle::Table { by_pass } => Self::tabled(by_pass, index, key),
+            Shuffle::Table { by_pass } => Self::tabled(by_pass, index, key % TABLE_ROWS as u32),
             Shuffle::Hashed(p) => p.apply(index, key),
         }
     }
 
-    /// [`Self::cell`] of a [`Shuffle::Table`].
+    /// The cell of the set's pass `index` in row `row` of a [`Shuffle::Table`].
     #[inline]
-    fn tabled(by_pass: &[u16], index: u32, key: u32) -> u32 {
-        by_pass[index as usize * TABLE_ROWS + key as usize % TABLE_ROWS] as u32
+    fn tabled(by_pass: &[u16], index: u32, row: u32) -> u32 {
+        by_pass[index as usize * TABLE_ROWS + row as usize] as u32
     }
 
     /// The cells of a [`Shuffle::Table`]'s set pass `index` in each permutation.
@@ -422,6 +441,7 @@ pub struct PixelSampler<'a> {
     /// Keys the frozen points: the pixel's, the same in every pass and share.
     frozen_key: u64,
     share: &'a Share,
+    /// Keys the pixel's own scrambling: Sobol's only, 0 for the other kinds.
     pixel_key: u64,
     sample_key: u64,
     /// Keys the permutations of the set of passes this one belongs to.
@@ -460,20 +480,23 @@ impl PixelSampler<'_> {
     /// sample target raised past one set keeps adding stratified sets. An oblong grid lies
     /// along x or y as the same key says, so neither axis is favoured.
     fn jittered(&self, dim: u32) -> Point2 {
-        let perm_key = hash_dim(self.set_key, dim as u64);
-        let layout = &self.share.layouts[(perm_key >> 63) as usize];
         let Shuffle::Table { by_pass } = &self.share.deal else {
-            return self.jittered_large(layout, perm_key, dim);
+            return self.jittered_large(dim);
         };
+        let row = table_row(self.set_key, dim);
+        let layout = &self.share.layouts[lie_of_row(row)];
         // A tabled set's grid has its corners tabled too: both hold at most TABLED_CELLS.
-        let cell = Shuffle::tabled(by_pass, self.in_set, perm_key as u32);
+        let cell = Shuffle::tabled(by_pass, self.in_set, row);
         self.jitter_in(layout, layout.corners[cell as usize], dim)
     }
 
-    /// [`Self::jittered`] in a grid too large for tables: apart and out of line, so the
-    /// tabled path, the interactive sample counts, saves no registers for its calls.
+    /// [`Self::jittered`] in a grid too large for tables, whose permutation and lie a hash
+    /// of the dimension picks: apart and out of line, so the tabled path, the interactive
+    /// sample counts, saves no registers for its calls.
     #[inline(never)]
-    fn jittered_large(&self, layout: &Layout, perm_key: u64, dim: u32) -> Point2 {
+    fn jittered_large(&self, dim: u32) -> Point2 {
+        let perm_key = hash_dim(self.set_key, dim as u64);
+        let layout = &self.share.layouts[(perm_key >> 63) as usize];
         let cell = self.share.deal.cell(self.in_set, perm_key as u32);
         self.jitter_in(layout, layout.corner(cell), dim)
     }

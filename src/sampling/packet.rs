@@ -27,8 +27,9 @@ pub struct SamplerPacket<'p, 'a> {
 #[cfg(target_arch = "x86_64")]
 struct Lanes<'a> {
     avx: Avx2,
-    /// Each lane's set key and sample key (lanes past the packet's end repeat the first).
-    set_keys: [u64; LANES],
+    /// Each lane's rows of the table, from its set key, and its sample key (lanes past the
+    /// packet's end repeat the first's).
+    rows: avx2::Rows,
     sample_keys: [u64; LANES],
     /// The pass's row of its set's table of permutations.
     row: &'a [u16; TABLE_ROWS],
@@ -111,7 +112,7 @@ impl<'a> Lanes<'a> {
         }
         Some(Self {
             avx: Avx2::detect()?,
-            set_keys,
+            rows: avx2::Rows::of(set_keys),
             sample_keys,
             row: Shuffle::pass_row(by_pass, first.in_set),
             grid: &first.share.layouts,
@@ -132,7 +133,7 @@ impl<'a> Lanes<'a> {
             return None;
         }
         let mut points = self.avx.run(avx2::Jittered {
-            set_keys: self.set_keys,
+            rows: self.rows,
             sample_keys: self.sample_keys,
             row: self.row,
             dims: dims.map(|(_, dim)| dim),

@@ -2,9 +2,9 @@
 //! once per pass (a row of pixels, in the renderer), and from it each pixel's sampler and
 //! adaptive sampling's roulette.
 //!
-//! A pixel's three keys (its own, its pass's and its set's, [`PixelSampler`]'s) are each
-//! one [`hash_dim`] of the pixel's index under a key of the pass: three 128-bit multiplies
-//! a pixel. They were chains of murmur hashes of the pixel's own key, eight dependent
+//! A pixel's keys (its pass's and its set's, and for Sobol its own: [`PixelSampler`]'s)
+//! are each one [`hash_dim`] of the pixel's index under a key of the pass: two or three
+//! 128-bit multiplies a pixel. They were chains of murmur hashes of the pixel's own key, eight dependent
 //! multiplies, and a fifth of a pinhole scene's sample generation. The pass's keys are
 //! murmur hashes of the share's seed, each of a tag of its own, so that they are unrelated
 //! and each pixel's keys are terms of unrelated Weyl sequences ([`hash_dim`]'s terms):
@@ -33,8 +33,10 @@ pub struct PassSampler<'a> {
     /// The pass's index among its share's passes, and its place within its set.
     index: u32,
     in_set: u32,
-    /// What the pixels' own keys, their pass keys and their set keys hash: one of each.
-    keys: [u64; 3],
+    /// What the pixels' pass keys and their set keys hash: one of each.
+    keys: [u64; 2],
+    /// What the pixels' own keys hash, for the one kind that reads them (Sobol).
+    own: Option<u64>,
     /// What the frozen points' keys hash where an effect is isolated: the same in every
     /// pass and share.
     frozen: Option<u64>,
@@ -50,7 +52,8 @@ impl SamplerSetup {
             share,
             index,
             in_set: share.set.remainder(index),
-            keys: [PIXEL_TAG, index as u64, set_tag].map(|tag| hash_with(share.seed, tag)),
+            keys: [index as u64, set_tag].map(|tag| hash_with(share.seed, tag)),
+            own: (self.kind == SamplerKind::Sobol).then(|| hash_with(share.seed, PIXEL_TAG)),
             frozen: self
                 .isolate
                 .map(|_| hash_with(self.seed ^ 0xF0F0_F0F0, PIXEL_TAG)),
@@ -81,14 +84,14 @@ impl<'a> PassSampler<'a> {
     /// The sampler of pixel `pixel` (row-major).
     #[inline]
     pub fn pixel(&self, pixel: u64) -> PixelSampler<'a> {
-        let [pixel_key, sample_key, set_key] = self.keys.map(|k| hash_dim(k, pixel));
+        let [sample_key, set_key] = self.keys.map(|k| hash_dim(k, pixel));
         PixelSampler {
             kind: self.setup.kind,
             isolate: self.setup.isolate,
             stratified: self.setup.stratified,
             frozen_key: self.frozen.map_or(0, |k| hash_dim(k, pixel)),
             share: self.share,
-            pixel_key,
+            pixel_key: self.own.map_or(0, |k| hash_dim(k, pixel)),
             sample_key,
             set_key,
             index: self.index,
@@ -115,7 +118,7 @@ impl<'a> PassSampler<'a> {
     /// and without making the pixel's sampler, which a skipped pixel does not need.
     #[inline]
     pub fn roulette(&self, pixel: u64) -> f32 {
-        unit_f32(hash_dim(hash_dim(self.keys[1], pixel), ROULETTE_DIM))
+        unit_f32(hash_dim(hash_dim(self.keys[0], pixel), ROULETTE_DIM))
     }
 }
 
@@ -145,7 +148,9 @@ mod tests {
                 for pixel in [0u64, 1, 2, 3, 640, 641, 1 << 40, u64::MAX] {
                     let s = p.pixel(pixel);
                     let mut keys = vec![("sample", s.sample_key), ("set", s.set_key)];
-                    if pass < 2 {
+                    // Only Sobol reads (so makes) a pixel's own key.
+                    assert_eq!(s.pixel_key != 0, kind == SamplerKind::Sobol);
+                    if pass < 2 && kind == SamplerKind::Sobol {
                         keys.push(("pixel", s.pixel_key));
                     }
                     for key in keys {
