@@ -325,36 +325,19 @@ mod lanes {
     }
 
     // Wrapping, as `i32::wrapping_add` and `wrapping_mul`.
-    operators!(I8: BitAnd bitand _mm256_and_si256, Add add _mm256_add_epi32, Mul mul _mm256_mullo_epi32);
-
-    impl I8 {
-        /// Each lane's low 32 bits (`x as u32`): `a`'s four lanes, then `b`'s.
-        #[inline(always)]
-        pub fn low_halves(a: L4, b: L4) -> Self {
-            avx!({
-                let evens = _mm256_setr_epi32(0, 2, 4, 6, 1, 3, 5, 7);
-                let (a, b) = (
-                    _mm256_permutevar8x32_epi32(a.0, evens),
-                    _mm256_permutevar8x32_epi32(b.0, evens),
-                );
-                Self(_mm256_permute2x128_si256::<0x20>(a, b))
-            })
-        }
-    }
+    operators!(
+        I8: BitAnd bitand _mm256_and_si256,
+        BitXor bitxor _mm256_xor_si256,
+        Add add _mm256_add_epi32,
+        Mul mul _mm256_mullo_epi32
+    );
 
     /// Four `u64` lanes in an AVX register, made only with an [`Avx2`] proof. Wrapping
-    /// arithmetic, as `wrapping_add` on `u64`.
+    /// arithmetic, as `wrapping_sub` on `u64`.
     #[derive(Clone, Copy, Debug)]
     pub struct L4(__m256i);
 
     impl Avx2 {
-        /// The lanes of `a`.
-        #[inline(always)]
-        pub fn l4(self, a: [u64; 4]) -> L4 {
-            // SAFETY: as in `Avx2::i8`.
-            L4(unsafe { std::mem::transmute::<[u64; 4], __m256i>(a) })
-        }
-
         /// Four copies of `x`.
         #[inline(always)]
         pub fn splat_u64(self, x: u64) -> L4 {
@@ -363,9 +346,9 @@ mod lanes {
         }
     }
 
-    /// What [`I8`] and [`L4`] share: their lanes as an array, and shifts left.
+    /// What [`I8`] and [`L4`] share: their lanes as an array.
     macro_rules! integer_lanes {
-        ($($t:ident: [$lane:ty; $n:literal], $shl:ident;)*) => {$(
+        ($($t:ident: [$lane:ty; $n:literal];)*) => {$(
             impl $t {
                 /// The lanes, as an array.
                 #[inline(always)]
@@ -374,49 +357,27 @@ mod lanes {
                     // pattern is valid for both.
                     unsafe { std::mem::transmute::<__m256i, [$lane; $n]>(self.0) }
                 }
-
-                /// Each lane shifted left by `N` bits, as `x << N`.
-                #[inline(always)]
-                pub fn shl<const N: i32>(self) -> Self {
-                    Self(avx!($shl::<N>(self.0)))
-                }
             }
         )*};
     }
 
     integer_lanes! {
-        I8: [i32; 8], _mm256_slli_epi32;
-        L4: [u64; 4], _mm256_slli_epi64;
+        I8: [i32; 8];
+        L4: [u64; 4];
     }
 
-    impl L4 {
-        /// Each lane shifted right by `N` bits, as `x >> N`.
+    impl I8 {
+        /// Each lane shifted left by `N` bits, as `x << N`.
+        #[inline(always)]
+        pub fn shl<const N: i32>(self) -> Self {
+            Self(avx!(_mm256_slli_epi32::<N>(self.0)))
+        }
+
+        /// Each lane shifted right by `N` bits, bringing in zeros, as `x >> N` on the lane
+        /// as a `u32`.
         #[inline(always)]
         pub fn shr<const N: i32>(self) -> Self {
-            Self(avx!(_mm256_srli_epi64::<N>(self.0)))
-        }
-
-        /// The product of each lane's low 32 bits with `o`'s: `(x as u32 as u64) * (y as
-        /// u32 as u64)`, which cannot overflow.
-        #[inline(always)]
-        pub fn mul_low32(self, o: Self) -> Self {
-            Self(avx!(_mm256_mul_epu32(self.0, o.0)))
-        }
-
-        /// The full 128-bit product of each lane with `o`'s, as its low and its high 64 bits:
-        /// four 32 x 32-bit products and their carries, as AVX2 has no 64 x 64-bit multiply.
-        #[inline(always)]
-        pub fn mul_wide(self, o: Self, avx: Avx2) -> (Self, Self) {
-            let (a_hi, b_hi) = (self.shr::<32>(), o.shr::<32>());
-            let low = self.mul_low32(o);
-            let (cross_a, cross_b) = (self.mul_low32(b_hi), a_hi.mul_low32(o));
-            let high = a_hi.mul_low32(b_hi);
-            let mask = avx.splat_u64(0xffff_ffff);
-            // At most three times 2^32 - 1: no carry out of the lane.
-            let mid = low.shr::<32>() + (cross_a & mask) + (cross_b & mask);
-            let lo = (low & mask) | mid.shl::<32>();
-            let hi = high + cross_a.shr::<32>() + cross_b.shr::<32>() + mid.shr::<32>();
-            (lo, hi)
+            Self(avx!(_mm256_srli_epi32::<N>(self.0)))
         }
     }
 
@@ -497,14 +458,8 @@ mod lanes {
 
     operators!(D4: Add add _mm256_add_pd, Mul mul _mm256_mul_pd);
 
-    // Wrapping arithmetic and bitwise operations lane by lane.
-    operators!(
-        L4: Add add _mm256_add_epi64,
-        Sub sub _mm256_sub_epi64,
-        BitXor bitxor _mm256_xor_si256,
-        BitAnd bitand _mm256_and_si256,
-        BitOr bitor _mm256_or_si256
-    );
+    // Wrapping, as `u64::wrapping_sub`.
+    operators!(L4: Sub sub _mm256_sub_epi64);
 
     impl M8 {
         /// Lane `i` set where bit `i` of `bits` is.
@@ -609,64 +564,39 @@ mod tests {
 
     #[cfg(target_arch = "x86_64")]
     #[test]
-    fn u64_lanes_compute_what_scalar_code_computes() {
+    fn i32_lanes_compute_what_scalar_code_computes() {
         let Some(avx) = Avx2::detect() else {
             return;
         };
-        // Products whose carries run through every partial sum, and plain ones.
-        let mut pairs = vec![
-            [u64::MAX, u64::MAX],
-            [u64::MAX, 1],
-            [0xffff_ffff, 0xffff_ffff],
-            [1 << 32, 1 << 32],
-            [0, u64::MAX],
-            [0xe703_7ed1_a0b4_28db, 0xa076_1d64_78bd_642f],
-            [0x8000_0000_8000_0000, 0xffff_ffff_0000_0001],
-            [12_345, 678_910],
+        // Products and sums that wrap, signs, and hashed values.
+        let mut values = vec![
+            i32::MAX,
+            i32::MIN,
+            -1,
+            0,
+            1,
+            0x7feb_352d,
+            0x846c_a68b_u32 as i32,
         ];
         let mut x = 0x9e37_79b9_7f4a_7c15_u64;
-        for _ in 0..400 {
+        while values.len() < 8 * 64 {
             x = crate::sampling::rng::mix64(x);
-            pairs.push([x, crate::sampling::rng::mix64(x ^ 1)]);
+            values.extend([x as u32 as i32, (x >> 32) as u32 as i32]);
         }
-        for four in pairs.chunks_exact(4) {
-            let a: [u64; 4] = std::array::from_fn(|i| four[i][0]);
-            let b: [u64; 4] = std::array::from_fn(|i| four[i][1]);
-            let (p, q) = (avx.l4(a), avx.l4(b));
-            let each =
-                |f: fn(u64, u64) -> u64| -> [u64; 4] { std::array::from_fn(|i| f(a[i], b[i])) };
-            let (lo, hi) = p.mul_wide(q, avx);
-            assert_eq!(lo.to_array(), each(|a, b| (a as u128 * b as u128) as u64));
-            assert_eq!(
-                hi.to_array(),
-                each(|a, b| ((a as u128 * b as u128) >> 64) as u64)
-            );
-            let low32 = each(|a, b| (a as u32 as u64) * (b as u32 as u64));
-            assert_eq!(p.mul_low32(q).to_array(), low32);
-            assert_eq!((p + q).to_array(), each(u64::wrapping_add));
-            assert_eq!((p ^ q).to_array(), each(|a, b| a ^ b));
-            assert_eq!((p & q).to_array(), each(|a, b| a & b));
-            assert_eq!((p | q).to_array(), each(|a, b| a | b));
-            assert_eq!(p.shr::<40>().to_array(), a.map(|a| a >> 40));
-            assert_eq!(p.shl::<32>().to_array(), a.map(|a| a << 32));
-            let halves: [i32; 8] =
-                std::array::from_fn(|i| if i < 4 { a[i] } else { b[i - 4] } as u32 as i32);
-            assert_eq!(I8::low_halves(p, q).to_array(), halves);
-            // 32-bit lanes: the halves of `a` and `b`, wrapping.
-            let (i, j) = (
-                a.map(|v| v as u32 as i32),
-                b.map(|v| (v >> 32) as u32 as i32),
-            );
-            let (i, j): ([i32; 8], [i32; 8]) = (
-                [i, j].concat().try_into().unwrap(),
-                [j, i].concat().try_into().unwrap(),
-            );
-            let (li, lj) = (avx.i8(i), avx.i8(j));
-            let each8 =
-                |f: fn(i32, i32) -> i32| std::array::from_fn::<i32, 8, _>(|k| f(i[k], j[k]));
-            assert_eq!((li * lj).to_array(), each8(i32::wrapping_mul));
-            assert_eq!((li + lj).to_array(), each8(i32::wrapping_add));
-            assert_eq!((li & lj).to_array(), each8(|x, y| x & y));
+        values.truncate(8 * 64);
+        for (a, b) in values.chunks_exact(8).zip(values.chunks_exact(8).rev()) {
+            let (a, b): ([i32; 8], [i32; 8]) = (a.try_into().unwrap(), b.try_into().unwrap());
+            let (p, q) = (avx.i8(a), avx.i8(b));
+            let each = |f: fn(i32, i32) -> i32| std::array::from_fn::<i32, 8, _>(|k| f(a[k], b[k]));
+            assert_eq!((p * q).to_array(), each(i32::wrapping_mul));
+            assert_eq!((p + q).to_array(), each(i32::wrapping_add));
+            assert_eq!((p & q).to_array(), each(|x, y| x & y));
+            assert_eq!((p ^ q).to_array(), each(|x, y| x ^ y));
+            assert_eq!(p.shr::<15>().to_array(), a.map(|x| (x as u32 >> 15) as i32));
+            assert_eq!(p.shl::<30>().to_array(), a.map(|x| x << 30));
+            let eq = (0..8).filter(|&k| a[k] == b[k]).fold(0, |m, k| m | 1 << k);
+            assert_eq!(p.eq(q).bits(), eq);
+            assert_eq!(p.eq(p).bits(), 0xff);
         }
         assert_eq!(avx.splat_u64(u64::MAX - 2).to_array(), [u64::MAX - 2; 4]);
     }

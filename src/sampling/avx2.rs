@@ -1,28 +1,28 @@
 //! The AVX2 kernel behind [`SamplerPacket::get`]: a packet's jittered points,
 //! [`PixelSampler::jittered`]'s arithmetic lane for lane, so that its points are the scalar
-//! path's bit for bit. AVX2 has no 64-bit multiply: [`hash_dim`]'s 128-bit product is four
-//! 32-bit ones ([`L4::mul_wide`]). A cell is a load per lane from the pass's entries of the
-//! table, in the row [`table_row`] picks; its corner, which the scalar path loads from a
-//! table of its own, a rounded quotient in lanes.
+//! path's bit for bit: 32-bit integer lanes throughout, eight to a register. A cell is a
+//! load per lane from the pass's entries of the table, in the row [`table_row`] picks; its
+//! corner, which the scalar path loads from a table of its own, a rounded quotient in
+//! lanes; the jitter [`jitter`]'s two [`mix32`] hashes.
 //!
 //! [`SamplerPacket::get`]: super::SamplerPacket::get
 //! [`PixelSampler::jittered`]: super::PixelSampler::jittered
-//! [`hash_dim`]: super::rng::hash_dim
 //! [`table_row`]: super::table_row
+//! [`jitter`]: super::rng::jitter
+//! [`mix32`]: super::rng::mix32
 
-use super::rng::{weyl, WY_MIX};
+use super::rng::JITTER_STEP;
 use super::{Layout, TABLE_ROWS};
 use crate::math::Point2Lanes;
-use crate::simd::{lanes8, Avx2, Kernel, F8, I8, L4, LANES};
+use crate::simd::{lanes8, Avx2, Kernel, F8, I8, LANES};
 
 /// The points of dimensions `dims` of up to [`LANES`] pixels of one pass of a tabled set:
 /// several dimensions a call, as one dimension's points are a chain of dependent steps
 /// (the row, a load, the corner's quotient), which the next dimension's overlap.
 pub(super) struct Jittered<'a, const N: usize> {
-    /// Each lane's first row and stride of rows ([`super::table_row`]), and its sample key
-    /// (lanes past the packet's end repeat the first's).
-    pub rows: Rows,
-    pub sample_keys: [u64; LANES],
+    /// What each lane's points are made from (lanes past the packet's end repeat the
+    /// first's).
+    pub keys: Keys,
     /// The pass's cells in each permutation.
     pub row: &'a [u16; TABLE_ROWS],
     pub dims: [u32; N],
@@ -45,19 +45,24 @@ impl<const N: usize> Kernel for Jittered<'_, N> {
 }
 
 /// Each lane's first row and stride of rows, as [`super::table_row`] takes them from its
-/// set key.
+/// set key, and the halves of its sample key, which [`super::rng::jitter`] hashes.
 #[derive(Clone, Copy, Debug)]
-pub(super) struct Rows {
-    pub first: [i32; LANES],
-    pub stride: [i32; LANES],
+pub(super) struct Keys {
+    first: [i32; LANES],
+    stride: [i32; LANES],
+    low: [i32; LANES],
+    high: [i32; LANES],
 }
 
-impl Rows {
-    /// The rows of the lanes of set keys `keys`.
-    pub fn of(keys: [u64; LANES]) -> Self {
+impl Keys {
+    /// The lanes of set keys `set` and sample keys `sample`.
+    pub fn of(set: [u64; LANES], sample: [u64; LANES]) -> Self {
+        let half = |keys: [u64; LANES], shift: u32| keys.map(|k| (k >> shift) as u32 as i32);
         Self {
-            first: keys.map(|k| k as u32 as i32),
-            stride: keys.map(|k| ((k >> 32) as u32 | 1) as i32),
+            first: half(set, 0),
+            stride: half(set, 32).map(|s| s | 1),
+            low: half(sample, 0),
+            high: half(sample, 32),
         }
     }
 }
@@ -68,7 +73,7 @@ impl<const N: usize> Jittered<'_, N> {
     fn points(&self, avx: Avx2, dim: u64) -> Point2Lanes {
         // The permutation's row, in wrapping 32-bit arithmetic as `table_row`'s; the
         // grid's lie by the row's half of the table.
-        let (first, stride) = (avx.i8(self.rows.first), avx.i8(self.rows.stride));
+        let (first, stride) = (avx.i8(self.keys.first), avx.i8(self.keys.stride));
         let rows =
             (first + stride * avx.splat_i32(dim as i32)) & avx.splat_i32(TABLE_ROWS as i32 - 1);
         let at = rows.to_array();
@@ -88,37 +93,36 @@ impl<const N: usize> Jittered<'_, N> {
         // (see the tests), where the scalar path's corner table holds `Divisor`'s.
         let row = ((cell + avx.splat(0.5)) * inv_x).to_i32().to_f32();
         let col = cell - row * cols;
-        // The jitter: `unit_pair`'s bits 40..64 and 8..32.
-        let bits = hash_dim(avx, self.sample_keys, dim);
-        let jx = I8::low_halves(bits[0].shr::<40>(), bits[1].shr::<40>());
-        let jy = I8::low_halves(bits[0].shr::<8>(), bits[1].shr::<8>());
-        let jy = jy & avx.splat_i32(0xff_ffff);
-        let unit = avx.splat(1.0 / 16_777_216.0);
+        // The jitter: each half of the sample key, offset by the dimension, hashed; its top
+        // 24 bits.
+        let step = avx.splat_i32((dim as u32).wrapping_mul(JITTER_STEP) as i32);
+        let (jx, jy) = (
+            unit(avx, self.keys.low, step),
+            unit(avx, self.keys.high, step),
+        );
         Point2Lanes {
-            x: inside(avx, col, jx.to_f32() * unit, inv_x).to_array(),
-            y: inside(avx, row, jy.to_f32() * unit, inv_y).to_array(),
+            x: inside(avx, col, jx, inv_x).to_array(),
+            y: inside(avx, row, jy, inv_y).to_array(),
         }
     }
 }
 
-/// [`super::rng::hash_dim`] of each of eight keys, four lanes to a register.
+/// The uniform floats of [`super::rng::jitter`] for key halves `half` offset by `step`.
 #[inline(always)]
-fn hash_dim(avx: Avx2, keys: [u64; LANES], index: u64) -> [L4; 2] {
-    let step = avx.splat_u64(weyl(index));
-    let [a, b, c, d, e, f, g, h] = keys;
-    [
-        hash4(avx, avx.l4([a, b, c, d]), step),
-        hash4(avx, avx.l4([e, f, g, h]), step),
-    ]
+fn unit(avx: Avx2, half: [i32; LANES], step: I8) -> F8 {
+    let bits = mix32(avx, avx.i8(half) ^ step).shr::<8>();
+    bits.to_f32() * avx.splat(1.0 / 16_777_216.0)
 }
 
-/// [`hash_dim`] of four keys, with the Weyl step `step` of its index. (A function, not a
-/// closure: the compiler left a closure's intrinsics uninlined, each a call of its own.)
+/// [`super::rng::mix32`] of each lane. (Functions, not closures, here and in [`unit`]: the
+/// compiler left a closure's intrinsics uninlined, each a call of its own.)
 #[inline(always)]
-fn hash4(avx: Avx2, keys: L4, step: L4) -> L4 {
-    let s = keys + step;
-    let (lo, hi) = s.mul_wide(s ^ avx.splat_u64(WY_MIX), avx);
-    hi ^ lo
+fn mix32(avx: Avx2, x: I8) -> I8 {
+    let x = x ^ x.shr::<16>();
+    let x = x * avx.splat_i32(0x7feb_352d);
+    let x = x ^ x.shr::<15>();
+    let x = x * avx.splat_i32(0x846c_a68b_u32 as i32);
+    x ^ x.shr::<16>()
 }
 
 /// The point at jitter `j` in cell `c` of `1 / inv` along one axis, held to the largest
@@ -161,8 +165,7 @@ mod tests {
                 // Dimensions up to past 2^31 / stride, where the rows' products wrap.
                 let dim = [cell % 7, 1023 + cell, u32::MAX - cell][cell as usize % 3];
                 let lanes = Jittered {
-                    rows: Rows::of(keys[0]),
-                    sample_keys: keys[1],
+                    keys: Keys::of(keys[0], keys[1]),
                     row: &row,
                     dims: [dim],
                     grid: &layouts,
@@ -172,7 +175,7 @@ mod tests {
                     let lie = lie_of_row(table_row(keys[0][l], dim));
                     let layout = &layouts[lie];
                     lies[lie] += 1;
-                    let jitter = rng::unit_pair(rng::hash_dim(keys[1][l], dim as u64));
+                    let jitter = rng::jitter(keys[1][l], dim);
                     let want = layout.point(layout.corners[cell as usize], jitter);
                     assert_eq!(
                         [x[l].to_bits(), y[l].to_bits()],

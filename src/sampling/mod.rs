@@ -35,7 +35,7 @@ pub use pass::PassSampler;
 
 use crate::math::Point2;
 use poisson::Pattern;
-use rng::{hash_dim, hash_with, unit_f32, unit_pair, Divisor, Permutation};
+use rng::{hash_dim, hash_with, jitter, unit_f32, unit_pair, Divisor, Permutation};
 use std::sync::Arc;
 
 /// The largest `f32` below 1.
@@ -469,6 +469,7 @@ impl PixelSampler<'_> {
             (SamplerKind::Jittered, _) if dim < self.stratified => self.jittered(dim),
             (SamplerKind::Poisson, Some(pattern)) => self.poisson(dim, pattern),
             (SamplerKind::Sobol, _) => self.sobol(dim),
+            // One 128-bit product, cheaper one at a time than a jitter's two hashes.
             (SamplerKind::Random | SamplerKind::Poisson | SamplerKind::Jittered, _) => {
                 Point2::from(unit_pair(hash_dim(self.sample_key, dim as u64)))
             }
@@ -504,7 +505,7 @@ impl PixelSampler<'_> {
     /// The pass's point of dimension `dim` in the cell of `corner`.
     #[inline]
     fn jitter_in(&self, layout: &Layout, corner: Corner, dim: u32) -> Point2 {
-        layout.point(corner, unit_pair(hash_dim(self.sample_key, dim as u64)))
+        layout.point(corner, jitter(self.sample_key, dim))
     }
 
     /// The pass's point of the pixel's scrambled Sobol sequence for dimension `dim`.

@@ -27,10 +27,9 @@ pub struct SamplerPacket<'p, 'a> {
 #[cfg(target_arch = "x86_64")]
 struct Lanes<'a> {
     avx: Avx2,
-    /// Each lane's rows of the table, from its set key, and its sample key (lanes past the
+    /// What each lane's points are made from, from its set and sample keys (lanes past the
     /// packet's end repeat the first's).
-    rows: avx2::Rows,
-    sample_keys: [u64; LANES],
+    keys: avx2::Keys,
     /// The pass's row of its set's table of permutations.
     row: &'a [u16; TABLE_ROWS],
     grid: &'a [Layout; 2],
@@ -112,8 +111,7 @@ impl<'a> Lanes<'a> {
         }
         Some(Self {
             avx: Avx2::detect()?,
-            rows: avx2::Rows::of(set_keys),
-            sample_keys,
+            keys: avx2::Keys::of(set_keys, sample_keys),
             row: Shuffle::pass_row(by_pass, first.in_set),
             grid: &first.share.layouts,
             isolate: first.isolate,
@@ -133,8 +131,7 @@ impl<'a> Lanes<'a> {
             return None;
         }
         let mut points = self.avx.run(avx2::Jittered {
-            rows: self.rows,
-            sample_keys: self.sample_keys,
+            keys: self.keys,
             row: self.row,
             dims: dims.map(|(_, dim)| dim),
             grid: self.grid,

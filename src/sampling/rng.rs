@@ -23,10 +23,10 @@ pub fn hash_with(key: u64, value: u64) -> u64 {
 
 /// The hash of `index` under `key`: term `index + 1` of a Weyl sequence started at `key`,
 /// folded through wyrand's 128-bit multiply (Wang Yi's generator, which passes BigCrush and
-/// PractRand): one multiply where [`hash_with`] chains four. The samplers take one or two
-/// of these per dimension of every pixel in every pass, and hashing was most of a point's
-/// cost; a pixel's keys are three of these of its index (`sampling::pass`). `key` must itself be a hash output, unrelated to any other key: a key with a few
-/// bits flipped gives correlated outputs (the multiply does not avalanche the key's low
+/// PractRand): one multiply where [`hash_with`] chains four. A pixel's keys are two or
+/// three of these of its index (`sampling::pass`), and the samplers take one for most
+/// points that are not a tabled jittered set's. `key` must itself be a hash output,
+/// unrelated to any other key: a key with a few bits flipped gives correlated outputs (the multiply does not avalanche the key's low
 /// bits as a murmur finaliser does), and two keys a few Weyl steps apart share terms, which
 /// for unrelated 64-bit keys has a chance of about `2^-58` per pair.
 #[inline]
@@ -41,12 +41,12 @@ const WEYL: u64 = 0xa076_1d64_78bd_642f;
 
 /// The Weyl step [`hash_dim`] adds to its key for `index`.
 #[inline]
-pub fn weyl(index: u64) -> u64 {
+fn weyl(index: u64) -> u64 {
     index.wrapping_add(1).wrapping_mul(WEYL)
 }
 
 /// wyrand's mixing constant, which [`hash_dim`]'s term is multiplied by after an xor.
-pub const WY_MIX: u64 = 0xe703_7ed1_a0b4_28db;
+const WY_MIX: u64 = 0xe703_7ed1_a0b4_28db;
 
 /// A divisor with its 64-bit reciprocal, for the quotients and remainders the samplers
 /// take per dimension without a hardware division (Lemire, Kaser and Kurz, "Faster
@@ -172,9 +172,85 @@ pub fn unit_pair(bits: u64) -> [f32; 2] {
     [unit_f32(bits), unit_f32(bits << 32)]
 }
 
+/// Where [`jitter`] puts dimension `d` among a key half's inputs: `d` times an odd number
+/// with its bits spread (2^32 over the golden ratio), so each dimension's input differs
+/// from the next's in many bits.
+pub const JITTER_STEP: u32 = 0x9e37_79b9;
+
+/// The jitter of dimension `dim` of the sample keyed `key` (a hash output), a jittered
+/// point's place in its cell: two uniform floats in `[0, 1)`, 24 bits each, from [`mix32`] of each half of the key offset by the
+/// dimension. Two 32-bit hashes rather than one [`hash_dim`]: the jittered kernel runs
+/// them eight lanes to an AVX2 register, where AVX2's lack of a 64-bit multiply made the
+/// 128-bit product four 32-bit ones for four lanes, half the kernel's work.
+#[inline]
+pub fn jitter(key: u64, dim: u32) -> [f32; 2] {
+    let d = dim.wrapping_mul(JITTER_STEP);
+    let unit = |h: u32| (h >> 8) as f32 * (1.0 / 16_777_216.0);
+    [
+        unit(mix32(key as u32 ^ d)),
+        unit(mix32((key >> 32) as u32 ^ d)),
+    ]
+}
+
+/// Chris Wellons's `lowbias32` integer hash: a bijection of `u32` whose output bits each
+/// flip with near one half the chance for any flipped input bit (bias 0.17 in his tests).
+#[inline]
+pub fn mix32(mut x: u32) -> u32 {
+    x ^= x >> 16;
+    x = x.wrapping_mul(0x7feb_352d);
+    x ^= x >> 15;
+    x = x.wrapping_mul(0x846c_a68b);
+    x ^ (x >> 16)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn jitters_are_uniform_and_unrelated_across_coordinates_dimensions_and_keys() {
+        // 2^16 keys (hash outputs, as a sampler's are) times dimensions 0 and 1: every
+        // coordinate's mean within 4 sd (1/sqrt(12 n)) of 1/2, and the correlations of x
+        // with y, of a dimension with the next, and of neighbouring keys within 4 sd
+        // (1/sqrt(n)) of 0.
+        let n = 1 << 16;
+        let keys: Vec<u64> = (0..n).map(|i| hash_with(7, i)).collect();
+        let points = |dim: u32| -> Vec<[f32; 2]> { keys.iter().map(|&k| jitter(k, dim)).collect() };
+        let (p0, p1) = (points(0), points(1));
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        let corr = |a: &[f64], b: &[f64]| {
+            let (ma, mb) = (mean(a), mean(b));
+            let cov = a
+                .iter()
+                .zip(b)
+                .map(|(x, y)| (x - ma) * (y - mb))
+                .sum::<f64>();
+            let var = |v: &[f64], m: f64| v.iter().map(|x| (x - m).powi(2)).sum::<f64>();
+            cov / (var(a, ma) * var(b, mb)).sqrt()
+        };
+        let axis =
+            |p: &[[f32; 2]], a: usize| -> Vec<f64> { p.iter().map(|q| q[a] as f64).collect() };
+        let (x0, y0, x1) = (axis(&p0, 0), axis(&p0, 1), axis(&p1, 0));
+        let sd_mean = 4.0 / (12.0 * n as f64).sqrt();
+        for v in [&x0, &y0, &x1] {
+            assert!((mean(v) - 0.5).abs() < sd_mean, "{}", mean(v));
+            assert!(v.iter().all(|&c| (0.0..1.0).contains(&c)));
+        }
+        let sd_corr = 4.0 / (n as f64).sqrt();
+        let next_key: Vec<f64> = x0[1..].to_vec();
+        for (what, r) in [
+            ("x and y", corr(&x0, &y0)),
+            ("dimensions 0 and 1", corr(&x0, &x1)),
+            ("neighbouring keys", corr(&x0[..n as usize - 1], &next_key)),
+        ] {
+            assert!(r.abs() < sd_corr, "{what}: {r}");
+        }
+        // The hash is a bijection: no two of 2^16 consecutive inputs collide.
+        let mut seen: Vec<u32> = (0..1 << 16).map(mix32).collect();
+        seen.sort_unstable();
+        seen.dedup();
+        assert_eq!(seen.len(), 1 << 16);
+    }
 
     #[test]
     fn unit_f32_never_reaches_one() {
