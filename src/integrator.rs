@@ -580,7 +580,7 @@ impl Integrator<'_> {
             && m.spread.is_wide()
             && depth < s.max_depth
             && !self.scene.lights.is_empty();
-        // Only then the cone: its sine is not worth working out at every hit.
+        // Only then the axis and the density: not worth working out at every hit.
         on.then(|| {
             let cone = m.lobe();
             Glossy {
@@ -606,16 +606,18 @@ impl Integrator<'_> {
         counts: &mut RayCounts,
     ) -> Rgb {
         let mut sum = Rgb::ZERO;
-        let rays = if m.spread.is_wide() { block.lobes } else { 1 };
+        let wide = m.spread.is_wide();
+        let rays = if wide { block.lobes } else { 1 };
         for j in 0..rays {
             let (effect, dim) = if above {
                 (Effect::Reflection, block.reflect(j))
             } else {
                 (Effect::Transmission, block.transmit(j))
             };
-            let u = match m.spread.is_wide() {
-                true => sampler.get(effect, dim),
-                false => Point2::ZERO,
+            let u = if wide {
+                sampler.get(effect, dim)
+            } else {
+                Point2::ZERO
             };
             let ray = (axis, u, above, mis);
             if let Some(r) = self.lobe(m, hit, ray, depth, sampler, counts) {

@@ -422,9 +422,9 @@ impl SamplerSetup {
     /// first bounce a dimension's stratification over the passes no longer shows in the
     /// image (the demo's and the glossy scene's RMSE at 16 and 64 samples, 8 seeds: -1.3%
     /// to +0.4% against fully stratified, inside the seeds' spread), and a uniform point
-    /// costs half a jittered one. This is
-    /// pbrt-v3's stratified sampler's choice for the dimensions past its arrays. The other
-    /// kinds keep their patterns in every dimension, which is what they are chosen for.
+    /// costs half a jittered one. This is pbrt-v3's stratified sampler's choice for the
+    /// dimensions past its arrays. The other kinds keep their patterns in every dimension,
+    /// which is what they are chosen for.
     pub fn stratifying(mut self, dims: u32) -> Self {
         self.stratified = dims;
         self

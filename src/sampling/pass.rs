@@ -4,11 +4,11 @@
 //!
 //! A pixel's keys (its pass's and its set's, and for Sobol its own: [`PixelSampler`]'s)
 //! are each one [`hash_dim`] of the pixel's index under a key of the pass: two or three
-//! 128-bit multiplies a pixel. They were chains of murmur hashes of the pixel's own key, eight dependent
-//! multiplies, and a fifth of a pinhole scene's sample generation. The pass's keys are
-//! murmur hashes of the share's seed, each of a tag of its own, so that they are unrelated
-//! and each pixel's keys are terms of unrelated Weyl sequences ([`hash_dim`]'s terms):
-//! the same in any order, on any thread.
+//! 128-bit multiplies a pixel. They were chains of murmur hashes of the pixel's own key,
+//! eight dependent multiplies, and a fifth of a pinhole scene's sample generation. The
+//! pass's keys are murmur hashes of the share's seed, each of a tag of its own, so that
+//! they are unrelated and each pixel's keys are terms of unrelated Weyl sequences
+//! ([`hash_dim`]'s terms): the same in any order, on any thread.
 
 use super::rng::{hash_dim, hash_with, unit_f32};
 use super::{PixelSampler, SamplerKind, SamplerSetup, Share};

@@ -26,9 +26,10 @@ pub fn hash_with(key: u64, value: u64) -> u64 {
 /// PractRand): one multiply where [`hash_with`] chains four. A pixel's keys are two or
 /// three of these of its index (`sampling::pass`), and the samplers take one for most
 /// points that are not a tabled jittered set's. `key` must itself be a hash output,
-/// unrelated to any other key: a key with a few bits flipped gives correlated outputs (the multiply does not avalanche the key's low
-/// bits as a murmur finaliser does), and two keys a few Weyl steps apart share terms, which
-/// for unrelated 64-bit keys has a chance of about `2^-58` per pair.
+/// unrelated to any other key: a key with a few bits flipped gives correlated outputs (the
+/// multiply does not avalanche the key's low bits as a murmur finaliser does), and two
+/// keys a few Weyl steps apart share terms, which for unrelated 64-bit keys has a chance
+/// of about `2^-58` per pair.
 #[inline]
 pub fn hash_dim(key: u64, index: u64) -> u64 {
     let s = key.wrapping_add(weyl(index));
@@ -178,10 +179,11 @@ pub fn unit_pair(bits: u64) -> [f32; 2] {
 pub const JITTER_STEP: u32 = 0x9e37_79b9;
 
 /// The jitter of dimension `dim` of the sample keyed `key` (a hash output), a jittered
-/// point's place in its cell: two uniform floats in `[0, 1)`, 24 bits each, from [`mix32`] of each half of the key offset by the
-/// dimension. Two 32-bit hashes rather than one [`hash_dim`]: the jittered kernel runs
-/// them eight lanes to an AVX2 register, where AVX2's lack of a 64-bit multiply made the
-/// 128-bit product four 32-bit ones for four lanes, half the kernel's work.
+/// point's place in its cell: two uniform floats in `[0, 1)`, 24 bits each, from
+/// [`mix32`] of each half of the key offset by the dimension. Two 32-bit hashes rather
+/// than one [`hash_dim`]: the jittered kernel runs them eight lanes to an AVX2 register,
+/// where AVX2's lack of a 64-bit multiply made the 128-bit product four 32-bit ones for
+/// four lanes, half the kernel's work.
 #[inline]
 pub fn jitter(key: u64, dim: u32) -> [f32; 2] {
     let d = dim.wrapping_mul(JITTER_STEP);
