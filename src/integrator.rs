@@ -8,7 +8,8 @@
 //! Camera rays come in packets of neighbouring pixels ([`Integrator::radiance_of_camera_packet`]):
 //! their first hits' shadow rays toward one light, in one sample dimension, are traced as
 //! a packet too, and summed in the order one ray's would be, so a pixel's radiance is what
-//! its ray alone would give, bit for bit. Deeper rays go one by one.
+//! its ray alone would give, bit for bit. The first hits' light samples, and their first
+//! reflection rays' points, are drawn for the packet at once. Deeper rays go one by one.
 //!
 //! The camera ray's first hit traces `shadow_rays` shadow rays per light and
 //! `reflection_rays` reflection (and as many transmission) rays, and averages them, as the
@@ -210,12 +211,38 @@ impl Block {
         self.reflect(self.lobes) + j
     }
 
+    /// The dimension and effect of `draw`.
+    fn dim_of(&self, draw: Draw) -> (Effect, u32) {
+        match draw {
+            Draw::Shadow(i, j) => (Effect::Light, self.light(i, j)),
+            Draw::Reflection => (Effect::Reflection, self.reflect(0)),
+        }
+    }
+
     /// Every shadow ray `(light, ray)` of the block, light by light: the order the
     /// irradiance is summed in.
     fn shadow_rays(&self) -> impl Iterator<Item = (u32, u32)> {
         let shadow = self.shadow;
         (0..self.lights).flat_map(move |i| (0..shadow).map(move |j| (i, j)))
     }
+}
+
+/// A point a packet draws for its first hits in lanes ([`Integrator::direct_packet`]): a
+/// shadow ray's `(light, ray)`, or the first reflection ray's.
+#[derive(Clone, Copy)]
+enum Draw {
+    Shadow(u32, u32),
+    Reflection,
+}
+
+/// A lane's point of its first hit's first reflection ray, which its packet drew ahead
+/// ([`Integrator::direct_packet`]). Handed down as the packet's lanes and the lane: a
+/// [`Point2`] passed along was stored as two floats and read back as one eight-byte load,
+/// which stalls store forwarding: the demo took 2 to 3% longer.
+#[derive(Clone, Copy)]
+struct Drawn<'p> {
+    points: &'p Point2Lanes,
+    lane: usize,
 }
 
 /// How far a ray whose nearest surface hit is `hit` sees a light: up to that hit.
@@ -431,7 +458,7 @@ impl Integrator<'_> {
         }
         let found = &found[..n];
         let mut direct = [(Rgb::ZERO, Rgb::ZERO); PACKET];
-        self.direct_packet(found, packet, counts, &mut direct);
+        let reflection = self.direct_packet(found, packet, counts, &mut direct);
         let mut radiance = [Rgb::ZERO; PACKET];
         let each = radiance.iter_mut().zip(found).enumerate();
         for ((l, (out, found)), (sampler, &direct)) in
@@ -439,7 +466,10 @@ impl Integrator<'_> {
         {
             *out = match found {
                 Found::Radiance(l) => *l,
-                Found::Surface(s) => self.shade_surface(&rays.ray(l), s, direct, sampler, counts),
+                Found::Surface(s) => {
+                    let drawn = reflection.as_ref().map(|points| Drawn { points, lane: l });
+                    self.shade_surface(&rays.ray(l), s, direct, (sampler, drawn), counts)
+                }
             };
         }
         radiance
@@ -461,7 +491,7 @@ impl Integrator<'_> {
             Found::Radiance(l) => l,
             Found::Surface(s) => {
                 let direct = self.direct(&s, sampler, counts);
-                self.shade_surface(ray, &s, direct, sampler, counts)
+                self.shade_surface(ray, &s, direct, (sampler, None), counts)
             }
         }
     }
@@ -500,7 +530,9 @@ impl Integrator<'_> {
     }
 
     /// The radiance a surface sends back along `ray`: from its direct light `(e, g)` (see
-    /// [`Self::direct`]), the ambient term, and its reflection and transmission rays.
+    /// [`Self::direct`]), the ambient term, and its reflection and transmission rays, whose
+    /// points `sampler` draws but for the first reflection ray's where it was drawn already
+    /// (`drawn`: a camera ray's hit, whose packet drew it in lanes).
     // Inlined into its two callers: called, the direct light was handed over through memory
     // and read back at once, and that load alone was 2% of a diffuse scene's profile.
     #[inline(always)]
@@ -509,7 +541,7 @@ impl Integrator<'_> {
         ray: &Ray,
         surface: &Surface,
         (e, g): (Rgb, Rgb),
-        sampler: &PixelSampler,
+        (sampler, drawn): (&PixelSampler, Option<Drawn>),
         counts: &mut RayCounts,
     ) -> Rgb {
         let Surface {
@@ -564,7 +596,8 @@ impl Integrator<'_> {
                 shadow_rays: block.shadow,
             });
             let hit_axis = (hit, axis, above);
-            l += weight * self.lobes(m, hit_axis, (&block, mis), depth, sampler, counts);
+            let drawn = drawn.filter(|_| above);
+            l += weight * self.lobes(m, hit_axis, (&block, mis), depth, (sampler, drawn), counts);
         }
         l
     }
@@ -593,16 +626,17 @@ impl Integrator<'_> {
 
     /// The mean radiance of the block's reflection rays (`above`) or transmission rays
     /// around `axis`; a ray on the wrong side of the surface counts as black (see
-    /// [`Self::lobe`]). A perfect mirror or clear glass (no spread) traces one ray along
-    /// the axis and draws no point: its block's rays would all be that ray, and every
-    /// dimension below it is shared by them too, so each would return the same radiance.
+    /// [`Self::lobe`]). The first ray's point is `drawn` where given, else `sampler`'s. A
+    /// perfect mirror or clear glass (no spread) traces one ray along the axis and draws no
+    /// point: its block's rays would all be that ray, and every dimension below it is shared
+    /// by them too, so each would return the same radiance.
     fn lobes(
         &self,
         m: &Material,
         (hit, axis, above): (&Hit, Dir3, bool),
         (block, mis): (&Block, Option<Mis>),
         depth: u32,
-        sampler: &PixelSampler,
+        (sampler, drawn): (&PixelSampler, Option<Drawn>),
         counts: &mut RayCounts,
     ) -> Rgb {
         let mut sum = Rgb::ZERO;
@@ -614,10 +648,10 @@ impl Integrator<'_> {
             } else {
                 (Effect::Transmission, block.transmit(j))
             };
-            let u = if wide {
-                sampler.get(effect, dim)
-            } else {
-                Point2::ZERO
+            let u = match (wide, drawn) {
+                (false, _) => Point2::ZERO,
+                (true, Some(d)) if j == 0 => d.points.get(d.lane),
+                (true, _) => sampler.get(effect, dim),
             };
             let ray = (axis, u, above, mis);
             if let Some(r) = self.lobe(m, hit, ray, depth, sampler, counts) {
@@ -744,36 +778,48 @@ impl Integrator<'_> {
     /// node loads. The sums run in the order `direct`'s do, so the answers are its answers.
     /// Written into `sums`, which starts black, not returned: returned, they were a 0.2 KiB
     /// copy per packet.
+    ///
+    /// Where a lane's surface has a wide lobe to reflect and the points run in lanes, the
+    /// first reflection ray's point is drawn too, with a light sample, and returned: a few
+    /// instructions a lane in the light's call, where drawn one by one as the lane shades it
+    /// was some ninety.
     fn direct_packet(
         &self,
         found: &[Found],
         packet: &SamplerPacket,
         counts: &mut RayCounts,
         sums: &mut [(Rgb, Rgb); PACKET],
-    ) {
-        let Some(lanes) = LitLanes::of(found) else {
-            return;
-        };
+    ) -> Option<Point2Lanes> {
+        let lanes = LitLanes::of(found)?;
         let block = Block::of(self.scene, 0);
+        let glossy = |f: &Found| matches!(f, Found::Surface(s) if s.m.spread.is_wide());
+        let reflection = found.iter().any(glossy)
+            && self.scene.settings.max_depth > 0
+            && packet.in_lanes(block.dim_of(Draw::Reflection));
         let mut lane_sums = LaneSums::default();
-        // Two shadow rays' light samples at a time: drawn together, in lanes, one's chain of
-        // steps overlaps the other's (see `SamplerPacket::get`).
-        let dim = |(i, j): (u32, u32)| (Effect::Light, block.light(i, j));
-        let mut rays = block.shadow_rays();
-        while let Some(first) = rays.next() {
-            let second = rays.next();
+        let mut reflection_points = None;
+        // Two points at a time: drawn together, in lanes, one's chain of steps overlaps the
+        // other's (see `SamplerPacket::get`).
+        let mut draws = (block.shadow_rays().map(|(i, j)| Draw::Shadow(i, j)))
+            .chain(reflection.then_some(Draw::Reflection));
+        while let Some(first) = draws.next() {
+            let second = draws.next();
             let drawn = match second {
-                Some(second) => packet.get([dim(first), dim(second)]),
+                Some(second) => packet.get([first, second].map(|d| block.dim_of(d))),
                 None => {
-                    let [u] = packet.get([dim(first)]);
+                    let [u] = packet.get([block.dim_of(first)]);
                     [u, Point2Lanes::default()]
                 }
             };
             // One call of `shadow_packet`, which is then inlined, as its answers were
             // copied through memory out of line.
-            let lights = [Some(first), second].into_iter().flatten().map(|(i, _)| i);
-            for (light, u) in lights.zip(&drawn) {
-                self.shadow_packet(light, &lanes, u, counts, &mut lane_sums);
+            for (draw, u) in [Some(first), second].into_iter().flatten().zip(&drawn) {
+                match draw {
+                    Draw::Shadow(light, _) => {
+                        self.shadow_packet(light, &lanes, u, counts, &mut lane_sums)
+                    }
+                    Draw::Reflection => reflection_points = Some(*u),
+                }
             }
         }
         let n = block.shadow as f32;
@@ -782,6 +828,7 @@ impl Integrator<'_> {
                 *sum = (lane_sums.e.lane(l) / n, lane_sums.g.lane(l) / n);
             }
         }
+        reflection_points
     }
 
     /// The shadow rays of the lit lanes toward light `light`, with the light samples `u`
@@ -893,7 +940,8 @@ mod tests {
     fn a_packet_of_camera_rays_shades_as_each_ray_alone() {
         // Every lit path of the first hit: a diffuse and glossy scene (glossy lobes lit by
         // light sampling with mis), several shadow rays per light, textures and glass (the
-        // demo), lights seen directly and rays that escape, a point light and points inside
+        // demo; with an odd count of shadow rays the first reflection ray's point is drawn
+        // with the last one's light sample, with an even count alone), lights seen directly and rays that escape, a point light and points inside
         // a light (the camera's, sampled one by one), hits at different instants (motion
         // blur); packets of 1 to 8 camera rays of pixels spread over the image. Radiance and
         // ray counts must match the one-by-one shading exactly.
@@ -904,6 +952,11 @@ mod tests {
             (
                 "scenes/demo.toml",
                 "[render]\nshadow_rays = 3\nglossy_lights = \"mis\"\n",
+                "",
+            ),
+            (
+                "scenes/demo.toml",
+                "[render]\nshadow_rays = 2\nreflection_rays = 3\n",
                 "",
             ),
             (

@@ -68,6 +68,19 @@ impl<'p, 'a> SamplerPacket<'p, 'a> {
         self.samplers.is_empty()
     }
 
+    /// Whether [`Self::get`] draws dimension `dim` of `effect` in lanes: for all the lanes at
+    /// about what one point costs alone, where elsewhere it draws them one by one. A caller
+    /// that needs a point for only some lanes draws it for all of them only then.
+    pub fn in_lanes(&self, (effect, dim): (Effect, u32)) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        return self.lanes.as_ref().is_some_and(|l| l.draws(effect, dim));
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let _ = (effect, dim);
+            false
+        }
+    }
+
     /// The points of dimensions `dims`, each with the effect it serves, of every sampler,
     /// by lane (lanes past [`Self::len`] hold the origin). Several dimensions a call: in
     /// lanes, one dimension's chain of steps overlaps the next's. Out of line, so that a
@@ -119,15 +132,19 @@ impl<'a> Lanes<'a> {
         })
     }
 
+    /// Whether the lanes draw dimension `dim` of `effect`: it is drawn (not frozen by an
+    /// isolated effect) and stratified (the camera's and the first hit's dimensions).
+    #[inline(always)]
+    fn draws(&self, effect: Effect, dim: u32) -> bool {
+        self.isolate.is_none_or(|only| only == effect) && dim < self.stratified
+    }
+
     /// The points of `dims` for the packet's `n` lanes, where every one is drawn (not
     /// frozen by an isolated effect) and stratified (the camera's and the first hit's
     /// dimensions, which are all a packet draws).
     #[inline(always)]
     fn get<const N: usize>(&self, dims: [(Effect, u32); N], n: usize) -> Option<[Point2Lanes; N]> {
-        let drawn = |&(effect, dim): &(Effect, u32)| {
-            self.isolate.is_none_or(|only| only == effect) && dim < self.stratified
-        };
-        if !dims.iter().all(drawn) {
+        if !dims.iter().all(|&(effect, dim)| self.draws(effect, dim)) {
             return None;
         }
         let mut points = self.avx.run(avx2::Jittered {
@@ -239,6 +256,38 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn a_packet_says_which_dimensions_it_draws_in_lanes() {
+        // In lanes: jittered samplers of a tabled set (16 samples: 8 cells a half), on a CPU
+        // with AVX2, in a stratified dimension that is not frozen. Else one by one.
+        let avx = crate::simd::Avx2::detect().is_some();
+        let packet_of = |setup: &SamplerSetup, check: &dyn Fn(&SamplerPacket)| {
+            let lanes: Vec<PixelSampler> = (0..8).map(|p| setup.pixel(p, 3)).collect();
+            check(&SamplerPacket::new(&lanes));
+        };
+        let jittered = SamplerSetup::new(SamplerKind::Jittered, 16, 4).stratifying(5);
+        packet_of(&jittered, &|p| {
+            assert_eq!(p.in_lanes((Effect::Reflection, 4)), avx);
+            assert!(
+                !p.in_lanes((Effect::Reflection, 5)),
+                "past the stratified ones"
+            );
+        });
+        let isolated =
+            SamplerSetup::new(SamplerKind::Jittered, 16, 4).isolating(Some(Effect::Light));
+        packet_of(&isolated, &|p| {
+            assert_eq!(p.in_lanes((Effect::Light, 3)), avx);
+            assert!(!p.in_lanes((Effect::Reflection, 4)), "frozen");
+        });
+        for setup in [
+            SamplerSetup::new(SamplerKind::Jittered, 2100, 4),
+            SamplerSetup::new(SamplerKind::Random, 16, 4),
+            SamplerSetup::new(SamplerKind::Sobol, 16, 4),
+        ] {
+            packet_of(&setup, &|p| assert!(!p.in_lanes((Effect::Pixel, 0))));
         }
     }
 
