@@ -630,6 +630,9 @@ impl Integrator<'_> {
     /// perfect mirror or clear glass (no spread) traces one ray along the axis and draws no
     /// point: its block's rays would all be that ray, and every dimension below it is shared
     /// by them too, so each would return the same radiance.
+    // Inlined into `shade_surface`, and so into the packet's shading: left to itself the
+    // compiler kept it out of line once it took a drawn point, and the demo lost 1.5%.
+    #[inline(always)]
     fn lobes(
         &self,
         m: &Material,
