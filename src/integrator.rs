@@ -944,10 +944,11 @@ mod tests {
         // Every lit path of the first hit: a diffuse and glossy scene (glossy lobes lit by
         // light sampling with mis), several shadow rays per light, textures and glass (the
         // demo; with an odd count of shadow rays the first reflection ray's point is drawn
-        // with the last one's light sample, with an even count alone), lights seen directly and rays that escape, a point light and points inside
-        // a light (the camera's, sampled one by one), hits at different instants (motion
-        // blur); packets of 1 to 8 camera rays of pixels spread over the image. Radiance and
-        // ray counts must match the one-by-one shading exactly.
+        // with the last one's light sample, with an even count alone), lights seen directly
+        // and rays that escape, a point light and points inside a light (the camera's,
+        // sampled one by one), hits at different instants (motion blur); packets of 1 to 8
+        // camera rays of pixels spread over the image. Radiance and ray counts must match
+        // the one-by-one shading exactly.
         let around_the_camera = "[[lights]]\ncenter = [0.0, 4.0, 7.5]\nradius = 6.5\n\
                                  intensity = 5.0\n[[lights]]\ncenter = [1.0, 3.0, 1.0]\n\
                                  radius = 0.0\nintensity = 20.0\n";
