@@ -83,21 +83,33 @@ impl<'p, 'a> SamplerPacket<'p, 'a> {
 
     /// The points of dimensions `dims`, each with the effect it serves, of every sampler,
     /// by lane (lanes past [`Self::len`] hold the origin). Several dimensions a call: in
-    /// lanes, one dimension's chain of steps overlaps the next's. Out of line, so that a
-    /// profile shows sample generation's whole share.
+    /// lanes, one dimension's chain of steps overlaps the next's. A call mixing dimensions
+    /// drawn in lanes with others (frozen by an isolated effect, or not stratified) draws
+    /// the first in lanes and the others one by one. Out of line, so that a profile shows
+    /// sample generation's whole share.
     #[inline(never)]
     pub fn get<const N: usize>(&self, dims: [(Effect, u32); N]) -> [Point2Lanes; N] {
         #[cfg(target_arch = "x86_64")]
-        if let Some(points) = self.lanes.as_ref().and_then(|l| l.get(dims, self.len())) {
-            return points;
-        }
-        dims.map(|(effect, dim)| {
-            let mut points = Point2Lanes::default();
-            for (l, s) in self.samplers.iter().enumerate() {
-                points.set(l, s.get(effect, dim));
+        if let Some(lanes) = &self.lanes {
+            if let Some(mut points) = lanes.get(dims, self.len()) {
+                for (points, &(effect, dim)) in points.iter_mut().zip(&dims) {
+                    if !lanes.draws(effect, dim) {
+                        *points = self.one_by_one(effect, dim);
+                    }
+                }
+                return points;
             }
-            points
-        })
+        }
+        dims.map(|(effect, dim)| self.one_by_one(effect, dim))
+    }
+
+    /// The points of dimension `dim` drawn by each sampler in turn.
+    fn one_by_one(&self, effect: Effect, dim: u32) -> Point2Lanes {
+        let mut points = Point2Lanes::default();
+        for (l, s) in self.samplers.iter().enumerate() {
+            points.set(l, s.get(effect, dim));
+        }
+        points
     }
 }
 
@@ -139,12 +151,11 @@ impl<'a> Lanes<'a> {
         self.isolate.is_none_or(|only| only == effect) && dim < self.stratified
     }
 
-    /// The points of `dims` for the packet's `n` lanes, where every one is drawn (not
-    /// frozen by an isolated effect) and stratified (the camera's and the first hit's
-    /// dimensions, which are all a packet draws).
+    /// The points of `dims` for the packet's `n` lanes, where some one is drawn in lanes
+    /// ([`Lanes::draws`]); those of the others are the kernel's and must be replaced.
     #[inline(always)]
     fn get<const N: usize>(&self, dims: [(Effect, u32); N], n: usize) -> Option<[Point2Lanes; N]> {
-        if !dims.iter().all(|&(effect, dim)| self.draws(effect, dim)) {
+        if !dims.iter().any(|&(effect, dim)| self.draws(effect, dim)) {
             return None;
         }
         let mut points = self.avx.run(avx2::Jittered {
@@ -281,6 +292,18 @@ mod tests {
         packet_of(&isolated, &|p| {
             assert_eq!(p.in_lanes((Effect::Light, 3)), avx);
             assert!(!p.in_lanes((Effect::Reflection, 4)), "frozen");
+            // A call mixing the two still runs the kernel, for the one it draws in lanes;
+            // the frozen one is drawn one by one, as each lane's sampler has it.
+            let mixed = [(Effect::Light, 3), (Effect::Reflection, 4)];
+            #[cfg(target_arch = "x86_64")]
+            assert_eq!(
+                p.lanes
+                    .as_ref()
+                    .is_some_and(|l| l.get(mixed, p.len()).is_some()),
+                avx,
+                "the kernel runs"
+            );
+            assert_each_lane_is_its_own(p, &mixed, &p.get(mixed), "mixed");
         });
         for setup in [
             SamplerSetup::new(SamplerKind::Jittered, 2100, 4),
