@@ -28,9 +28,10 @@ def run(cmd, **kw):
     return subprocess.run(cmd, check=True, capture_output=True, text=True, **kw).stdout
 
 
-def main(work):
-    """Runs the comparison with its scratch files in `work`."""
-    rounds = int(sys.argv[1]) if len(sys.argv) > 1 else 3
+def prepare(work):
+    """Builds the harness in `work`, has it dump its scenes and ray sets there, turns them
+    into penumbra scenes and builds `ray_sets`; returns the paths of the harness, the dump,
+    the scenes and `ray_sets`."""
     harness = os.path.join(work, "embree_bench")
     run(["gcc", "-O3", "-march=native", "-fopenmp", os.path.join(HERE, "embree_bench.c"),
          "-lembree3", "-lm", "-o", harness])
@@ -39,7 +40,13 @@ def main(work):
     run([harness, "1", "1"], env={**os.environ, "EMBREE_BENCH_DUMP": dump}, cwd=work)
     run([sys.executable, os.path.join(HERE, "embree_scenes.py"), dump, scenes])
     run(["cargo", "build", "--release", "--no-default-features", "--example", "ray_sets"])
-    ray_sets = os.path.join("target", "release", "examples", "ray_sets")
+    return harness, dump, scenes, os.path.join("target", "release", "examples", "ray_sets")
+
+
+def main(work):
+    """Runs the comparison with its scratch files in `work`."""
+    rounds = int(sys.argv[1]) if len(sys.argv) > 1 else 3
+    harness, dump, scenes, ray_sets = prepare(work)
     env = {**os.environ, "OMP_WAIT_POLICY": "passive", "OMP_NUM_THREADS": "1"}
     results = {s: ([], [], []) for s in SETS}
     for _ in range(rounds):
