@@ -17,9 +17,11 @@
 //! same answers.
 //!
 //! Why these choices (measured on the 405k-triangle benchmark, `cargo bench --bench
-//! raycast`): traversal is bound by the latency of one node load after another, so what
-//! pays is fewer levels (eight-wide nodes, leaves of four triangles) and fewer bytes per
-//! ray, not fewer instructions.
+//! raycast`): traversal was bound by the latency of one node load after another, so what
+//! paid was fewer levels (eight-wide nodes, leaves of four triangles) and fewer bytes per
+//! ray. Counted beside Embree since (`benches/compare/instructions.py`), a triangle ray
+//! runs twice Embree's instructions, the largest part in picking and stacking a node's
+//! children: that is where the next gains are.
 
 use crate::geometry::{
     sphere_hit, triangle_hit, Hit, Primitive, RawHit, RayQuery, Shape, Sphere, Sphere4, Triangle,
