@@ -27,7 +27,7 @@ use crate::geometry::{
     sphere_hit, triangle_hit, Hit, Primitive, RawHit, RayQuery, Shape, Sphere, Sphere4, Triangle,
     Triangle4, TriangleAttributes,
 };
-use crate::math::{Aabb, Interval, Point3, Ray};
+use crate::math::{at_lane, Aabb, Interval, Point3, Ray};
 use crate::scene::MaterialId;
 use arrayvec::ArrayVec;
 use glam::{Vec3A, Vec4};
@@ -595,8 +595,9 @@ impl Bvh {
     #[inline(always)]
     fn prefetch(&self, c: Child) {
         if c.meta & LEAF == 0 {
-            // An interior child's index is its node's, in the array: a pointer needs no check.
-            crate::simd::prefetch(self.nodes.as_ptr().wrapping_add(c.index as usize));
+            if let Some(group) = self.nodes.get(c.index as usize) {
+                crate::simd::prefetch(group);
+            }
         }
     }
 
@@ -628,23 +629,14 @@ impl Bvh {
                 let groups = 1 + usize::from(current.meta & PAIR != 0);
                 let node = &self.nodes[first_group..first_group + groups];
                 let (t, mut mask) = bq.test(node, *range);
-                // One array of the eight entry distances, read at `lane & 7`: no bounds
-                // check, and one address computation rather than a group's and a lane's.
-                let t = [t[0].to_array(), t[1].to_array()];
-                let t = t.as_flattened();
                 if mask != 0 {
-                    // Lanes 4 to 7 are entered only in a node of two groups: masked by
-                    // the count of groups less one, a lane's group takes no bounds check.
-                    let child = |lane: usize| {
-                        let group = &node[(lane >> 2) & (node.len() - 1)];
-                        Child {
-                            index: group.child[lane & 3],
-                            meta: group.meta[lane & 3],
-                        }
+                    let child = |lane: usize| Child {
+                        index: node[lane / 4].child[lane % 4],
+                        meta: node[lane / 4].meta[lane % 4],
                     };
                     // Any-hit queries never narrow `range`, so they need no entry distances.
                     let entry = |lane: usize| match ORDERED {
-                        true => t[lane & 7],
+                        true => at_lane(&t[lane / 4], lane % 4),
                         false => 0.0,
                     };
                     let first = mask.trailing_zeros() as usize;

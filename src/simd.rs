@@ -83,16 +83,14 @@ pub fn set_lanes(mut mask: u32) -> impl Iterator<Item = usize> {
 }
 
 /// Asks the cache for the line holding `at`, which will be read soon; nothing elsewhere.
-/// A pointer, not a reference, so that a caller need not check that it points into its
-/// array: a hint about a wrong address costs a wasted line, nothing more.
 #[inline(always)]
-pub fn prefetch<T>(at: *const T) {
+pub fn prefetch<T>(at: &T) {
     #[cfg(target_arch = "x86_64")]
     // SAFETY: a prefetch is a hint: it reads nothing the program sees and cannot fault,
-    // whatever the address. SSE, which it needs, is in every x86-64.
+    // and `at` is a valid reference besides. SSE, which it needs, is in every x86-64.
     unsafe {
         use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-        _mm_prefetch::<_MM_HINT_T0>(at.cast());
+        _mm_prefetch::<_MM_HINT_T0>((at as *const T).cast());
     }
     #[cfg(not(target_arch = "x86_64"))]
     let _ = at;
