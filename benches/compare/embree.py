@@ -6,11 +6,13 @@ usage: python3 benches/compare/embree.py [ROUNDS]        (from the repository ro
 Needs `apt-get install libembree-dev gcc`. Builds the C harness (embree_bench.c: Embree's
 rtcIntersect1 / rtcOccluded1 over a 448k-triangle scene and a 485-sphere scene), has it dump
 its scenes and ray sets, builds penumbra's `ray_sets` example, and then alternates the two,
-ROUNDS times (default 3), so both meet the machine in the same state. Prints each run's
-Mrays/s (medians of 5 repetitions) and the ratio penumbra / Embree per ray set, for
-penumbra's single rays and for its packets of eight consecutive rays (the AVX2 kernel the
-renderer uses for camera rays), with the hit shares, which must agree (they check that
-all traced the same thing).
+ROUNDS times (default 3), so both meet the machine in the same state. Embree runs twice a
+round: with its default scene flags (the anchor: its fastest, non-watertight, triangle
+test) and in its robust mode (RTC_SCENE_FLAG_ROBUST: watertight, as penumbra's test always
+is). Prints each run's Mrays/s (medians of 5 repetitions) and the ratio penumbra / Embree
+per ray set, for penumbra's single rays (against both Embree modes) and for its packets of
+eight consecutive rays (the AVX2 kernel the renderer uses for camera rays), with the hit
+shares, which must agree (they check that all traced the same thing).
 Not part of `cargo test`: it needs Embree and takes a minute.
 """
 import os
@@ -48,14 +50,16 @@ def main(work):
     rounds = int(sys.argv[1]) if len(sys.argv) > 1 else 3
     harness, dump, scenes, ray_sets = prepare(work)
     env = {**os.environ, "OMP_WAIT_POLICY": "passive", "OMP_NUM_THREADS": "1"}
-    results = {s: ([], [], []) for s in SETS}
+    # Per set: Embree, Embree robust, penumbra's single rays, penumbra's packets.
+    results = {s: ([], [], [], []) for s in SETS}
     for _ in range(rounds):
-        out = run([harness, "1", "5"], env=env, cwd=work)
-        for scene, name, hit, mrays in re.findall(
-                r"^(\w+)\s+(\w+)\s+threads=1 .*hit%=\s*([\d.]+)\s+median\s+[\d.]+s\s+([\d.]+) Mrays/s",
-                out, re.M):
-            if (scene, name) in results:
-                results[(scene, name)][0].append((float(mrays), hit))
+        for column, robust in ((0, "0"), (1, "1")):
+            out = run([harness, "1", "5"], env={**env, "EMBREE_BENCH_ROBUST": robust}, cwd=work)
+            for scene, name, hit, mrays in re.findall(
+                    r"^(\w+)\s+(\w+)\s+threads=1 .*hit%=\s*([\d.]+)\s+median\s+[\d.]+s\s+([\d.]+) Mrays/s",
+                    out, re.M):
+                if (scene, name) in results:
+                    results[(scene, name)][column].append((float(mrays), hit))
         for scene in ("tris", "spheres"):
             files = [os.path.join(dump, f"{scene}_{name}.rays") for s, name in SETS if s == scene]
             out = run([ray_sets, os.path.join(scenes, f"{scene}.toml"), "5", *files])
@@ -63,18 +67,19 @@ def main(work):
                     r"^(\S+): \d+ rays, hit% ([\d.]+), median ([\d.]+) Mrays/s[^,]*, [^,]*(, packets.*)?$",
                     out, re.M):
                 name = os.path.basename(path)[len(scene) + 1:-len(".rays")]
-                results[(scene, name)][2 if packets else 1].append((float(mrays), hit))
+                results[(scene, name)][3 if packets else 2].append((float(mrays), hit))
     cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "?")
     print(f"{cpu}, one thread each, {rounds} alternating rounds (Mrays/s, median of 5 each)")
-    print(f"{'set':18} {'Embree':>20} {'penumbra':>20} {'ratio':>12} "
-          f"{'packets of 8':>20} {'ratio':>12}  hit% E/p/packets")
+    print(f"{'set':16} {'Embree':>15} {'Embree robust':>15} {'penumbra':>15} {'ratio':>12} "
+          f"{'to robust':>12} {'packets of 8':>15} {'ratio':>12}  hit% E/R/p/packets")
     for s in SETS:
-        e, p, k = results[s]
+        e, r, p, k = results[s]
         fmt = lambda v: " ".join(f"{x:.2f}" for x, _ in v)
-        span = lambda v: "{:.2f}-{:.2f}x".format(
-            *(f(pv / ev for (ev, _), (pv, _) in zip(e, v)) for f in (min, max)))
-        print(f"{s[0] + ' ' + s[1]:18} {fmt(e):>20} {fmt(p):>20} {span(p):>12} "
-              f"{fmt(k):>20} {span(k):>12}  {e[0][1]}/{p[0][1]}/{k[0][1]}")
+        span = lambda v, base=e: "{:.2f}-{:.2f}x".format(
+            *(f(pv / ev for (ev, _), (pv, _) in zip(base, v)) for f in (min, max)))
+        print(f"{s[0] + ' ' + s[1]:16} {fmt(e):>15} {fmt(r):>15} {fmt(p):>15} {span(p):>12} "
+              f"{span(p, r):>12} {fmt(k):>15} {span(k):>12}  "
+              f"{e[0][1]}/{r[0][1]}/{p[0][1]}/{k[0][1]}")
 
 
 if __name__ == "__main__":
