@@ -6,6 +6,8 @@
  * harness builds it: all triangles, or all spheres as sphere points, HIGH build quality.
  * A set whose name contains "shadow" is traced with rtcOccluded1, the others with
  * rtcIntersect1; prints the hit count, which must match the harness's and penumbra's.
+ * EMBREE_BENCH_ROBUST=1 builds the scene in Embree's robust (watertight) mode, as the
+ * harness does with it.
  */
 #include <embree3/rtcore.h>
 #include <pmmintrin.h>
@@ -29,6 +31,8 @@ static void *slurp(const char *dir, const char *name, size_t *bytes) {
 static RTCScene scene(RTCDevice d, const char *dump, const char *kind) {
   RTCScene s = rtcNewScene(d);
   rtcSetSceneBuildQuality(s, RTC_BUILD_QUALITY_HIGH);
+  const char *robust = getenv("EMBREE_BENCH_ROBUST");
+  if (robust && atoi(robust)) rtcSetSceneFlags(s, RTC_SCENE_FLAG_ROBUST);
   size_t nv, ni;
   RTCGeometry g;
   if (!strcmp(kind, "tris")) {

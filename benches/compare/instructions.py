@@ -7,7 +7,8 @@ Needs what embree.py needs, and valgrind. Builds and dumps as embree.py does (em
 `prepare`), takes every EVERY-th ray of each set (default 5: 61k of the 307k camera rays),
 and counts under callgrind the instructions of every rtcIntersect1 / rtcOccluded1 call of
 embree_count.c and of every `Bvh::intersect` / `Bvh::occluded` call of penumbra's
-`ray_sets`: inclusive counts over the number of calls. Instruction counts do not move with
+`ray_sets`: inclusive counts over the number of calls. Embree is counted twice, in its
+default mode (the anchor) and in its robust, watertight one (as embree.py times it). Instruction counts do not move with
 the host's load, which timings on a shared 2-core machine do by 10 to 20%; they are not
 times: a kernel that waits on memory runs fewer instructions a cycle. Under valgrind
 Embree picks its AVX2 kernels (valgrind has no AVX-512), as penumbra's widest are.
@@ -44,11 +45,11 @@ def per_call(out_file, function):
     return total / calls, calls
 
 
-def count(cmd, function, work, cwd=None):
+def count(cmd, function, work, env=None):
     """Runs `cmd` under callgrind, collecting inside `function` only."""
     out = os.path.join(work, "callgrind.out")
     run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}",
-         f"--toggle-collect={function}", *cmd], cwd=cwd)
+         f"--toggle-collect={function}", *cmd], env={**os.environ, **(env or {})})
     return per_call(out, function)
 
 
@@ -60,19 +61,23 @@ def main(work):
     cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo")
                 if l.startswith("model name")), "?")
     print(f"{cpu}; every {every}th ray of each set; instructions per ray, one ray at a time")
-    print(f"{'set':18} {'rays':>7} {'Embree':>9} {'penumbra':>9} {'ratio p/E':>10}")
+    print(f"{'set':18} {'rays':>7} {'Embree':>9} {'robust':>9} {'penumbra':>9} {'ratio p/E':>10}"
+          f" {'p/robust':>9}")
     for scene, name in SETS:
         rays = open(os.path.join(dump, f"{scene}_{name}.rays"), "rb").read()
         subset = os.path.join(work, f"{scene}_{name}.rays")
         with open(subset, "wb") as f:
             f.write(b"".join(rays[i:i + 32] for i in range(0, len(rays), 32 * every)))
         shadow = "shadow" in name
-        embree, n = count([counter, dump, scene, subset],
-                          "rtcOccluded1" if shadow else "rtcIntersect1", work)
+        query = "rtcOccluded1" if shadow else "rtcIntersect1"
+        embree, n = count([counter, dump, scene, subset], query, work)
+        robust, _ = count([counter, dump, scene, subset], query, work,
+                          {"EMBREE_BENCH_ROBUST": "1"})
         query = "occluded" if shadow else "intersect"
         ours, _ = count([os.path.abspath(ray_sets), os.path.join(scenes, f"{scene}.toml"), "1",
                          subset], f"penumbra::bvh::Bvh::{query}", work)
-        print(f"{scene + ' ' + name:18} {n:>7} {embree:>9.0f} {ours:>9.0f} {ours / embree:>9.2f}x")
+        print(f"{scene + ' ' + name:18} {n:>7} {embree:>9.0f} {robust:>9.0f} {ours:>9.0f} "
+              f"{ours / embree:>9.2f}x {ours / robust:>8.2f}x")
 
 
 if __name__ == "__main__":
