@@ -284,6 +284,12 @@ mod lanes {
             Self(avx!(_mm256_blendv_ps(b.0, a.0, m.0)))
         }
 
+        /// Bit `i` set where lane `i`'s sign bit is (`movmskps`), as `f32::is_sign_negative`.
+        #[inline(always)]
+        pub fn sign_bits(self) -> u32 {
+            avx!(_mm256_movemask_ps(self.0)) as u32
+        }
+
         /// The smallest lane (`minps` order).
         #[inline(always)]
         pub fn min_lane(self) -> f32 {
@@ -641,6 +647,11 @@ mod tests {
         assert_eq!(bits(x.sqrt()), one(f32::sqrt));
         assert_eq!(bits(x.abs()), one(f32::abs));
         assert_eq!(bits(-x), one(|p| -p));
+        // Sign bits, of -0.0 too (a NaN's is its own: `a`'s is positive, as written).
+        let negative = (0..8)
+            .map(|i| u32::from(a[i].is_sign_negative()) << i)
+            .sum::<u32>();
+        assert_eq!(x.sign_bits(), negative);
         // Three-vectors: glam's dot product and normalisation, summed in its order.
         let c = [0.3, 1e-20, -7.0, 2.0, 0.0, 1e19, -0.5, 4.0];
         let v = |i: usize| glam::Vec3::new(a[i], b[i], c[i]);

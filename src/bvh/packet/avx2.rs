@@ -338,14 +338,14 @@ impl<'r> Rays<'r> {
         let det = u + v + w;
         let t = (u * az + v * bz + w * cz) / det;
         let zero = self.avx.splat(0.0);
-        let negative = u.lt(zero).or(v.lt(zero)).or(w.lt(zero));
-        let positive = zero.lt(u).or(zero.lt(v)).or(zero.lt(w));
-        let inside = zero
-            .lt(t)
-            .and(t.lt(t_max))
-            .and_not(negative.and(positive).or(det.eq(zero)));
         let exact = u.eq(zero).or(v.eq(zero)).or(w.eq(zero)).bits() & live;
-        ([u, v, w, det, t], inside.bits() & live & !exact, exact)
+        // Where no edge function is 0 (the others are `exact`'s), the scalar test's
+        // "some negative and some positive" is "two signs differ", and a determinant of
+        // 0 would need differing signs too; a NaN edge function makes `t` NaN, which the
+        // range test rejects either way.
+        let mixed = u.flip_bits(v.to_bits()).sign_bits() | u.flip_bits(w.to_bits()).sign_bits();
+        let in_range = zero.lt(t).and(t.lt(t_max)).bits();
+        ([u, v, w, det, t], in_range & live & !(exact | mixed), exact)
     }
 
     /// A sphere against every ray ([`sphere::avx2::intersect`]): the ray parameters and
