@@ -7,7 +7,7 @@
 //! the edge hits at least one of them: no cracks.
 
 use crate::math::{at_lane, Aabb, Dir3, Interval, Point3, Ray};
-use glam::{BVec4A, Vec4};
+use glam::Vec4;
 use std::array;
 
 /// A triangle by its three vertices; counter-clockwise seen from the front.
@@ -133,14 +133,14 @@ pub struct Triangle4 {
 }
 
 /// What the four-lane test found: edge functions, determinants, ray parameters, and which
-/// lanes hit.
+/// lanes hit (bit `l` for lane `l`).
 struct Lanes {
     u: Vec4,
     v: Vec4,
     w: Vec4,
     det: Vec4,
     t: Vec4,
-    hit: BVec4A,
+    hit: u32,
 }
 
 impl Triangle4 {
@@ -182,12 +182,7 @@ impl Triangle4 {
         let Some(l) = self.lanes(shear, range) else {
             return self.intersect_each(shear, range);
         };
-        if !l.hit.any() {
-            return None;
-        }
-        let t = Vec4::select(l.hit, l.t, Vec4::INFINITY);
-        let nearest = t.min_element();
-        let lane = t.cmpeq(Vec4::splat(nearest)).bitmask().trailing_zeros() as usize;
+        let (lane, nearest) = nearest_lane(l.hit, &l.t)?;
         let inv = 1.0 / at_lane(&l.det, lane);
         Some((
             lane,
@@ -200,7 +195,7 @@ impl Triangle4 {
     #[inline]
     pub fn occludes(&self, shear: &Shear, range: Interval) -> bool {
         match self.lanes(shear, range) {
-            Some(l) => l.hit.any(),
+            Some(l) => l.hit != 0,
             None => (0..4).any(|lane| self.lane(lane).intersect(shear, range).is_some()),
         }
     }
@@ -242,14 +237,16 @@ impl Triangle4 {
         if (u.cmpeq(zero) | v.cmpeq(zero) | w.cmpeq(zero)).any() {
             return None;
         }
-        let outside = (u.cmplt(zero) | v.cmplt(zero) | w.cmplt(zero))
-            & (u.cmpgt(zero) | v.cmpgt(zero) | w.cmpgt(zero));
+        // No edge function is 0 here, so "some negative and some positive" is "two signs
+        // differ": three sign masks and two XORs instead of six compares and five ORs. A NaN
+        // makes `t` NaN, which the range test rejects whatever its sign bit.
+        let signs = [u, v, w].map(|e| e.is_negative_bitmask());
+        let outside = (signs[0] ^ signs[1]) | (signs[0] ^ signs[2]);
         let det = u + v + w;
         let t = (u * az + v * bz + w * cz) / det;
-        let hit = !outside
-            & det.cmpne(zero)
-            & t.cmpgt(Vec4::splat(range.min))
-            & t.cmplt(Vec4::splat(range.max));
+        let in_range =
+            det.cmpne(zero) & t.cmpgt(Vec4::splat(range.min)) & t.cmplt(Vec4::splat(range.max));
+        let hit = in_range.bitmask() & !outside;
         Some(Lanes {
             u,
             v,
@@ -259,6 +256,24 @@ impl Triangle4 {
             hit,
         })
     }
+}
+
+/// The lowest lane of `hits` (bit `l` for lane `l`) with the smallest `t`, and that `t`;
+/// `None` if no bit is set. A loop over bits, not a masked minimum across lanes: most
+/// packets a ray hits are hit in one lane.
+#[inline(always)]
+fn nearest_lane(hits: u32, t: &Vec4) -> Option<(usize, f32)> {
+    let mut lane = (hits != 0).then(|| hits.trailing_zeros() as usize)?;
+    let mut nearest = at_lane(t, lane);
+    let mut rest = hits & (hits - 1);
+    while rest != 0 {
+        let l = rest.trailing_zeros() as usize;
+        rest &= rest - 1;
+        if at_lane(t, l) < nearest {
+            (lane, nearest) = (l, at_lane(t, l));
+        }
+    }
+    Some((lane, nearest))
 }
 
 #[cfg(test)]
