@@ -27,7 +27,7 @@ use crate::geometry::{
     sphere_hit, triangle_hit, Hit, Primitive, RawHit, RayQuery, Shape, Sphere, Sphere4, Triangle,
     Triangle4, TriangleAttributes,
 };
-use crate::math::{at_lane, Aabb, Interval, Point3, Ray};
+use crate::math::{Aabb, Interval, Point3, Ray};
 use crate::scene::MaterialId;
 use arrayvec::ArrayVec;
 use glam::{Vec3A, Vec4};
@@ -77,6 +77,22 @@ struct Wide {
     /// Interior child: 0 or [`PAIR`]. Leaf child: `LEAF | count`, with `PACKETS` for a
     /// triangle leaf. Unused slot: `LEAF | 0`.
     meta: [u32; 4],
+}
+
+impl Wide {
+    /// A group of unused slots: inverted boxes, which no ray enters.
+    const EMPTY: Self = Self {
+        bounds: [
+            [f32::INFINITY; 4],
+            [f32::INFINITY; 4],
+            [f32::INFINITY; 4],
+            [f32::NEG_INFINITY; 4],
+            [f32::NEG_INFINITY; 4],
+            [f32::NEG_INFINITY; 4],
+        ],
+        child: [0; 4],
+        meta: [LEAF; 4],
+    };
 }
 
 /// Up to four static triangles of one leaf with their materials and attribute indices, so
@@ -194,6 +210,9 @@ impl Child {
 #[derive(Debug, PartialEq)]
 pub struct Bvh {
     root: Child,
+    /// The wide nodes, a node's groups consecutive, and one [`Wide::EMPTY`] at the end so
+    /// that any node's first group and the one after it are a pair that can be read without
+    /// a bounds check per child.
     nodes: Vec<Wide>,
     /// The static triangles, packed, in leaf order.
     packets: Vec<Packet>,
@@ -254,16 +273,16 @@ impl BoxQuery {
         }
     }
 
-    /// Entry distances of a node's children (one or two groups) and the mask of those the
-    /// ray enters within `range`.
+    /// Entry distances of a node's children, lane by lane, and the mask of those the ray
+    /// enters within `range`: of the first group's, and of the second's if `two`.
     #[inline(always)]
-    fn test(&self, groups: &[Wide], range: Interval) -> ([Vec4; 2], u32) {
+    fn test(&self, groups: &[Wide; 2], two: bool, range: Interval) -> ([f32; 8], u32) {
         let (t0, m0) = self.test4(&groups[0].bounds, range);
-        let Some(second) = groups.get(1) else {
-            return ([t0, Vec4::ZERO], m0);
-        };
-        let (t1, m1) = self.test4(&second.bounds, range);
-        ([t0, t1], m0 | m1 << 4)
+        if !two {
+            return (bytemuck::cast([t0, Vec4::ZERO]), m0);
+        }
+        let (t1, m1) = self.test4(&groups[1].bounds, range);
+        (bytemuck::cast([t0, t1]), m0 | m1 << 4)
     }
 
     /// [`BoxQuery::test`] for one group of four boxes. Planes are picked by direction sign
@@ -444,6 +463,7 @@ impl Plan {
             prims: Vec::with_capacity(self.sizes.prims),
         };
         bvh.root = bvh.collapse(&self.tree, &self.items, prims);
+        bvh.nodes.push(Wide::EMPTY);
         bvh
     }
 }
@@ -495,6 +515,8 @@ impl Bvh {
         let mut sizes = Sizes::default();
         sizes.count(&tree, &items);
         sizes.count_groups(&tree);
+        // The empty group at the end, so that every node can be read as a pair of groups.
+        sizes.groups += 1;
         Plan { items, tree, sizes }
     }
 
@@ -517,9 +539,9 @@ impl Bvh {
             + self.prims.capacity() * size_of::<Primitive>()) as u64
     }
 
-    /// Number of four-child node groups, for statistics.
+    /// Number of four-child node groups, for statistics (not the empty one at the end).
     pub fn node_count(&self) -> usize {
-        self.nodes.len()
+        self.nodes.len() - 1
     }
 
     /// The nearest hit along `ray` with `t < t_max`; `attributes` is the scene's table of
@@ -595,9 +617,9 @@ impl Bvh {
     #[inline(always)]
     fn prefetch(&self, c: Child) {
         if c.meta & LEAF == 0 {
-            if let Some(group) = self.nodes.get(c.index as usize) {
-                crate::simd::prefetch(group);
-            }
+            // No bounds check: an interior child's index is in range by construction, and
+            // a prefetch of any address is harmless.
+            crate::simd::prefetch(self.nodes.as_ptr().wrapping_add(c.index as usize));
         }
     }
 
@@ -626,17 +648,20 @@ impl Bvh {
                 }
             } else {
                 let first_group = current.index as usize;
-                let groups = 1 + usize::from(current.meta & PAIR != 0);
-                let node = &self.nodes[first_group..first_group + groups];
-                let (t, mut mask) = bq.test(node, *range);
+                let node: &[Wide; 2] = self.nodes[first_group..first_group + 2]
+                    .try_into()
+                    .expect("a slice of two");
+                let (t, mut mask) = bq.test(node, current.meta & PAIR != 0, *range);
                 if mask != 0 {
+                    // `& 1` and `& 7` keep the lane provably in range, so the compiler checks
+                    // no bounds per child.
                     let child = |lane: usize| Child {
-                        index: node[lane / 4].child[lane % 4],
-                        meta: node[lane / 4].meta[lane % 4],
+                        index: node[(lane >> 2) & 1].child[lane & 3],
+                        meta: node[(lane >> 2) & 1].meta[lane & 3],
                     };
                     // Any-hit queries never narrow `range`, so they need no entry distances.
                     let entry = |lane: usize| match ORDERED {
-                        true => at_lane(&t[lane / 4], lane % 4),
+                        true => t[lane & 7],
                         false => 0.0,
                     };
                     let first = mask.trailing_zeros() as usize;
@@ -756,13 +781,7 @@ impl Bvh {
         let slots = slots(children);
         let index = self.nodes.len();
         let groups = slots.len().div_ceil(4);
-        let (inf, neg) = ([f32::INFINITY; 4], [f32::NEG_INFINITY; 4]);
-        let empty = Wide {
-            bounds: [inf, inf, inf, neg, neg, neg],
-            child: [0; 4],
-            meta: [LEAF; 4],
-        };
-        self.nodes.extend(std::iter::repeat_n(empty, groups));
+        self.nodes.extend(std::iter::repeat_n(Wide::EMPTY, groups));
         for (lane, slot) in slots.iter().enumerate() {
             let b = slot.bounds();
             let child = self.collapse(slot, items, prims);
@@ -1019,7 +1038,12 @@ mod tests {
         assert_eq!(bvh.spheres.len(), 1, "four static spheres, one packet");
         assert_eq!(bvh.prims.len(), 1, "the moving sphere alone");
         assert_eq!(bvh.packets.len(), 2, "five triangles, two packets");
-        assert_eq!(bvh.nodes.len(), 1, "four leaves under one group");
+        assert_eq!(bvh.node_count(), 1, "four leaves under one group");
+        assert_eq!(
+            bvh.nodes.last(),
+            Some(&Wide::EMPTY),
+            "and the empty one at the end"
+        );
         check_against_brute_force(&prims);
     }
 

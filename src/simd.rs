@@ -83,14 +83,16 @@ pub fn set_lanes(mut mask: u32) -> impl Iterator<Item = usize> {
 }
 
 /// Asks the cache for the line holding `at`, which will be read soon; nothing elsewhere.
+/// `at` may be any address: it is never dereferenced.
 #[inline(always)]
-pub fn prefetch<T>(at: &T) {
+pub fn prefetch<T>(at: *const T) {
     #[cfg(target_arch = "x86_64")]
     // SAFETY: a prefetch is a hint: it reads nothing the program sees and cannot fault,
-    // and `at` is a valid reference besides. SSE, which it needs, is in every x86-64.
+    // whatever the address (Intel SDM, PREFETCHh: it raises no exception). SSE, which it
+    // needs, is in every x86-64.
     unsafe {
         use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-        _mm_prefetch::<_MM_HINT_T0>((at as *const T).cast());
+        _mm_prefetch::<_MM_HINT_T0>(at.cast());
     }
     #[cfg(not(target_arch = "x86_64"))]
     let _ = at;
