@@ -20,8 +20,8 @@
 //! raycast`): traversal was bound by the latency of one node load after another, so what
 //! paid was fewer levels (eight-wide nodes, leaves of four triangles) and fewer bytes per
 //! ray. Counted beside Embree since (`benches/compare/instructions.py`), a triangle ray
-//! runs twice Embree's instructions, the largest part in picking and stacking a node's
-//! children: that is where the next gains are.
+//! runs 1.7 to 1.8 times Embree's instructions, the largest parts in the two groups' box
+//! tests, the triangle tests, and picking and stacking a node's children.
 
 use crate::geometry::{
     sphere_hit, triangle_hit, Hit, Primitive, RawHit, RayQuery, Shape, Sphere, Sphere4, Triangle,
