@@ -12,11 +12,14 @@ test) and in its robust mode (RTC_SCENE_FLAG_ROBUST: watertight, as penumbra's t
 is). Prints each run's Mrays/s (medians of 5 repetitions) and the ratio penumbra / Embree
 per ray set, for penumbra's single rays (against both Embree modes) and for its packets of
 eight consecutive rays (the AVX2 kernel the renderer uses for camera rays), with the hit
-shares, which must agree (they check that all traced the same thing).
+shares, which must agree (they check that all traced the same thing). Each ratio is given as
+the range over the rounds and, in brackets, the median of the rounds' ratios: on a host
+whose speed drifts within minutes, the median pair is the figure to read.
 Not part of `cargo test`: it needs Embree and takes a minute.
 """
 import os
 import re
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -70,15 +73,16 @@ def main(work):
                 results[(scene, name)][3 if packets else 2].append((float(mrays), hit))
     cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "?")
     print(f"{cpu}, one thread each, {rounds} alternating rounds (Mrays/s, median of 5 each)")
-    print(f"{'set':16} {'Embree':>15} {'Embree robust':>15} {'penumbra':>15} {'ratio':>12} "
-          f"{'to robust':>12} {'packets of 8':>15} {'ratio':>12}  hit% E/R/p/packets")
+    print(f"{'set':16} {'Embree':>15} {'Embree robust':>15} {'penumbra':>15} {'ratio':>19} "
+          f"{'to robust':>19} {'packets of 8':>15} {'ratio':>19}  hit% E/R/p/packets")
     for s in SETS:
         e, r, p, k = results[s]
         fmt = lambda v: " ".join(f"{x:.2f}" for x, _ in v)
-        span = lambda v, base=e: "{:.2f}-{:.2f}x".format(
-            *(f(pv / ev for (ev, _), (pv, _) in zip(base, v)) for f in (min, max)))
-        print(f"{s[0] + ' ' + s[1]:16} {fmt(e):>15} {fmt(r):>15} {fmt(p):>15} {span(p):>12} "
-              f"{span(p, r):>12} {fmt(k):>15} {span(k):>12}  "
+        span = lambda v, base=e: "{:.2f}-{:.2f}x ({:.2f})".format(
+            *(f([pv / ev for (ev, _), (pv, _) in zip(base, v)])
+              for f in (min, max, statistics.median)))
+        print(f"{s[0] + ' ' + s[1]:16} {fmt(e):>15} {fmt(r):>15} {fmt(p):>15} {span(p):>19} "
+              f"{span(p, r):>19} {fmt(k):>15} {span(k):>19}  "
               f"{e[0][1]}/{r[0][1]}/{p[0][1]}/{k[0][1]}")
 
 
