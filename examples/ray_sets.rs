@@ -11,10 +11,17 @@
 //! share of rays that hit, which must match the harness's (a correctness checksum); then
 //! the same for the set traced in packets of eight consecutive rays, with the widest
 //! kernel this CPU runs.
+//!
+//! One ray at a time, a closest-hit query is timed twice: as `Bvh::nearest`, which answers
+//! what Embree's `rtcIntersect1` does (the distance, barycentrics and primitive of the hit),
+//! and as `Bvh::intersect`, which adds the shading record the renderer uses (the point,
+//! normals, uv and material), work an Embree user does after the call. Packets are timed
+//! with their shading records.
 
 use penumbra::bvh::{Bvh, PACKET};
 use penumbra::math::{Dir3, Point3, Ray, RayLanes};
 use penumbra::simd::Avx2;
+use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
 
@@ -43,8 +50,13 @@ fn main() -> Result<(), String> {
             rays.iter()
                 .filter(|(r, t)| match shadow {
                     true => bvh.occluded(r, *t),
-                    false => bvh.intersect(r, *t, &scene.attributes).is_some(),
+                    false => bvh.nearest(r, *t).is_some(),
                 })
+                .count()
+        };
+        let recorded = || {
+            rays.iter()
+                .filter(|(r, t)| bvh.intersect(r, *t, &scene.attributes).is_some())
                 .count()
         };
         let packets = || {
@@ -61,7 +73,11 @@ fn main() -> Result<(), String> {
                 .sum()
         };
         let query = if shadow { "any hit" } else { "closest hit" };
-        report(set, rays.len(), reps, single, query);
+        report(set, rays.len(), reps, single, query)?;
+        if !shadow {
+            let what = format!("{query}, with shading records");
+            report(set, rays.len(), reps, recorded, &what)?;
+        }
         let packed = format!("packets of {PACKET}, {kernel}");
         report(
             set,
@@ -69,14 +85,20 @@ fn main() -> Result<(), String> {
             reps,
             packets,
             &format!("{query}, {packed}"),
-        );
+        )?;
     }
     Ok(())
 }
 
 /// Times `trace` (which counts hits) `reps` times after a warm-up and prints the median
-/// and best rates of `n` rays.
-fn report(set: &str, n: usize, reps: usize, trace: impl Fn() -> usize, what: &str) {
+/// and best rates of `n` rays. Fails only if stdout is gone (a closed pipe).
+fn report(
+    set: &str,
+    n: usize,
+    reps: usize,
+    trace: impl Fn() -> usize,
+    what: &str,
+) -> Result<(), String> {
     let hits = trace(); // warm-up
     let mut times: Vec<f64> = (0..reps.max(1))
         .map(|_| {
@@ -87,12 +109,14 @@ fn report(set: &str, n: usize, reps: usize, trace: impl Fn() -> usize, what: &st
         .collect();
     times.sort_by(f64::total_cmp);
     let rays = n as f64;
-    println!(
+    writeln!(
+        std::io::stdout(),
         "{set}: {n} rays, hit% {:.1}, median {:.2} Mrays/s (best {:.2}), {what}",
         100.0 * hits as f64 / rays.max(1.0),
         rays / times[times.len() / 2] / 1e6,
         rays / times[0] / 1e6,
-    );
+    )
+    .map_err(|e| format!("stdout: {e}"))
 }
 
 /// The rays of a dump file, each with the far end of its range; `tnear` moves the origin.

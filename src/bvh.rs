@@ -20,12 +20,14 @@
 //! raycast`): traversal was bound by the latency of one node load after another, so what
 //! paid was fewer levels (eight-wide nodes, leaves of four triangles) and fewer bytes per
 //! ray. Counted beside Embree since (`benches/compare/instructions.py`), a triangle ray
-//! runs 1.7 to 1.8 times Embree's instructions, the largest parts in the two groups' box
-//! tests, the triangle tests, and picking and stacking a node's children.
+//! runs 1.5 to 1.7 times Embree's instructions to find its hit ([`Bvh::nearest`]), the
+//! largest parts in the two groups' box tests, the triangle tests, and picking and stacking
+//! a node's children. The walk waits on each level's node load more than it executes:
+//! leaves of four primitives cut a tenth of the instructions and no time.
 
 use crate::geometry::{
-    sphere_hit, triangle_hit, Hit, Primitive, RawHit, RayQuery, Shape, Sphere, Sphere4, Triangle,
-    Triangle4, TriangleAttributes,
+    sphere_hit, triangle_hit, Hit, Primitive, RawHit, RayQuery, Shape, Shear, Sphere, Sphere4,
+    Triangle, Triangle4, TriangleAttributes,
 };
 use crate::math::{Aabb, Interval, Point3, Ray};
 use crate::scene::MaterialId;
@@ -149,8 +151,33 @@ impl SpherePacket {
     }
 }
 
+/// A ray's nearest hit as the walk finds it: its ray parameter and barycentrics, and on
+/// which primitive. The surface there (point, normals, uv, material) is left until
+/// [`Intersection::hit`] asks for it. This is the answer Embree's `rtcIntersect1` gives;
+/// [`Bvh::intersect`] asks for both.
+#[derive(Clone, Copy, Debug)]
+pub struct Intersection<'a> {
+    raw: RawHit,
+    on: Nearest<'a>,
+}
+
+impl Intersection<'_> {
+    /// The hit's ray parameter.
+    pub fn t(&self) -> f32 {
+        self.raw.t
+    }
+
+    /// The shading record of the hit of `ray`, the ray that was traced; `attributes` is the
+    /// scene's table of triangle uvs and normals.
+    #[inline]
+    pub fn hit(&self, ray: &Ray, attributes: &[TriangleAttributes]) -> Hit {
+        self.on.hit(ray, self.raw, attributes)
+    }
+}
+
 /// The nearest hit's primitive so far; a packed shape is unpacked only once traversal has
 /// found the nearest.
+#[derive(Clone, Copy, Debug)]
 enum Nearest<'a> {
     Packed(&'a Packet, usize),
     Sphere(&'a SpherePacket, usize),
@@ -544,22 +571,28 @@ impl Bvh {
         self.nodes.len() - 1
     }
 
-    /// The nearest hit along `ray` with `t < t_max`; `attributes` is the scene's table of
-    /// triangle uvs and normals.
+    /// The shading record of the nearest hit along `ray` with `t < t_max`; `attributes` is
+    /// the scene's table of triangle uvs and normals.
     pub fn intersect(
         &self,
         ray: &Ray,
         t_max: f32,
         attributes: &[TriangleAttributes],
     ) -> Option<Hit> {
-        let q = RayQuery::new(*ray);
+        self.nearest(ray, t_max)
+            .map(|found| found.hit(ray, attributes))
+    }
+
+    /// The nearest hit along `ray` with `t < t_max`, its surface not yet worked out.
+    pub fn nearest(&self, ray: &Ray, t_max: f32) -> Option<Intersection<'_>> {
+        let shear = Shear::new(ray);
         let mut best: Option<(RawHit, Nearest)> = None;
         let mut range = Interval::new(0.0, t_max);
         self.traverse::<true>(ray, &mut range, |leaf, range| {
             match leaf {
                 Leaf::Packets(packets) => {
                     for p in &self.packets[packets] {
-                        if let Some((lane, t, bary)) = p.tris.intersect(&q.shear, *range) {
+                        if let Some((lane, t, bary)) = p.tris.intersect(&shear, *range) {
                             range.max = t;
                             best = Some((RawHit { t, bary }, Nearest::Packed(p, lane)));
                         }
@@ -575,6 +608,7 @@ impl Bvh {
                     }
                 }
                 Leaf::Prims(prims) => {
+                    let q = RayQuery { ray: *ray, shear };
                     for p in &self.prims[prims] {
                         if let Some(raw) = p.intersect(&q, *range) {
                             range.max = raw.t;
@@ -585,7 +619,7 @@ impl Bvh {
             }
             false
         });
-        best.map(|(raw, nearest)| nearest.hit(ray, raw, attributes))
+        best.map(|(raw, on)| Intersection { raw, on })
     }
 
     /// Whether anything blocks `ray` before `t_max` (stops at the first blocker).
@@ -995,6 +1029,9 @@ mod tests {
             let got = bvh.intersect(&ray, f32::INFINITY, &[]);
             let expected = brute_force(prims, &ray);
             assert_eq!(got.map(|h| (h.t, h.material)), expected, "ray {i}");
+            // The query without the shading record finds the same hit.
+            let found = bvh.nearest(&ray, f32::INFINITY);
+            assert_eq!(found.map(|f| f.t()), expected.map(|(t, _)| t), "ray {i}");
             assert_eq!(bvh.occluded(&ray, f32::INFINITY), expected.is_some());
             if let Some((t, _)) = expected {
                 assert!(

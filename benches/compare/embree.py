@@ -10,7 +10,10 @@ ROUNDS times (default 3), so both meet the machine in the same state. Embree run
 round: with its default scene flags (the anchor: its fastest, non-watertight, triangle
 test) and in its robust mode (RTC_SCENE_FLAG_ROBUST: watertight, as penumbra's test always
 is). Prints each run's Mrays/s (medians of 5 repetitions) and the ratio penumbra / Embree
-per ray set, for penumbra's single rays (against both Embree modes) and for its packets of
+per ray set, for penumbra's single rays (against both Embree modes), for its closest-hit
+single rays with their shading records (`Bvh::intersect`, the renderer's call: the point,
+normals, uv and material, which rtcIntersect1 leaves to its caller; the single-ray column
+times `Bvh::nearest`, which answers what rtcIntersect1 does), and for its packets of
 eight consecutive rays (the AVX2 kernel the renderer uses for camera rays), with the hit
 shares, which must agree (they check that all traced the same thing). Each ratio is given as
 the range over the rounds and, in brackets, the median of the rounds' ratios: on a host
@@ -53,8 +56,9 @@ def main(work):
     rounds = int(sys.argv[1]) if len(sys.argv) > 1 else 3
     harness, dump, scenes, ray_sets = prepare(work)
     env = {**os.environ, "OMP_WAIT_POLICY": "passive", "OMP_NUM_THREADS": "1"}
-    # Per set: Embree, Embree robust, penumbra's single rays, penumbra's packets.
-    results = {s: ([], [], [], []) for s in SETS}
+    # Per set: Embree, Embree robust, penumbra's single rays, the same with shading records,
+    # penumbra's packets.
+    results = {s: ([], [], [], [], []) for s in SETS}
     for _ in range(rounds):
         for column, robust in ((0, "0"), (1, "1")):
             out = run([harness, "1", "5"], env={**env, "EMBREE_BENCH_ROBUST": robust}, cwd=work)
@@ -66,23 +70,25 @@ def main(work):
         for scene in ("tris", "spheres"):
             files = [os.path.join(dump, f"{scene}_{name}.rays") for s, name in SETS if s == scene]
             out = run([ray_sets, os.path.join(scenes, f"{scene}.toml"), "5", *files])
-            for path, hit, mrays, packets in re.findall(
-                    r"^(\S+): \d+ rays, hit% ([\d.]+), median ([\d.]+) Mrays/s[^,]*, [^,]*(, packets.*)?$",
+            for path, hit, mrays, what in re.findall(
+                    r"^(\S+): \d+ rays, hit% ([\d.]+), median ([\d.]+) Mrays/s[^,]*, (.*)$",
                     out, re.M):
                 name = os.path.basename(path)[len(scene) + 1:-len(".rays")]
-                results[(scene, name)][3 if packets else 2].append((float(mrays), hit))
+                column = 4 if "packets" in what else 3 if "records" in what else 2
+                results[(scene, name)][column].append((float(mrays), hit))
     cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "?")
     print(f"{cpu}, one thread each, {rounds} alternating rounds (Mrays/s, median of 5 each)")
     print(f"{'set':16} {'Embree':>15} {'Embree robust':>15} {'penumbra':>15} {'ratio':>19} "
-          f"{'to robust':>19} {'packets of 8':>15} {'ratio':>19}  hit% E/R/p/packets")
+          f"{'to robust':>19} {'with records':>19} {'packets of 8':>15} {'ratio':>19}"
+          f"  hit% E/R/p/packets")
     for s in SETS:
-        e, r, p, k = results[s]
+        e, r, p, w, k = results[s]
         fmt = lambda v: " ".join(f"{x:.2f}" for x, _ in v)
         span = lambda v, base=e: "{:.2f}-{:.2f}x ({:.2f})".format(
             *(f([pv / ev for (ev, _), (pv, _) in zip(base, v)])
-              for f in (min, max, statistics.median)))
+              for f in (min, max, statistics.median))) if v else "-"
         print(f"{s[0] + ' ' + s[1]:16} {fmt(e):>15} {fmt(r):>15} {fmt(p):>15} {span(p):>19} "
-              f"{span(p, r):>19} {fmt(k):>15} {span(k):>19}  "
+              f"{span(p, r):>19} {span(w):>19} {fmt(k):>15} {span(k):>19}  "
               f"{e[0][1]}/{r[0][1]}/{p[0][1]}/{k[0][1]}")
 
 

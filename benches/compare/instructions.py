@@ -6,8 +6,9 @@ usage: python3 benches/compare/instructions.py [EVERY]   (from the repository ro
 Needs what embree.py needs, and valgrind. Builds and dumps as embree.py does (embree.py's
 `prepare`), takes every EVERY-th ray of each set (default 5: 61k of the 307k camera rays),
 and counts under callgrind the instructions of every rtcIntersect1 / rtcOccluded1 call of
-embree_count.c and of every `Bvh::intersect` / `Bvh::occluded` call of penumbra's
-`ray_sets`: inclusive counts over the number of calls. Embree is counted twice, in its
+embree_count.c and of every `Bvh::nearest` / `Bvh::occluded` call of penumbra's
+`ray_sets` (`Bvh::nearest` answers what rtcIntersect1 does; `Bvh::intersect`, which adds
+the shading record, is counted beside it): inclusive counts over the number of calls. Embree is counted twice, in its
 default mode (the anchor) and in its robust, watertight one (as embree.py times it).
 Instruction counts do not move with the host's load, which timings on a shared 2-core
 machine do by 10 to 20%; they are not times: a kernel that waits on memory runs fewer
@@ -63,7 +64,7 @@ def main(work):
                 if l.startswith("model name")), "?")
     print(f"{cpu}; every {every}th ray of each set; instructions per ray, one ray at a time")
     print(f"{'set':18} {'rays':>7} {'Embree':>9} {'robust':>9} {'penumbra':>9} {'ratio p/E':>10}"
-          f" {'p/robust':>9}")
+          f" {'p/robust':>9} {'+records':>9}")
     for scene, name in SETS:
         rays = open(os.path.join(dump, f"{scene}_{name}.rays"), "rb").read()
         subset = os.path.join(work, f"{scene}_{name}.rays")
@@ -74,11 +75,14 @@ def main(work):
         embree, n = count([counter, dump, scene, subset], query, work)
         robust, _ = count([counter, dump, scene, subset], query, work,
                           {"EMBREE_BENCH_ROBUST": "1"})
-        query = "occluded" if shadow else "intersect"
-        ours, _ = count([os.path.abspath(ray_sets), os.path.join(scenes, f"{scene}.toml"), "1",
-                         subset], f"penumbra::bvh::Bvh::{query}", work)
+        ours_cmd = [os.path.abspath(ray_sets), os.path.join(scenes, f"{scene}.toml"), "1", subset]
+        query = "occluded" if shadow else "nearest"
+        ours, _ = count(ours_cmd, f"penumbra::bvh::Bvh::{query}", work)
+        # The closest-hit query with its shading record, the form the renderer calls.
+        recorded = "" if shadow else "{:>9.0f}".format(
+            count(ours_cmd, "penumbra::bvh::Bvh::intersect", work)[0])
         print(f"{scene + ' ' + name:18} {n:>7} {embree:>9.0f} {robust:>9.0f} {ours:>9.0f} "
-              f"{ours / embree:>9.2f}x {ours / robust:>8.2f}x")
+              f"{ours / embree:>9.2f}x {ours / robust:>8.2f}x {recorded:>9}")
 
 
 if __name__ == "__main__":

@@ -1155,8 +1155,8 @@ impl Previewer {
             Point2::splat(0.5),
             cam.shutter[0],
         );
-        if let Some(hit) = bvh.intersect(&ray, f32::INFINITY, &scene.attributes) {
-            self.settings.focus_distance = (hit.point - cam.eye).dot(cam.forward());
+        if let Some(found) = bvh.nearest(&ray, f32::INFINITY) {
+            self.settings.focus_distance = (ray.at(found.t()) - cam.eye).dot(cam.forward());
             self.settings_changed();
         }
     }
