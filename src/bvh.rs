@@ -23,7 +23,8 @@
 //! runs 1.5 to 1.7 times Embree's instructions to find its hit ([`Bvh::nearest`]), the
 //! largest parts in the two groups' box tests, the triangle tests, and picking and stacking
 //! a node's children. The walk waits on each level's node load more than it executes:
-//! leaves of four primitives cut a tenth of the instructions and no time.
+//! leaves of at most four primitives instead of eight cut a tenth of the instructions and
+//! no time.
 
 use crate::geometry::{
     sphere_hit, triangle_hit, Hit, Primitive, RawHit, RayQuery, Shape, Shear, Sphere, Sphere4,
@@ -586,7 +587,7 @@ impl Bvh {
     /// The nearest hit along `ray` with `t < t_max`, its surface not yet worked out.
     pub fn nearest(&self, ray: &Ray, t_max: f32) -> Option<Intersection<'_>> {
         let shear = Shear::new(ray);
-        let mut best: Option<(RawHit, Nearest)> = None;
+        let mut best: Option<Intersection> = None;
         let mut range = Interval::new(0.0, t_max);
         self.traverse::<true>(ray, &mut range, |leaf, range| {
             match leaf {
@@ -594,7 +595,11 @@ impl Bvh {
                     for p in &self.packets[packets] {
                         if let Some((lane, t, bary)) = p.tris.intersect(&shear, *range) {
                             range.max = t;
-                            best = Some((RawHit { t, bary }, Nearest::Packed(p, lane)));
+                            let raw = RawHit { t, bary };
+                            best = Some(Intersection {
+                                raw,
+                                on: Nearest::Packed(p, lane),
+                            });
                         }
                     }
                 }
@@ -603,7 +608,10 @@ impl Bvh {
                         if let Some((lane, t)) = p.spheres.intersect(ray, *range) {
                             range.max = t;
                             let raw = RawHit { t, bary: [0.0; 3] };
-                            best = Some((raw, Nearest::Sphere(p, lane)));
+                            best = Some(Intersection {
+                                raw,
+                                on: Nearest::Sphere(p, lane),
+                            });
                         }
                     }
                 }
@@ -612,14 +620,17 @@ impl Bvh {
                     for p in &self.prims[prims] {
                         if let Some(raw) = p.intersect(&q, *range) {
                             range.max = raw.t;
-                            best = Some((raw, Nearest::Prim(p)));
+                            best = Some(Intersection {
+                                raw,
+                                on: Nearest::Prim(p),
+                            });
                         }
                     }
                 }
             }
             false
         });
-        best.map(|(raw, on)| Intersection { raw, on })
+        best
     }
 
     /// Whether anything blocks `ray` before `t_max` (stops at the first blocker).

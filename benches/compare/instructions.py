@@ -8,8 +8,9 @@ Needs what embree.py needs, and valgrind. Builds and dumps as embree.py does (em
 and counts under callgrind the instructions of every rtcIntersect1 / rtcOccluded1 call of
 embree_count.c and of every `Bvh::nearest` / `Bvh::occluded` call of penumbra's
 `ray_sets` (`Bvh::nearest` answers what rtcIntersect1 does; `Bvh::intersect`, which adds
-the shading record, is counted beside it): inclusive counts over the number of calls. Embree is counted twice, in its
-default mode (the anchor) and in its robust, watertight one (as embree.py times it).
+the shading record, is counted beside it): inclusive counts over the number of calls.
+Embree is counted twice, in its default mode (the anchor) and in its robust, watertight
+one (as embree.py times it).
 Instruction counts do not move with the host's load, which timings on a shared 2-core
 machine do by 10 to 20%; they are not times: a kernel that waits on memory runs fewer
 instructions a cycle. Under valgrind
