@@ -233,7 +233,7 @@ impl Settings {
         fields
             .iter()
             .filter(|(k, v)| b.get(k.as_str()) != Some(*v))
-            .map(|(k, v)| format!("{k} {v}"))
+            .map(|(k, v)| format!("{k} {}", shown(v)))
             .collect()
     }
 
@@ -373,6 +373,22 @@ impl Settings {
     }
 }
 
+/// A setting's value as a user wrote it. Settings hold `f32`s, which JSON carries as `f64`s
+/// (7.1 would read 7.099999904632568), and names, which JSON quotes.
+fn shown(v: &serde_json::Value) -> String {
+    match v {
+        serde_json::Value::Number(n) if n.is_f64() => {
+            n.as_f64().map_or(n.to_string(), |x| (x as f32).to_string())
+        }
+        serde_json::Value::Array(items) => {
+            let items: Vec<String> = items.iter().map(shown).collect();
+            format!("[{}]", items.join(","))
+        }
+        serde_json::Value::String(text) => text.clone(),
+        other => other.to_string(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -400,6 +416,30 @@ material = "chrome"
 
     fn scene(src: &str) -> Scene {
         crate::scene::parse(src, Path::new("s.toml")).unwrap()
+    }
+
+    #[test]
+    fn differences_show_values_as_written() {
+        let base = Settings::from_scene(&scene(SRC));
+        let mut now = base.clone();
+        now.focus_distance = 3.0;
+        now.light_radii[0] = 0.25;
+        now.sampler = "sobol".into();
+        let mut old = base.clone();
+        old.focus_distance = 7.1;
+        old.light_radii[0] = 0.8;
+        old.sampler = "jittered".into();
+        // As f64s these would print 7.099999904632568 and 0.800000011920929, and JSON
+        // would quote the sampler's name.
+        assert_eq!(
+            old.differences(&now),
+            [
+                "focus_distance 7.1",
+                "light_radii [0.8]",
+                "sampler jittered"
+            ]
+        );
+        assert!(base.differences(&base).is_empty());
     }
 
     #[test]
