@@ -18,8 +18,13 @@ eight consecutive rays (the AVX2 kernel the renderer uses for camera rays), with
 shares, which must agree (they check that all traced the same thing). Each ratio is given as
 the range over the rounds and, in brackets, the median of the rounds' ratios: on a host
 whose speed drifts within minutes, the median pair is the figure to read.
+Each round also renders the two camera-only scenes with the CLI on one thread (`penumbra
+render --threads 1`, the renderer's `rays_per_second`: its camera rays in packets with
+their sampling, hit records and film included), the measure the performance issue first
+stated, and divides it by Embree's camera rays of that round.
 Not part of `cargo test`: it needs Embree and takes a minute.
 """
+import json
 import os
 import re
 import statistics
@@ -36,10 +41,12 @@ def run(cmd, **kw):
     return subprocess.run(cmd, check=True, capture_output=True, text=True, **kw).stdout
 
 
-def prepare(work):
+def prepare(work, cli=True):
     """Builds the harness in `work`, has it dump its scenes and ray sets there, turns them
-    into penumbra scenes and builds `ray_sets`; returns the paths of the harness, the dump,
-    the scenes and `ray_sets`."""
+    into penumbra scenes and builds `ray_sets`, and the CLI if `cli` (with its default
+    features, as the README's commands build it, so that no other build of it is
+    overwritten); returns the paths of the harness, the dump, the scenes, `ray_sets` and
+    the CLI (None if not built)."""
     harness = os.path.join(work, "embree_bench")
     run(["gcc", "-O3", "-march=native", "-fopenmp", os.path.join(HERE, "embree_bench.c"),
          "-lembree3", "-lm", "-o", harness])
@@ -48,17 +55,32 @@ def prepare(work):
     run([harness, "1", "1"], env={**os.environ, "EMBREE_BENCH_DUMP": dump}, cwd=work)
     run([sys.executable, os.path.join(HERE, "embree_scenes.py"), dump, scenes])
     run(["cargo", "build", "--release", "--no-default-features", "--example", "ray_sets"])
-    return harness, dump, scenes, os.path.join("target", "release", "examples", "ray_sets")
+    release = os.path.join("target", "release")
+    if cli:
+        run(["cargo", "build", "--release", "--bin", "penumbra"])
+    return (harness, dump, scenes, os.path.join(release, "examples", "ray_sets"),
+            os.path.join(release, "penumbra") if cli else None)
+
+
+def render_rate(cli, scene, work):
+    """The CLI's rays per second rendering `scene` on one thread (every ray a camera ray)."""
+    name = os.path.splitext(os.path.basename(scene))[0]
+    stats = os.path.join(work, f"{name}.json")
+    run([cli, "render", scene, "-o", os.path.join(work, f"{name}.pfm"), "--threads", "1",
+         "--stats-json", stats])
+    with open(stats) as f:
+        return json.load(f)["rays_per_second"] / 1e6
 
 
 def main(work):
     """Runs the comparison with its scratch files in `work`."""
     rounds = int(sys.argv[1]) if len(sys.argv) > 1 else 3
-    harness, dump, scenes, ray_sets = prepare(work)
+    harness, dump, scenes, ray_sets, cli = prepare(work)
     env = {**os.environ, "OMP_WAIT_POLICY": "passive", "OMP_NUM_THREADS": "1"}
     # Per set: Embree, Embree robust, penumbra's single rays, the same with shading records,
     # penumbra's packets.
     results = {s: ([], [], [], [], []) for s in SETS}
+    rendered = {"tris": [], "spheres": []}
     for _ in range(rounds):
         for column, robust in ((0, "0"), (1, "1")):
             out = run([harness, "1", "5"], env={**env, "EMBREE_BENCH_ROBUST": robust}, cwd=work)
@@ -76,6 +98,7 @@ def main(work):
                 name = os.path.basename(path)[len(scene) + 1:-len(".rays")]
                 column = 4 if "packets" in what else 3 if "records" in what else 2
                 results[(scene, name)][column].append((float(mrays), hit))
+            rendered[scene].append(render_rate(cli, os.path.join(scenes, f"{scene}.toml"), work))
     cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "?")
     print(f"{cpu}, one thread each, {rounds} alternating rounds (Mrays/s, median of 5 each)")
     print(f"{'set':16} {'Embree':>15} {'Embree robust':>15} {'penumbra':>15} {'ratio':>19} "
@@ -90,6 +113,12 @@ def main(work):
         print(f"{s[0] + ' ' + s[1]:16} {fmt(e):>15} {fmt(r):>15} {fmt(p):>15} {span(p):>19} "
               f"{span(p, r):>19} {span(w):>19} {fmt(k):>15} {span(k):>19}  "
               f"{e[0][1]}/{r[0][1]}/{p[0][1]}/{k[0][1]}")
+    print("\nthe renderer on the camera-only scenes (`penumbra render --threads 1`, Mrays/s) "
+          "/ Embree's camera rays of the same round")
+    for scene, rates in rendered.items():
+        ratios = [c / ev for c, (ev, _) in zip(rates, results[(scene, "primary")][0])]
+        print(f"{scene:16} {' '.join(f'{c:.2f}' for c in rates):>15} "
+              f"{min(ratios):.2f}-{max(ratios):.2f}x ({statistics.median(ratios):.2f})")
 
 
 if __name__ == "__main__":

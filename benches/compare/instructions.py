@@ -58,7 +58,7 @@ def count(cmd, function, work, env=None):
 
 def main(work):
     every = int(sys.argv[1]) if len(sys.argv) > 1 else 5
-    _, dump, scenes, ray_sets = prepare(work)
+    _, dump, scenes, ray_sets, _ = prepare(work, cli=False)
     counter = os.path.join(work, "embree_count")
     run(["gcc", "-O2", os.path.join(HERE, "embree_count.c"), "-lembree3", "-o", counter])
     cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo")
