@@ -96,6 +96,15 @@ impl Wide {
         child: [0; 4],
         meta: [LEAF; 4],
     };
+
+    /// The child in `slot` (0 to 3).
+    #[inline(always)]
+    fn child_at(&self, slot: usize) -> Child {
+        Child {
+            index: self.child[slot & 3],
+            meta: self.meta[slot & 3],
+        }
+    }
 }
 
 /// Up to four static triangles of one leaf with their materials and attribute indices, so

@@ -304,6 +304,19 @@ mod lanes {
                 _mm_cvtss_f32(_mm_min_ss(m, _mm_shuffle_ps::<1>(m, m)))
             })
         }
+
+        /// The largest lane (`maxps` order).
+        #[inline(always)]
+        pub fn max_lane(self) -> f32 {
+            avx!({
+                let m = _mm_max_ps(
+                    _mm256_castps256_ps128(self.0),
+                    _mm256_extractf128_ps::<1>(self.0),
+                );
+                let m = _mm_max_ps(m, _mm_movehl_ps(m, m));
+                _mm_cvtss_f32(_mm_max_ss(m, _mm_shuffle_ps::<1>(m, m)))
+            })
+        }
     }
 
     /// Operators on lanes `$t`, each one intrinsic.
@@ -731,6 +744,10 @@ mod tests {
             avx.f8([4.0, 2.0, 7.0, -1.5, 9.0, 3.0, 0.5, 8.0]).min_lane(),
             -1.5
         );
+        for top in 0..8 {
+            let lanes = lanes8(|l| if l == top { 9.5 } else { l as f32 - 4.0 });
+            assert_eq!(avx.f8(lanes).max_lane(), 9.5, "the largest in lane {top}");
+        }
         assert_eq!(avx.splat(2.5).to_array(), [2.5; 8]);
     }
 

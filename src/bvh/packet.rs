@@ -139,9 +139,11 @@ mod tests {
     }
 
     /// Packets of 1 to 8 rays: camera-like bundles from one eye, random rays at random
-    /// times, rays aimed exactly at the terrain's vertices and edge midpoints, and rays
-    /// whose largest direction components tie, or are zero or negative zero (where the
-    /// shear picks its axes and the slabs their planes by the first of equals and by sign).
+    /// times, rays aimed exactly at the terrain's vertices and edge midpoints, rays whose
+    /// largest direction components tie, or are zero or negative zero (where the shear
+    /// picks its axes and the slabs their planes by the first of equals and by sign), and
+    /// bundles from spread origins (through a lens to one focus, and from the terrain
+    /// toward one light), which the kernel's packet bounds test as a whole.
     fn packets(targets: &[Point3]) -> Vec<Vec<Ray>> {
         let even = |x: f32, y: f32, z: f32| Dir3::new(x, y, z).normalize();
         let ties = [
@@ -156,15 +158,27 @@ mod tests {
             Dir3::new(0.0, 0.0, -1.0),
         ];
         let mut out = Vec::new();
-        for k in 0..800u64 {
+        for k in 0..1200u64 {
             let len = 1 + (k % PACKET as u64) as usize;
             let [ex, ey] = unit_pair(hash_with(23, k));
             let eye = Point3::new(ex * 30.0 - 15.0, 12.0, ey * 30.0 - 15.0);
             let rays = (0..len as u64).map(|l| {
                 let key = k * 8 + l;
                 let [time, _] = unit_pair(hash_with(24, key));
-                match k % 4 {
+                let [dx, dz] = unit_pair(hash_with(26, key));
+                let spread = Dir3::new(dx - 0.5, 0.0, dz - 0.5);
+                match k % 6 {
                     3 => Ray::new(eye * 0.5, ties[(key % ties.len() as u64) as usize]),
+                    4 => {
+                        let (origin, focus) = (eye + spread, Point3::new(1.0, -3.0, 0.5));
+                        Ray::new(origin, (focus - origin).normalize())
+                    }
+                    5 => {
+                        let on = targets[(hash_with(27, k) % targets.len() as u64) as usize];
+                        let origin = on + 0.3 * spread + Dir3::new(0.0, 1e-3, 0.0);
+                        let light = Point3::new(3.0, 9.0, -2.0) + spread;
+                        Ray::new(origin, (light - origin).normalize())
+                    }
                     0 => {
                         let aim = Point3::new(l as f32 * 0.05, -2.0, (k % 7) as f32 * 0.05);
                         Ray::new(eye, (aim - eye).normalize())

@@ -3,13 +3,17 @@
 //! nearest hits into hit records.
 
 use super::PACKET;
-use crate::bvh::{Bvh, Child, Leaf, Nearest, SpherePacket, Wide, LEAF, PAIR, STACK, WIDEN};
+use crate::bvh::{Bvh, Child, Leaf, Nearest, Packet, SpherePacket, Wide, LEAF, PAIR, STACK, WIDEN};
 use crate::geometry::{
     sphere, Hit, RawHit, RayQuery, Shear, Sphere, TexCoords, TriangleAttributes,
 };
 use crate::math::{Dir3, Interval, Point2, Point3, Ray, RayLanes};
 use crate::simd::{dot3, lanes8, normalize3, set_lanes, Avx2, Kernel, F8, M8};
 use arrayvec::ArrayVec;
+
+/// A triangle leaf entered by at most this many of a packet's rays is tested one ray at a
+/// time against four triangles at once, not one triangle at a time against all eight.
+const FEW_LANES: u32 = 3;
 
 /// Each lane's nearest hit, where it has one.
 pub(super) type Best<'a> = [Option<(RawHit, Nearest<'a>)>; PACKET];
@@ -217,7 +221,115 @@ struct Rays<'r> {
     shear: [F8; 3],
     /// Lanes that hold a ray to trace.
     valid: u32,
+    /// The packet's bounds, where its rays' directions agree in sign on every axis.
+    frustum: Option<Frustum>,
 }
+
+/// Bounds of a packet's rays, per axis: the least and greatest origin coordinate and
+/// reciprocal direction over its valid lanes (all of one sign), each splatted. A node's
+/// children are tested against the packet as a whole with them, eight at once, before
+/// those it may enter are tested child by child against each ray: an interval test (as
+/// in Wald et al.'s packets of coherent rays) whose entry distance is below and whose exit
+/// is above every ray's own, so it culls only what no ray enters. On the 448k-triangle
+/// scene's camera rays it spares 7% of a packet's instructions; on its shadow rays, from
+/// far-apart points, it culls less and costs 2% more.
+struct Frustum {
+    origin: [[F8; 2]; 3],
+    inv: [[F8; 2]; 3],
+    inv_far: [[F8; 2]; 3],
+    /// The near and far planes' index in [`Wide::bounds`], by the shared sign.
+    planes: [(usize, usize); 3],
+}
+
+impl Frustum {
+    /// The bounds of the `valid` lanes of `origin`, `inv` and `inv_far`, if `positive`
+    /// (the direction's sign per axis) is the same in all of them.
+    #[inline(always)]
+    fn new(
+        avx: Avx2,
+        (origin, inv, inv_far): Bounded,
+        positive: &[M8; 3],
+        valid: u32,
+    ) -> Option<Self> {
+        let lanes = M8::from_bits(avx, valid);
+        let mut planes = [(0, 3); 3];
+        for (a, plane) in planes.iter_mut().enumerate() {
+            *plane = match positive[a].bits() & valid {
+                0 => (a + 3, a),
+                p if p == valid => (a, a + 3),
+                _ => return None,
+            };
+        }
+        if valid == 0 {
+            return None;
+        }
+        Some(Self {
+            origin: span(avx, lanes, origin),
+            inv: span(avx, lanes, inv),
+            inv_far: span(avx, lanes, inv_far),
+            planes,
+        })
+    }
+
+    /// The mask of a node's eight children (bits 4 to 7: the second group's) that some
+    /// lane may enter before `t_max`, the greatest of their range ends: a child outside it
+    /// is entered by none. Each lane's own test ([`Rays::enter`]) rounds
+    /// `(plane - origin) * inv`; rounding is monotone, so the least of that expression
+    /// over the bounds' corners, rounded the same way, is at most any lane's entry (the
+    /// greatest at least its exit), and the packet's slab holds every lane's.
+    #[inline(always)]
+    fn enter(&self, avx: Avx2, pair: &[Wide; 2], t_max: f32) -> u32 {
+        let (mut near, mut far) = (avx.splat(0.0), avx.splat(t_max));
+        for a in 0..3 {
+            let (n, f) = self.planes[a];
+            let [o_lo, o_hi] = self.origin[a];
+            let ([i_lo, i_hi], [f_lo, f_hi]) = (self.inv[a], self.inv_far[a]);
+            let (n, f) = (plane8(avx, pair, n), plane8(avx, pair, f));
+            let (n0, n1) = (n - o_hi, n - o_lo);
+            let (f0, f1) = (f - o_hi, f - o_lo);
+            let least = (n0 * i_lo).min(n0 * i_hi).min((n1 * i_lo).min(n1 * i_hi));
+            let most = (f0 * f_lo).max(f0 * f_hi).max((f1 * f_lo).max(f1 * f_hi));
+            near = near.max(least);
+            far = far.min(most);
+        }
+        near.le(far).bits()
+    }
+}
+
+/// The mask of a node's slots that hold a child (bits 4 to 7: the second group's).
+#[inline(always)]
+fn occupied(pair: &[Wide; 2]) -> u32 {
+    let mut mask = 0;
+    for (g, group) in pair.iter().enumerate() {
+        for (c, &meta) in group.meta.iter().enumerate() {
+            mask |= u32::from(meta != LEAF) << (4 * g + c);
+        }
+    }
+    mask
+}
+
+/// Plane `i` of a node's eight children (see [`Wide::bounds`]), the second group's in
+/// lanes 4 to 7.
+#[inline(always)]
+fn plane8(avx: Avx2, pair: &[Wide; 2], i: usize) -> F8 {
+    avx.f8(bytemuck::cast([pair[0].bounds[i], pair[1].bounds[i]]))
+}
+
+/// Each axis's least and greatest lane of `v` among `lanes`, splatted.
+#[inline(always)]
+fn span(avx: Avx2, lanes: M8, v: &[F8; 3]) -> [[F8; 2]; 3] {
+    let inf = avx.splat(f32::INFINITY);
+    let mut out = [[inf; 2]; 3];
+    for (o, &v) in out.iter_mut().zip(v) {
+        let lo = F8::select(lanes, v, inf).min_lane();
+        let hi = F8::select(lanes, v, -inf).max_lane();
+        *o = [avx.splat(lo), avx.splat(hi)];
+    }
+    out
+}
+
+/// The lanes of the ray origins and of the box test's two reciprocal directions.
+type Bounded<'a> = (&'a [F8; 3], &'a [F8; 3], &'a [F8; 3]);
 
 impl<'r> Rays<'r> {
     /// The packet's constants, worked out in lanes: [`BoxQuery::new`]'s and
@@ -264,6 +376,7 @@ impl<'r> Rays<'r> {
             }
         }
         Self {
+            frustum: Frustum::new(avx, (&origin, &inv, &inv_far), &positive, valid),
             origin,
             dir: d,
             inv,
@@ -287,6 +400,15 @@ impl<'r> Rays<'r> {
         let near = n0.max(n1).max(n2.max(self.avx.splat(0.0)));
         let far = f0.min(f1).min(f2.min(t_max));
         (near, near.le(far).and(live))
+    }
+
+    /// [`Rays::enter`] for child `c` of a node's `pair` of groups (4 to 7: the second's),
+    /// with the entry distance infinite where a lane missed, and the entering lanes' bits.
+    #[inline(always)]
+    fn enter_child(&self, pair: &[Wide; 2], c: usize, t_max: F8, live: M8) -> (F8, u32) {
+        let (near, entered) = self.enter(&pair[(c >> 2) & 1], c & 3, t_max, live);
+        let inf = self.avx.splat(f32::INFINITY);
+        (F8::select(entered, near, inf), entered.bits())
     }
 
     /// The distances to child `c`'s near and far planes along `axis`.
@@ -369,6 +491,44 @@ fn finite(avx: Avx2, v: F8) -> F8 {
     v.max(avx.splat(-f32::MAX)).min(avx.splat(f32::MAX))
 }
 
+/// Pushes `child`, with its lanes' entry distances and the lanes that entered it (none:
+/// nothing is pushed), onto `stack`, whose entries from `base` on are the children of one
+/// node: kept sorted farthest first by their nearest lane's entry when `CLOSEST`.
+#[inline(always)]
+fn push_sorted<const CLOSEST: bool>(
+    stack: &mut ArrayVec<Stacked, STACK>,
+    base: usize,
+    child: Child,
+    (near, live): (F8, u32),
+) {
+    if live == 0 {
+        return;
+    }
+    let key = if CLOSEST { near.min_lane() } else { 0.0 };
+    stack.push(Stacked {
+        child,
+        near,
+        key,
+        live,
+    });
+    let mut i = stack.len() - 1;
+    while CLOSEST && i > base && stack[i - 1].key < key {
+        stack.swap(i - 1, i);
+        i -= 1;
+    }
+}
+
+/// A child on a packet walk's stack.
+struct Stacked {
+    child: Child,
+    /// Each lane's entry distance (infinite where it missed).
+    near: F8,
+    /// The nearest of `near`, the child's place in the near-to-far order.
+    key: f32,
+    /// The lanes that entered it.
+    live: u32,
+}
+
 /// A packet's traversal state: each lane's range end (narrowed by hits) and the lanes
 /// still wanting answers.
 struct Walk<'a, 'r> {
@@ -389,9 +549,7 @@ impl Bvh {
     /// any-hit walk drops a lane once it is blocked and stops when all are.
     #[inline(always)]
     fn traverse_packet<'a, const CLOSEST: bool>(&'a self, walk: &mut Walk<'a, '_>) {
-        // Each stacked child with the lanes' entry distances (infinite where a lane missed)
-        // and the nearest of them, its place in the near-to-far order.
-        let mut stack: ArrayVec<(Child, F8, f32), STACK> = ArrayVec::new();
+        let mut stack: ArrayVec<Stacked, STACK> = ArrayVec::new();
         let avx = walk.rays.avx;
         let inf = avx.splat(f32::INFINITY);
         let mut current = (self.root, walk.rays.valid);
@@ -404,46 +562,48 @@ impl Bvh {
                 }
             } else {
                 let first = node.index as usize;
-                let groups = 1 + usize::from(node.meta & PAIR != 0);
+                let pair: &[Wide; 2] = self.nodes[first..first + 2]
+                    .try_into()
+                    .expect("a slice of two");
+                let two = node.meta & PAIR != 0;
                 // Entered children go on the stack farthest first (by their nearest
                 // lane's entry) and the nearest is taken next, as in `Bvh::traverse`.
                 let base = stack.len();
                 let t_max = avx.f8(walk.t_max);
                 let live_lanes = M8::from_bits(avx, live);
-                for group in &self.nodes[first..first + groups] {
-                    for c in 0..4 {
-                        if group.meta[c] == LEAF {
-                            continue; // an unused slot
-                        }
-                        let (near, entered) = walk.rays.enter(group, c, t_max, live_lanes);
-                        if entered.bits() == 0 {
-                            continue;
-                        }
-                        let near = F8::select(entered, near, inf);
-                        let child = Child {
-                            index: group.child[c],
-                            meta: group.meta[c],
-                        };
-                        let key = if CLOSEST { near.min_lane() } else { 0.0 };
-                        stack.push((child, near, key));
-                        let mut i = stack.len() - 1;
-                        while CLOSEST && i > base && stack[i - 1].2 < key {
-                            stack.swap(i - 1, i);
-                            i -= 1;
-                        }
+                // The children no ray enters, culled eight at once by the packet's bounds
+                // where it has them, are spared the test ray by ray. (No closures here:
+                // they are compiled without AVX2; see `Rays::new`.)
+                let slots = if two { 0xff } else { 0x0f };
+                let candidates = match &walk.rays.frustum {
+                    Some(frustum) => {
+                        let t_hi = F8::select(live_lanes, t_max, -inf).max_lane();
+                        frustum.enter(avx, pair, t_hi) & slots
                     }
+                    None => occupied(pair) & slots,
+                };
+                for c in set_lanes(candidates) {
+                    let child = pair[(c >> 2) & 1].child_at(c & 3);
+                    let entry = walk.rays.enter_child(pair, c, t_max, live_lanes);
+                    push_sorted::<CLOSEST>(&mut stack, base, child, entry);
                 }
                 if stack.len() > base {
-                    let (child, near, _) = stack.pop().expect("a child was pushed");
-                    current = (child, near.lt(inf).bits());
+                    let top = stack.pop().expect("a child was pushed");
+                    current = (top.child, top.live);
                     continue;
                 }
             }
             loop {
-                let Some((next, near, _)) = stack.pop() else {
+                let Some(Stacked {
+                    child: next,
+                    near,
+                    live,
+                    ..
+                }) = stack.pop()
+                else {
                     return;
                 };
-                let live = near.le(avx.f8(walk.t_max)).bits() & !walk.done;
+                let live = near.le(avx.f8(walk.t_max)).bits() & live & !walk.done;
                 if live != 0 {
                     current = (next, live);
                     break;
@@ -463,7 +623,13 @@ impl Bvh {
     ) {
         match leaf {
             Leaf::Packets(range) => {
-                for p in &self.packets[range] {
+                let packets = &self.packets[range];
+                let live = live & !walk.done;
+                if live.count_ones() <= FEW_LANES {
+                    walk.triangles_by_lane::<CLOSEST>(packets, live);
+                    return;
+                }
+                for p in packets {
                     for j in 0..4 {
                         let live = live & !walk.done;
                         let tri = p.tris.vertices(j);
@@ -564,6 +730,30 @@ impl<'a> Walk<'a, '_> {
                 let range = Interval::new(0.0, self.t_max[l]);
                 if let Some((raw, nearest)) = test(item, &ray, range) {
                     self.record::<CLOSEST>(l, raw, nearest);
+                }
+            }
+        }
+    }
+
+    /// Tests each of the `live` lanes, one ray at a time, against the triangles of
+    /// `packets`, four at once ([`Triangle4`]'s test, as [`Bvh::nearest`] makes it).
+    #[inline(always)]
+    fn triangles_by_lane<const CLOSEST: bool>(&mut self, packets: &'a [Packet], live: u32) {
+        for l in set_lanes(live) {
+            let shear = Shear::new(&self.rays.rays.ray(l));
+            for p in packets {
+                let range = Interval::new(0.0, self.t_max[l]);
+                if !CLOSEST {
+                    if p.tris.occludes(&shear, range) {
+                        let raw = RawHit {
+                            t: 0.0,
+                            bary: [0.0; 3],
+                        };
+                        self.record::<CLOSEST>(l, raw, Nearest::Packed(p, 0));
+                        break;
+                    }
+                } else if let Some((j, t, bary)) = p.tris.intersect(&shear, range) {
+                    self.record::<CLOSEST>(l, RawHit { t, bary }, Nearest::Packed(p, j));
                 }
             }
         }
