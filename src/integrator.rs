@@ -553,9 +553,12 @@ impl Integrator<'_> {
         } = *surface;
         let mut l = Rgb::ZERO;
         if surface.is_lit() {
-            if m.diffuse > 0.0 {
+            let ambient = self.scene.settings.ambient;
+            // A diffuse part that no light reaches, without ambient light, adds nothing: no
+            // texture lookup for it (a shadowed pixel's, say).
+            if m.diffuse > 0.0 && (e != Rgb::ZERO || ambient != Rgb::ZERO) {
                 let albedo = self.albedo(m, hit);
-                l += albedo * self.scene.settings.ambient + albedo * FRAC_1_PI * e;
+                l += albedo * ambient + albedo * FRAC_1_PI * e;
             }
             l += m.specular() * g;
         }
@@ -793,12 +796,23 @@ impl Integrator<'_> {
         counts: &mut RayCounts,
         sums: &mut [(Rgb, Rgb); PACKET],
     ) -> Option<Point2Lanes> {
-        let lanes = LitLanes::of(found)?;
         let block = Block::of(self.scene, 0);
         let glossy = |f: &Found| matches!(f, Found::Surface(s) if s.m.spread.is_wide());
         let reflection = found.iter().any(glossy)
             && self.scene.settings.max_depth > 0
             && packet.in_lanes(block.dim_of(Draw::Reflection));
+        if block.lights == 0 {
+            // The lit lanes' points and normals are gathered for shadow rays alone: a scene
+            // without lights gathers none, and draws its reflection points alone.
+            let lit = found
+                .iter()
+                .any(|f| matches!(f, Found::Surface(s) if s.is_lit()));
+            return (lit && reflection).then(|| {
+                let [u] = packet.get([block.dim_of(Draw::Reflection)]);
+                u
+            });
+        }
+        let lanes = LitLanes::of(found)?;
         let mut lane_sums = LaneSums::default();
         let mut reflection_points = None;
         // Two points at a time: drawn together, in lanes, one's chain of steps overlaps the
