@@ -97,7 +97,7 @@ impl Wide {
         meta: [LEAF; 4],
     };
 
-    /// The child in `slot` (0 to 3).
+    /// The child in `slot`, taken modulo 4 (so a pair's lane 0 to 7 names its slot in its group).
     #[inline(always)]
     fn child_at(&self, slot: usize) -> Child {
         Child {
@@ -709,10 +709,7 @@ impl Bvh {
                 if mask != 0 {
                     // `& 1` and `& 7` keep the lane provably in range, so the compiler checks
                     // no bounds per child.
-                    let child = |lane: usize| Child {
-                        index: node[(lane >> 2) & 1].child[lane & 3],
-                        meta: node[(lane >> 2) & 1].meta[lane & 3],
-                    };
+                    let child = |lane: usize| node[(lane >> 2) & 1].child_at(lane);
                     // Any-hit queries never narrow `range`, so they need no entry distances.
                     let entry = |lane: usize| match ORDERED {
                         true => t[lane & 7],
