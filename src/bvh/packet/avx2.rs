@@ -221,8 +221,6 @@ struct Rays<'r> {
     shear: [F8; 3],
     /// Lanes that hold a ray to trace.
     valid: u32,
-    /// The packet's bounds, where its rays' directions agree in sign on every axis.
-    frustum: Option<Frustum>,
 }
 
 /// Bounds of a packet's rays, per axis: the least and greatest origin coordinate and
@@ -230,9 +228,9 @@ struct Rays<'r> {
 /// children are tested against the packet as a whole with them, eight at once, before
 /// those it may enter are tested child by child against each ray: an interval test (as
 /// in Wald et al.'s packets of coherent rays) whose entry distance is below and whose exit
-/// is above every ray's own, so it culls only what no ray enters. On the 448k-triangle
-/// scene's camera rays it spares 7% of a packet's instructions; on its shadow rays, from
-/// far-apart points, it culls less and costs 2% more.
+/// is above every ray's own, so it culls only what no ray enters. Used at nodes of eight
+/// children alone, and made at the first (a shallow tree's packets, of few such nodes,
+/// would pay more to make it than it spares them).
 struct Frustum {
     origin: [[F8; 2]; 3],
     inv: [[F8; 2]; 3],
@@ -242,15 +240,16 @@ struct Frustum {
 }
 
 impl Frustum {
-    /// The bounds of the `valid` lanes of `origin`, `inv` and `inv_far`, if `positive`
-    /// (the direction's sign per axis) is the same in all of them.
+    /// The bounds of the valid lanes of `rays`, if their directions have the same sign
+    /// on each axis.
     #[inline(always)]
-    fn new(
-        avx: Avx2,
-        (origin, inv, inv_far): Bounded,
-        positive: &[M8; 3],
-        valid: u32,
-    ) -> Option<Self> {
+    fn new(rays: &Rays) -> Option<Self> {
+        let Rays {
+            avx,
+            valid,
+            ref positive,
+            ..
+        } = *rays;
         let lanes = M8::from_bits(avx, valid);
         let mut planes = [(0, 3); 3];
         for (a, plane) in planes.iter_mut().enumerate() {
@@ -264,9 +263,9 @@ impl Frustum {
             return None;
         }
         Some(Self {
-            origin: span(avx, lanes, origin),
-            inv: span(avx, lanes, inv),
-            inv_far: span(avx, lanes, inv_far),
+            origin: span(avx, lanes, &rays.origin),
+            inv: span(avx, lanes, &rays.inv),
+            inv_far: span(avx, lanes, &rays.inv_far),
             planes,
         })
     }
@@ -296,11 +295,12 @@ impl Frustum {
     }
 }
 
-/// The mask of a node's slots that hold a child (bits 4 to 7: the second group's).
+/// The mask of the slots of a node's first group, and of its second if `two`, that hold
+/// a child (bits 4 to 7: the second group's).
 #[inline(always)]
-fn occupied(pair: &[Wide; 2]) -> u32 {
+fn occupied(pair: &[Wide; 2], two: bool) -> u32 {
     let mut mask = 0;
-    for (g, group) in pair.iter().enumerate() {
+    for (g, group) in pair[..1 + usize::from(two)].iter().enumerate() {
         for (c, &meta) in group.meta.iter().enumerate() {
             mask |= u32::from(meta != LEAF) << (4 * g + c);
         }
@@ -327,9 +327,6 @@ fn span(avx: Avx2, lanes: M8, v: &[F8; 3]) -> [[F8; 2]; 3] {
     }
     out
 }
-
-/// The lanes of the ray origins and of the box test's two reciprocal directions.
-type Bounded<'a> = (&'a [F8; 3], &'a [F8; 3], &'a [F8; 3]);
 
 impl<'r> Rays<'r> {
     /// The packet's constants, worked out in lanes: [`BoxQuery::new`]'s and
@@ -376,7 +373,6 @@ impl<'r> Rays<'r> {
             }
         }
         Self {
-            frustum: Frustum::new(avx, (&origin, &inv, &inv_far), &positive, valid),
             origin,
             dir: d,
             inv,
@@ -540,6 +536,9 @@ struct Walk<'a, 'r> {
     best: Option<&'r mut Best<'a>>,
     /// Lanes already answered (any-hit queries: blocked).
     done: u32,
+    /// The packet's bounds, once made (see [`Frustum`]): `Some(None)` where its rays'
+    /// directions differ in sign.
+    frustum: Option<Option<Frustum>>,
 }
 
 impl Bvh {
@@ -571,16 +570,18 @@ impl Bvh {
                 let base = stack.len();
                 let t_max = avx.f8(walk.t_max);
                 let live_lanes = M8::from_bits(avx, live);
-                // The children no ray enters, culled eight at once by the packet's bounds
-                // where it has them, are spared the test ray by ray. (No closures here:
-                // they are compiled without AVX2; see `Rays::new`.)
-                let slots = if two { 0xff } else { 0x0f };
-                let candidates = match &walk.rays.frustum {
-                    Some(frustum) => {
+                // At a node of eight, the children no ray enters, culled at once by the
+                // packet's bounds where it has them, are spared the test ray by ray. (No
+                // closures here: they are compiled without AVX2; see `Rays::new`.)
+                if two && walk.frustum.is_none() {
+                    walk.frustum = Some(Frustum::new(walk.rays));
+                }
+                let candidates = match &walk.frustum {
+                    Some(Some(frustum)) if two => {
                         let t_hi = F8::select(live_lanes, t_max, -inf).max_lane();
-                        frustum.enter(avx, pair, t_hi) & slots
+                        frustum.enter(avx, pair, t_hi)
                     }
-                    None => occupied(pair) & slots,
+                    _ => occupied(pair, two),
                 };
                 for c in set_lanes(candidates) {
                     let child = pair[(c >> 2) & 1].child_at(c & 3);
@@ -704,6 +705,7 @@ impl<'a, const CLOSEST: bool> Kernel for Trace<'a, '_, CLOSEST> {
             t_max,
             best: self.best,
             done: 0,
+            frustum: None,
         };
         self.bvh.traverse_packet::<CLOSEST>(&mut walk);
         walk.done
