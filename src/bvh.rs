@@ -115,6 +115,10 @@ struct Packet {
     tris: Triangle4,
     material: [MaterialId; 4],
     attributes: [u32; 4],
+    /// How many of the four lanes hold a triangle of their own (the rest repeat the
+    /// first's), so that a packet of rays tests no padding. (In the alignment's padding:
+    /// the packet takes no more memory.)
+    len: u32,
 }
 
 impl Packet {
@@ -128,6 +132,7 @@ impl Packet {
             tris: Triangle4::new(&tris),
             material: lanes(prims, |p| p.material),
             attributes: lanes(prims, |p| p.attributes),
+            len: tris.len() as u32,
         }
     }
 }

@@ -11,9 +11,19 @@ use crate::math::{Dir3, Interval, Point2, Point3, Ray, RayLanes};
 use crate::simd::{dot3, lanes8, normalize3, set_lanes, Avx2, Kernel, F8, M8};
 use arrayvec::ArrayVec;
 
-/// A triangle leaf entered by at most this many of a packet's rays is tested one ray at a
-/// time against four triangles at once, not one triangle at a time against all eight.
-const FEW_LANES: u32 = 3;
+/// Whether the triangles of `packets` are cheaper to test one ray of `live` at a time,
+/// against four triangles at once, than one triangle at a time against all eight rays:
+/// counted (callgrind), a ray's setup takes about 30 instructions and each packet of four
+/// 75 more, where a triangle against all eight takes about 90. On the 448k-triangle
+/// scene's camera rays, where eight neighbouring rays part near the leaves, 5% fewer
+/// instructions in all. A leaf of fewer than four triangles always stays in lanes: there
+/// the choice would turn on a single ray, a branch the predictor misses (the scene of
+/// `mitsuba_compare.py`, whose floor is one leaf of two, missed 4% more branches).
+#[inline(always)]
+fn by_lane(packets: &[Packet], live: u32) -> bool {
+    let triangles: u32 = packets.iter().map(|p| p.len).sum();
+    triangles >= 4 && live.count_ones() * (30 + 75 * packets.len() as u32) < 90 * triangles
+}
 
 /// Each lane's nearest hit, where it has one.
 pub(super) type Best<'a> = [Option<(RawHit, Nearest<'a>)>; PACKET];
@@ -626,12 +636,12 @@ impl Bvh {
             Leaf::Packets(range) => {
                 let packets = &self.packets[range];
                 let live = live & !walk.done;
-                if live.count_ones() <= FEW_LANES {
+                if by_lane(packets, live) {
                     walk.triangles_by_lane::<CLOSEST>(packets, live);
                     return;
                 }
                 for p in packets {
-                    for j in 0..4 {
+                    for j in 0..(p.len as usize).min(4) {
                         let live = live & !walk.done;
                         let tri = p.tris.vertices(j);
                         let t_max = walk.rays.avx.f8(walk.t_max);
